@@ -1,0 +1,181 @@
+//! Config loading: TOML with `deny_unknown_fields`, and one error type that
+//! always names the file, the key and the reason.
+
+use serde::de::DeserializeOwned;
+use std::path::Path;
+
+/// A config file that cannot be used. Every variant of bad input ends here:
+/// unreadable file, TOML syntax, unknown or missing key, or a value that
+/// fails validation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}: `{key}`: {reason}")]
+pub struct ConfigError {
+    /// The file the value came from (or `<built-in>` for presets).
+    pub file: String,
+    /// Dotted path of the offending key, e.g. `cable[2].anchor_mm`.
+    pub key: String,
+    /// Why it was refused.
+    pub reason: String,
+}
+
+impl ConfigError {
+    pub fn new(file: impl Into<String>, key: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self {
+            file: file.into(),
+            key: key.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Reads and parses a TOML file into `T`, mapping every failure to a [`ConfigError`].
+pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError::new(&file, "<file>", format!("cannot read: {e}")))?;
+    parse_toml(&file, &text)
+}
+
+/// Parses TOML text; `file` names the source in errors.
+pub fn parse_toml<T: DeserializeOwned>(file: &str, text: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| toml_error(file, text, &e))
+}
+
+fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> ConfigError {
+    let msg = e.message().trim().to_string();
+    // serde names the key in backticks: "unknown field `foo`", "missing field `bar`".
+    let key = msg
+        .split('`')
+        .nth(1)
+        .map(str::to_string)
+        .unwrap_or_else(|| "<syntax>".to_string());
+    let line = e
+        .span()
+        .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+    let file = match line {
+        Some(l) => format!("{file}:{l}"),
+        None => file.to_string(),
+    };
+    ConfigError::new(file, key, msg)
+}
+
+/// Collects validation checks for one file, so each check is one line.
+pub struct Checker<'a> {
+    pub file: &'a str,
+}
+
+impl Checker<'_> {
+    fn err(&self, key: &str, reason: String) -> ConfigError {
+        ConfigError::new(self.file, key, reason)
+    }
+
+    /// The value must be a finite number.
+    pub fn finite(&self, key: &str, v: f64) -> Result<f64, ConfigError> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("must be a finite number, got {v}")))
+        }
+    }
+
+    /// Every element must be finite.
+    pub fn finite_all(&self, key: &str, v: &[f64]) -> Result<(), ConfigError> {
+        for (i, x) in v.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(self.err(key, format!("element {i} must be a finite number, got {x}")));
+            }
+        }
+        Ok(())
+    }
+
+    /// Finite and strictly positive.
+    pub fn positive(&self, key: &str, v: f64) -> Result<f64, ConfigError> {
+        self.finite(key, v)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("must be > 0, got {v}")))
+        }
+    }
+
+    /// Finite and not negative.
+    pub fn non_negative(&self, key: &str, v: f64) -> Result<f64, ConfigError> {
+        self.finite(key, v)?;
+        if v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("must be >= 0, got {v}")))
+        }
+    }
+
+    /// Every element finite and not negative.
+    pub fn non_negative_all(&self, key: &str, v: &[f64]) -> Result<(), ConfigError> {
+        for (i, x) in v.iter().enumerate() {
+            if !x.is_finite() || *x < 0.0 {
+                return Err(self.err(
+                    key,
+                    format!("element {i} must be a finite number >= 0, got {x}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Every element finite and strictly positive.
+    pub fn positive_all(&self, key: &str, v: &[f64]) -> Result<(), ConfigError> {
+        for (i, x) in v.iter().enumerate() {
+            if !x.is_finite() || *x <= 0.0 {
+                return Err(self.err(
+                    key,
+                    format!("element {i} must be a finite number > 0, got {x}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// A free-form failure.
+    pub fn fail<T>(&self, key: &str, reason: impl Into<String>) -> Result<T, ConfigError> {
+        Err(self.err(key, reason.into()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+
+    #[derive(Debug, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Demo {
+        rate_hz: f64,
+        name: String,
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_file_and_line() {
+        let e = parse_toml::<Demo>("demo.toml", "rate_hz = 1.0\nname = \"x\"\nrat_hz = 2.0\n")
+            .err()
+            .map(|e| (e.file, e.key));
+        assert_eq!(e, Some(("demo.toml:3".to_string(), "rat_hz".to_string())));
+    }
+
+    #[test]
+    fn missing_key_is_named() {
+        let e = parse_toml::<Demo>("demo.toml", "rate_hz = 1.0\n")
+            .err()
+            .map(|e| e.key);
+        assert_eq!(e.as_deref(), Some("name"));
+    }
+
+    #[test]
+    fn checker_rejects_nan_and_negative() {
+        let c = Checker { file: "f.toml" };
+        assert!(c.finite("a", f64::NAN).is_err());
+        assert!(c.positive("a", 0.0).is_err());
+        assert!(c.non_negative("a", -1.0).is_err());
+        assert!(c.positive_all("a", &[1.0, f64::INFINITY]).is_err());
+        assert_eq!(c.positive("a", 2.0), Ok(2.0));
+    }
+}

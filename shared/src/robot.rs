@@ -1,0 +1,345 @@
+//! The robot model, loaded from a TOML robot file and validated.
+//!
+//! Geometry is written in millimetres (people write robot files) and held in
+//! metres inside. See `launch/robots/lab-6c3d.toml` for the shipped robot and
+//! the reasons behind its numbers.
+
+use crate::config::{load_toml, parse_toml, Checker, ConfigError};
+use crate::msg::MAX_CABLES;
+use nalgebra::Vector3;
+use serde::Deserialize;
+use std::path::Path;
+
+/// Translational degrees of freedom controlled by this build (the paper's 3-DOF form).
+pub const DOF: usize = 3;
+
+/// The robot file as written. Every field is required; unknown keys are errors.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotFile {
+    /// A name for logs and reports.
+    pub name: String,
+    /// Platform mass the controllers use, kg.
+    pub mass_kg: f64,
+    /// Gravitational acceleration, m/s² (acts along −z).
+    pub gravity_mps2: f64,
+    /// Lowest tension any cable may carry, N (> 0: a cable must never go slack).
+    pub f_min_n: f64,
+    /// Highest tension any cable may carry, N.
+    pub f_max_n: f64,
+    /// Reference tension F_ref of eq. 14, the same for every cable, N.
+    pub f_ref_n: f64,
+    /// Home position of the platform in frame coordinates, mm. Trajectories are relative to it.
+    pub home_mm: [f64; 3],
+    /// The frame: an axis-aligned box the platform must stay inside.
+    pub frame: FrameFile,
+    /// The cables, in drive order.
+    pub cable: Vec<CableFile>,
+    /// Drive and cable parameters the simulator needs.
+    pub drive: DriveParams,
+}
+
+/// The frame box, mm.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrameFile {
+    /// Lowest corner, mm.
+    pub min_mm: [f64; 3],
+    /// Highest corner, mm.
+    pub max_mm: [f64; 3],
+}
+
+/// One cable.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CableFile {
+    /// A name for plots ("upper-1", "lower-2", ...).
+    pub name: String,
+    /// Pulley exit point B_i on the frame, mm.
+    pub anchor_mm: [f64; 3],
+    /// Attachment point a_i on the platform, in platform coordinates, mm.
+    pub attach_mm: [f64; 3],
+}
+
+/// Drive and cable parameters (for the simulator; the controllers never read them).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DriveParams {
+    /// Closed-loop bandwidth of each drive's tension loop, Hz.
+    pub bandwidth_hz: f64,
+    /// Axial stiffness of one cable, N/m.
+    pub cable_stiffness_n_per_m: f64,
+    /// Axial damping of one cable, N·s/m.
+    pub cable_damping_ns_per_m: f64,
+    /// Highest cable pay-out speed the drive can reach, m/s.
+    pub max_speed_mps: f64,
+}
+
+/// A validated robot, SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Robot {
+    pub name: String,
+    pub mass_kg: f64,
+    pub gravity_mps2: f64,
+    pub f_min_n: f64,
+    pub f_max_n: f64,
+    pub f_ref_n: f64,
+    /// Home position, m.
+    pub home_m: Vector3<f64>,
+    /// Frame box corners, m.
+    pub frame_min_m: Vector3<f64>,
+    pub frame_max_m: Vector3<f64>,
+    /// Anchors B_i, m.
+    pub anchors_m: Vec<Vector3<f64>>,
+    /// Attachments a_i in platform coordinates, m.
+    pub attach_m: Vec<Vector3<f64>>,
+    pub cable_names: Vec<String>,
+    pub drive: DriveParams,
+    /// The file this robot came from.
+    pub source: String,
+}
+
+fn v3_mm(a: [f64; 3]) -> Vector3<f64> {
+    Vector3::new(a[0], a[1], a[2]) * 1e-3
+}
+
+impl Robot {
+    /// Loads and validates a robot file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let f: RobotFile = load_toml(path)?;
+        Self::from_file(f, &path.display().to_string())
+    }
+
+    /// Parses and validates robot TOML text; `file` names it in errors.
+    pub fn from_toml(file: &str, text: &str) -> Result<Self, ConfigError> {
+        let f: RobotFile = parse_toml(file, text)?;
+        Self::from_file(f, file)
+    }
+
+    /// The shipped lab robot (`launch/robots/lab-6c3d.toml`), compiled in.
+    pub fn lab_default() -> Result<Self, ConfigError> {
+        Self::from_toml("launch/robots/lab-6c3d.toml", LAB_6C3D)
+    }
+
+    /// Validates a parsed file.
+    pub fn from_file(f: RobotFile, file: &str) -> Result<Self, ConfigError> {
+        let c = Checker { file };
+        c.positive("mass_kg", f.mass_kg)?;
+        c.positive("gravity_mps2", f.gravity_mps2)?;
+        c.positive("f_min_n", f.f_min_n)?;
+        c.positive("f_max_n", f.f_max_n)?;
+        c.finite("f_ref_n", f.f_ref_n)?;
+        if f.f_min_n >= f.f_max_n {
+            return c.fail(
+                "f_min_n",
+                format!(
+                    "must be below f_max_n ({} N), got {} N",
+                    f.f_max_n, f.f_min_n
+                ),
+            );
+        }
+        if f.f_ref_n < f.f_min_n || f.f_ref_n > f.f_max_n {
+            return c.fail(
+                "f_ref_n",
+                format!(
+                    "must lie in [f_min_n, f_max_n] = [{}, {}] N, got {} N",
+                    f.f_min_n, f.f_max_n, f.f_ref_n
+                ),
+            );
+        }
+        c.finite_all("home_mm", &f.home_mm)?;
+        c.finite_all("frame.min_mm", &f.frame.min_mm)?;
+        c.finite_all("frame.max_mm", &f.frame.max_mm)?;
+        for i in 0..3 {
+            if f.frame.min_mm[i] >= f.frame.max_mm[i] {
+                return c.fail("frame.max_mm", format!("axis {i}: max must exceed min"));
+            }
+        }
+        let (lo, hi, home) = (
+            v3_mm(f.frame.min_mm),
+            v3_mm(f.frame.max_mm),
+            v3_mm(f.home_mm),
+        );
+        if (0..3).any(|i| home[i] <= lo[i] || home[i] >= hi[i]) {
+            return c.fail(
+                "home_mm",
+                format!(
+                    "{:?} mm lies outside the frame {:?}..{:?} mm",
+                    f.home_mm, f.frame.min_mm, f.frame.max_mm
+                ),
+            );
+        }
+        let n = f.cable.len();
+        if n < DOF + 1 {
+            return c.fail(
+                "cable",
+                format!("{n} cables cannot hold a {DOF}-DOF platform in tension: at least {} are needed", DOF + 1),
+            );
+        }
+        if n > MAX_CABLES {
+            return c.fail(
+                "cable",
+                format!("{n} cables; samples carry at most {MAX_CABLES}"),
+            );
+        }
+        for (i, cab) in f.cable.iter().enumerate() {
+            c.finite_all(&format!("cable[{i}].anchor_mm"), &cab.anchor_mm)?;
+            c.finite_all(&format!("cable[{i}].attach_mm"), &cab.attach_mm)?;
+        }
+        for i in 0..n {
+            for j in 0..i {
+                let d = (v3_mm(f.cable[i].anchor_mm) - v3_mm(f.cable[j].anchor_mm)).norm();
+                if d < 1e-3 {
+                    return c.fail(
+                        &format!("cable[{i}].anchor_mm"),
+                        format!("coincides with cable[{j}].anchor_mm (closer than 1 mm)"),
+                    );
+                }
+            }
+        }
+        let d = &f.drive;
+        c.positive("drive.bandwidth_hz", d.bandwidth_hz)?;
+        c.positive("drive.cable_stiffness_n_per_m", d.cable_stiffness_n_per_m)?;
+        c.non_negative("drive.cable_damping_ns_per_m", d.cable_damping_ns_per_m)?;
+        c.positive("drive.max_speed_mps", d.max_speed_mps)?;
+        Ok(Robot {
+            name: f.name,
+            mass_kg: f.mass_kg,
+            gravity_mps2: f.gravity_mps2,
+            f_min_n: f.f_min_n,
+            f_max_n: f.f_max_n,
+            f_ref_n: f.f_ref_n,
+            home_m: home,
+            frame_min_m: lo,
+            frame_max_m: hi,
+            anchors_m: f.cable.iter().map(|c| v3_mm(c.anchor_mm)).collect(),
+            attach_m: f.cable.iter().map(|c| v3_mm(c.attach_mm)).collect(),
+            cable_names: f.cable.iter().map(|c| c.name.clone()).collect(),
+            drive: f.drive,
+            source: file.to_string(),
+        })
+    }
+
+    /// Number of cables.
+    pub fn n_cables(&self) -> usize {
+        self.anchors_m.len()
+    }
+
+    /// Gravity load G of eq. 16: the force the cables must supply to hold the platform, N.
+    pub fn gravity_load(&self) -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, self.mass_kg * self.gravity_mps2)
+    }
+
+    /// True when `p` (m) lies inside the frame box.
+    pub fn inside_frame(&self, p: &Vector3<f64>) -> bool {
+        (0..3).all(|i| p[i] > self.frame_min_m[i] && p[i] < self.frame_max_m[i])
+    }
+}
+
+/// The shipped lab robot, embedded so that tests and `taut sim` need no path.
+pub const LAB_6C3D: &str = include_str!("../../launch/robots/lab-6c3d.toml");
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with(edit: impl Fn(&str) -> String) -> Result<Robot, ConfigError> {
+        Robot::from_toml("bad.toml", &edit(LAB_6C3D))
+    }
+
+    #[test]
+    fn lab_robot_loads() {
+        let r = Robot::lab_default();
+        assert!(r.is_ok(), "{r:?}");
+        let r = r.unwrap_or_else(|_| unreachable!());
+        assert_eq!(r.n_cables(), 6);
+        assert_eq!(r.f_max_n, 150.0);
+        assert_eq!(r.mass_kg, 1.0);
+    }
+
+    #[test]
+    fn non_finite_mass_is_refused_naming_the_key() {
+        let e = with(|t| t.replace("mass_kg = 1.0", "mass_kg = nan")).err();
+        assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some("mass_kg"));
+        assert!(e.map(|e| e.reason.contains("finite")).unwrap_or(false));
+    }
+
+    #[test]
+    fn f_min_not_positive_is_refused() {
+        let e = with(|t| t.replace("f_min_n = 1.0", "f_min_n = 0.0")).err();
+        assert_eq!(e.map(|e| e.key), Some("f_min_n".to_string()));
+    }
+
+    #[test]
+    fn f_min_above_f_max_is_refused() {
+        let e = with(|t| t.replace("f_min_n = 1.0", "f_min_n = 200.0")).err();
+        assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some("f_min_n"));
+        assert!(e
+            .map(|e| e.reason.contains("below f_max_n"))
+            .unwrap_or(false));
+    }
+
+    #[test]
+    fn coincident_anchors_are_refused() {
+        let e = with(|t| {
+            t.replacen(
+                "anchor_mm = [-562.9, 325.0, 0.0]",
+                "anchor_mm = [562.9, 325.0, 0.0]",
+                1,
+            )
+        })
+        .err();
+        assert_eq!(
+            e.as_ref().map(|e| e.key.as_str()),
+            Some("cable[1].anchor_mm")
+        );
+        assert!(e.map(|e| e.reason.contains("coincides")).unwrap_or(false));
+    }
+
+    #[test]
+    fn too_few_cables_are_refused() {
+        // Keep only the first three [[cable]] tables.
+        let e = with(|t| {
+            let parts: Vec<&str> = t.split("[[cable]]").collect();
+            let tail_start = t.find("[drive]").unwrap_or(t.len());
+            format!(
+                "{}[[cable]]{}[[cable]]{}[[cable]]{}\n{}",
+                parts[0],
+                parts[1],
+                parts[2],
+                parts[3].split("[drive]").next().unwrap_or(""),
+                &t[tail_start..]
+            )
+        })
+        .err();
+        assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some("cable"));
+        assert!(e.map(|e| e.reason.contains("at least 4")).unwrap_or(false));
+    }
+
+    #[test]
+    fn unknown_key_is_refused() {
+        let e = with(|t| t.replace("mass_kg = 1.0", "mass_kg = 1.0\nmas_kg = 2.0")).err();
+        assert_eq!(e.map(|e| e.key), Some("mas_kg".to_string()));
+    }
+
+    #[test]
+    fn missing_key_is_refused() {
+        let e = with(|t| t.replace("f_ref_n = 10.0", "")).err();
+        assert_eq!(e.map(|e| e.key), Some("f_ref_n".to_string()));
+    }
+
+    #[test]
+    fn home_outside_frame_is_refused() {
+        let e = with(|t| {
+            t.replace(
+                "home_mm = [0.0, 0.0, 450.0]",
+                "home_mm = [0.0, 0.0, 1450.0]",
+            )
+        })
+        .err();
+        assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some("home_mm"));
+        assert!(e
+            .map(|e| e.reason.contains("outside the frame"))
+            .unwrap_or(false));
+    }
+}
