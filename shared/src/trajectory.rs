@@ -124,43 +124,44 @@ impl Trajectory {
     /// A preset by name (see [`PRESETS`]).
     pub fn preset(name: &str, robot: &Robot) -> Result<Self, ConfigError> {
         let mm = 1e-3;
-        let path =
-            match name {
-                "spiral-sim" => Path3::Spiral(Spiral {
-                    a_mps: 10.0 * mm,
-                    omega_rps: PI,
-                    c_mps: 20.0 * mm,
-                    duration_s: SPIRAL_SIM_DURATION_S,
-                }),
-                "spiral-exp" => Path3::Spiral(Spiral {
-                    a_mps: 0.5 * mm,
-                    omega_rps: 0.05 * PI,
-                    c_mps: 1.0 * mm,
-                    duration_s: 200.0,
-                }),
-                "triangle" => {
-                    let pts = [
-                        [0.0, 0.0, 0.0],
-                        [-140.0, -80.0, 300.0],
-                        [100.0, 150.0, 100.0],
-                        [0.0, 0.0, 0.0],
-                    ];
-                    Path3::Legs(Legs::new(
-                        pts.iter().map(|p| Vector3::from(*p) * mm).collect(),
-                        10.0 * mm,
-                        2.0,
-                    ))
-                }
-                "hold" => Path3::Hold { duration_s: 10.0 },
-                other => return Err(ConfigError::new(
+        let path = match name {
+            "spiral-sim" => Path3::Spiral(Spiral {
+                a_mps: 10.0 * mm,
+                omega_rps: PI,
+                c_mps: 20.0 * mm,
+                duration_s: SPIRAL_SIM_DURATION_S,
+            }),
+            "spiral-exp" => Path3::Spiral(Spiral {
+                a_mps: 0.5 * mm,
+                omega_rps: 0.05 * PI,
+                c_mps: 1.0 * mm,
+                duration_s: 200.0,
+            }),
+            "triangle" => {
+                let pts = [
+                    [0.0, 0.0, 0.0],
+                    [-140.0, -80.0, 300.0],
+                    [100.0, 150.0, 100.0],
+                    [0.0, 0.0, 0.0],
+                ];
+                Path3::Legs(Legs::new(
+                    pts.iter().map(|p| Vector3::from(*p) * mm).collect(),
+                    10.0 * mm,
+                    2.0,
+                ))
+            }
+            "hold" => Path3::Hold { duration_s: 10.0 },
+            other => {
+                return Err(ConfigError::new(
                     "--trajectory",
                     "trajectory",
                     format!(
                         "unknown preset `{other}`; presets are {}, or give a .toml waypoint file",
                         PRESETS.join(", ")
                     ),
-                )),
-            };
+                ))
+            }
+        };
         Ok(Self {
             name: name.to_string(),
             home: robot.home_m,
