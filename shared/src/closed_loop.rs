@@ -1,1 +1,325 @@
-//! (in progress)
+//! The whole closed loop in one process, faster than real time: camera →
+//! control law → tension distribution → drives → plant. Behind `taut sim` and
+//! the paper-reproduction tests. The process set (`taut up`) runs the same
+//! library steps, split over processes.
+//!
+//! Each tick k (t_k = k·dt): the camera frame y_k is read, the law computes
+//! the wrench from y_k and the reference at t_k, the tension solver turns it
+//! into setpoints, and the plant advances from t_k to t_{k+1} with them (the
+//! same ordering as lockstep mode). Errors are e_k = x_d(t_k) − y_k
+//! ("measured", what the paper's tables report) and x_d(t_k) − x(t_k) ("truth").
+
+use crate::control::{Controller, Gains, LawInput, LawKind};
+use crate::kinematics::fill_structure_matrix;
+use crate::msg::{LawState, TensionStatus};
+use crate::plant::{Plant, PlantParams};
+use crate::robot::Robot;
+use crate::tension::{TensionError, TensionSettings, TensionSolver};
+use crate::trajectory::Trajectory;
+use nalgebra::{Matrix3xX, Vector3};
+use serde::Serialize;
+
+/// One closed-loop run.
+#[derive(Debug, Clone)]
+pub struct RunSetup {
+    pub law: LawKind,
+    pub gains: Gains,
+    pub trajectory: Trajectory,
+    /// Control rate, Hz (default 1000; the paper: 40 in simulation, 25 on hardware).
+    pub rate_hz: f64,
+    pub plant: PlantParams,
+}
+
+/// Per-axis figures in mm.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Axes {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+impl Axes {
+    pub fn from_vec(v: &Vector3<f64>) -> Self {
+        Self {
+            x: v.x,
+            y: v.y,
+            z: v.z,
+        }
+    }
+    pub fn as_array(&self) -> [f64; 3] {
+        [self.x, self.y, self.z]
+    }
+}
+
+/// Min and max, N.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Range {
+    pub min: f64,
+    pub max: f64,
+}
+
+/// The result of a run: the paper's Table I, and what went on underneath.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunReport {
+    pub law: String,
+    pub trajectory: String,
+    pub rate_hz: f64,
+    pub ticks: u64,
+    pub duration_s: f64,
+    /// RMSE of x_d − x_measured per axis, mm.
+    pub rmse_mm: Axes,
+    /// RMSE of x_d − x_true per axis, mm.
+    pub rmse_truth_mm: Axes,
+    /// Largest |x_d − x_true| per axis, mm.
+    pub max_error_truth_mm: Axes,
+    /// Tension setpoints, N.
+    pub tension_n: Range,
+    /// Tensions the force sensors measured, N.
+    pub measured_tension_n: Range,
+    /// Ticks whose tension came from the pseudoinverse fallback (any non-optimal status).
+    pub fallbacks: u64,
+    /// Of those, clamped to the bounds (J f ≠ w).
+    pub saturated: u64,
+    /// Of those, infeasible.
+    pub infeasible: u64,
+    /// Largest wrench residual ‖J f − w‖, N.
+    pub max_residual_n: f64,
+    /// Tension solve time over the run, µs.
+    pub solve_time_us_p50: f64,
+    pub solve_time_us_p99: f64,
+}
+
+/// Runs the closed loop for the trajectory's duration.
+pub fn run(robot: &Robot, setup: &RunSetup) -> Result<RunReport, TensionError> {
+    let dt = 1.0 / setup.rate_hz;
+    let n = robot.n_cables();
+    let law = Controller::new(setup.law, &setup.gains, robot);
+    let mut solver = TensionSolver::new(n, TensionSettings::from_robot(robot))?;
+    let start = setup.trajectory.sample(0.0).position;
+    let mut plant = Plant::new(robot, setup.plant, start);
+    let mut state = LawState::default();
+    let mut j = Matrix3xX::zeros(n);
+    let ticks = (setup.trajectory.duration_s() / dt).round() as u64;
+    let mut acc = Accum::new();
+    for k in 0..=ticks {
+        let t = k as f64 * dt;
+        let y = plant.camera();
+        let (x_true, _) = plant.truth();
+        let reference = setup.trajectory.sample(t);
+        let out = law.step(
+            &mut state,
+            &LawInput {
+                measured_m: y,
+                reference,
+                dt_s: dt,
+            },
+        );
+        fill_structure_matrix(robot, &out.jacobian_position_m, &mut j);
+        let sol = solver.solve(&j, &out.wrench_n);
+        let f = &sol.tension_n[..n];
+        acc.add(
+            &(reference.position - y),
+            &(reference.position - x_true),
+            f,
+            plant.measured_tensions_n(),
+        );
+        acc.status(sol.status, sol.residual_n, sol.solve_time_us);
+        plant.step(f, dt);
+    }
+    Ok(acc.report(setup, ticks + 1, dt))
+}
+
+struct Accum {
+    se: Vector3<f64>,
+    se_truth: Vector3<f64>,
+    max_truth: Vector3<f64>,
+    count: f64,
+    tension: Range,
+    measured: Range,
+    fallbacks: u64,
+    saturated: u64,
+    infeasible: u64,
+    max_residual: f64,
+    solve_us: Vec<f64>,
+}
+
+impl Accum {
+    fn new() -> Self {
+        let empty = Range {
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+        };
+        Self {
+            se: Vector3::zeros(),
+            se_truth: Vector3::zeros(),
+            max_truth: Vector3::zeros(),
+            count: 0.0,
+            tension: empty,
+            measured: empty,
+            fallbacks: 0,
+            saturated: 0,
+            infeasible: 0,
+            max_residual: 0.0,
+            solve_us: Vec::new(),
+        }
+    }
+
+    fn add(&mut self, e: &Vector3<f64>, e_truth: &Vector3<f64>, f: &[f64], measured: &[f64]) {
+        self.se += e.component_mul(e);
+        self.se_truth += e_truth.component_mul(e_truth);
+        self.max_truth = self.max_truth.zip_map(e_truth, |m, v| m.max(v.abs()));
+        self.count += 1.0;
+        for v in f {
+            self.tension.min = self.tension.min.min(*v);
+            self.tension.max = self.tension.max.max(*v);
+        }
+        for v in measured {
+            self.measured.min = self.measured.min.min(*v);
+            self.measured.max = self.measured.max.max(*v);
+        }
+    }
+
+    fn status(&mut self, s: TensionStatus, residual: f64, us: f64) {
+        match s {
+            TensionStatus::Optimal | TensionStatus::Hold => {}
+            TensionStatus::Fallback => self.fallbacks += 1,
+            TensionStatus::Saturated => {
+                self.fallbacks += 1;
+                self.saturated += 1;
+            }
+            TensionStatus::Infeasible => {
+                self.fallbacks += 1;
+                self.infeasible += 1;
+            }
+        }
+        self.max_residual = self.max_residual.max(residual);
+        self.solve_us.push(us);
+    }
+
+    fn report(mut self, setup: &RunSetup, ticks: u64, dt: f64) -> RunReport {
+        let c = self.count.max(1.0);
+        let rmse = (self.se / c).map(f64::sqrt) * 1e3;
+        let rmse_t = (self.se_truth / c).map(f64::sqrt) * 1e3;
+        self.solve_us.sort_by(f64::total_cmp);
+        let pct = |q: f64| {
+            let n = self.solve_us.len();
+            if n == 0 {
+                0.0
+            } else {
+                self.solve_us[((n as f64 - 1.0) * q).round() as usize]
+            }
+        };
+        RunReport {
+            law: setup.law.to_string(),
+            trajectory: setup.trajectory.name().to_string(),
+            rate_hz: setup.rate_hz,
+            ticks,
+            duration_s: ticks as f64 * dt,
+            rmse_mm: Axes::from_vec(&rmse),
+            rmse_truth_mm: Axes::from_vec(&rmse_t),
+            max_error_truth_mm: Axes::from_vec(&(self.max_truth * 1e3)),
+            tension_n: self.tension,
+            measured_tension_n: self.measured,
+            fallbacks: self.fallbacks,
+            saturated: self.saturated,
+            infeasible: self.infeasible,
+            max_residual_n: self.max_residual,
+            solve_time_us_p50: pct(0.5),
+            solve_time_us_p99: pct(0.99),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn robot() -> Robot {
+        Robot::lab_default().unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn run_law(law: LawKind, traj: &str) -> RunReport {
+        let r = robot();
+        let setup = RunSetup {
+            law,
+            gains: Gains::from_arg("sim").unwrap_or_else(|e| panic!("{e}")),
+            trajectory: Trajectory::preset(traj, &r).unwrap_or_else(|e| panic!("{e}")),
+            rate_hz: 1000.0,
+            plant: PlantParams::lab_default(),
+        };
+        run(&r, &setup).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// The paper's result (Tables I, III, IV): per axis SMC-HT < PID < OLC, SMC-HT at
+    /// least 50 % better than PID on every axis, every tension inside [f_min, f_max].
+    fn assert_paper_ranking(traj: &str) {
+        let r = robot();
+        let [smc, pid, olc] =
+            [LawKind::SmcHt, LawKind::Pid, LawKind::Olc].map(|l| run_law(l, traj));
+        for (name, rep) in [("smc", &smc), ("pid", &pid), ("olc", &olc)] {
+            eprintln!(
+                "{traj} {name}: rmse {:?} truth {:?} tension {:?}",
+                rep.rmse_mm, rep.rmse_truth_mm, rep.tension_n
+            );
+        }
+        let (s, p, o) = (
+            smc.rmse_mm.as_array(),
+            pid.rmse_mm.as_array(),
+            olc.rmse_mm.as_array(),
+        );
+        for i in 0..3 {
+            assert!(
+                s[i] < p[i] && p[i] < o[i],
+                "{traj} axis {i}: smc {} pid {} olc {}",
+                s[i],
+                p[i],
+                o[i]
+            );
+            let gain = 1.0 - s[i] / p[i];
+            assert!(
+                gain >= 0.5,
+                "{traj} axis {i}: SMC-HT improves on PID by only {:.0} %",
+                gain * 100.0
+            );
+        }
+        for rep in [&smc, &pid, &olc] {
+            assert!(
+                rep.tension_n.min >= r.f_min_n && rep.tension_n.max <= r.f_max_n,
+                "{:?}",
+                rep.tension_n
+            );
+            assert!(
+                rep.measured_tension_n.min > 0.0,
+                "a cable went slack: {:?}",
+                rep.measured_tension_n
+            );
+        }
+    }
+
+    #[test]
+    fn paper_ranking_holds_on_spiral_sim() {
+        assert_paper_ranking("spiral-sim");
+    }
+
+    #[test]
+    fn paper_ranking_holds_on_triangle() {
+        assert_paper_ranking("triangle");
+    }
+
+    #[test]
+    fn ideal_world_smc_tracks_the_spiral_to_micrometres() {
+        // No mismatch, friction, noise or delay: the SMC-HT error must nearly vanish.
+        let r = robot();
+        let setup = RunSetup {
+            law: LawKind::SmcHt,
+            gains: Gains::from_arg("sim").unwrap_or_else(|e| panic!("{e}")),
+            trajectory: Trajectory::preset("spiral-sim", &r).unwrap_or_else(|e| panic!("{e}")),
+            rate_hz: 1000.0,
+            plant: PlantParams::ideal(&r),
+        };
+        let rep = run(&r, &setup).unwrap_or_else(|e| panic!("{e}"));
+        for v in rep.rmse_truth_mm.as_array() {
+            assert!(v < 0.1, "{:?}", rep.rmse_truth_mm);
+        }
+    }
+}

@@ -150,6 +150,8 @@ pub struct LawState {
     pub filt_position_m: [f64; 3],
     /// Velocity-estimator state: filtered velocity, m/s.
     pub filt_velocity_mps: [f64; 3],
+    /// Velocity-estimator state: filtered acceleration, m/s².
+    pub filt_acceleration_mps2: [f64; 3],
     /// 1 once the estimator has seen a first measurement.
     pub initialized: u32,
     pub _pad: u32,

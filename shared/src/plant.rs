@@ -1,1 +1,451 @@
-//! (in progress)
+//! The simulated robot: what stands in for the physical world when no robot is
+//! attached. Used by the tests, by `taut sim`, and by the `sim` process.
+//!
+//! Model (all true-world values come from [`PlantParams`], which differ on
+//! purpose from what the controllers assume):
+//!
+//! - **Platform**: a point mass m_true under gravity,
+//!   m_true ẍ = Σ f_i u_i − m_true g ẑ − b ẋ − F_c tanh(ẋ / v_s) (per axis:
+//!   viscous plus smoothed Coulomb friction of the guides and pulleys).
+//! - **Cables**: elastic and unilateral. Cable i has an unstretched length
+//!   ρ_i set by its drive; its tension is
+//!   f_i = max(0, k (L_i − ρ_i) + c (L̇_i − ρ̇_i)), zero when slack.
+//! - **Drives**: servo lead screws with an in-line force sensor, each closing
+//!   a tension loop (the paper's hardware, section 5.1). The drive moves the
+//!   cable at ρ̇_i = a L̇_i − K_f (f_set,i − f_i), |ρ̇_i| ≤ v_max, with
+//!   K_f = ω_d / k_nominal: the tension follows its setpoint as a first-order
+//!   lag of bandwidth ω_d (`drive.bandwidth_hz`), and the loop pays cable in or
+//!   out as the platform moves (feed-forward share a of the cable rate,
+//!   `rate_compensation`; what is not compensated, (1 − a)·k/ω_d per cable,
+//!   acts as a drag). The drives are force sources with finite bandwidth, not
+//!   position sources. (Turning each
+//!   tension into a cable length through the stiffness would pin the platform
+//!   kinematically with stiff cables, and the task-space laws would lose their
+//!   authority.) The true stiffness is `stiffness_scale` × the robot file's, so
+//!   the true drive bandwidth differs from the nominal one.
+//! - **Camera**: the true position delayed by `mocap_delay_s` plus white
+//!   Gaussian noise of σ = `mocap_noise_m` per axis (paper: 0.2 mm accuracy).
+//!
+//! Integration: semi-implicit Euler with substeps no longer than
+//! `max_substep_s` (default 0.1 ms: ω·dt ≈ 0.03 for the stiffest mode, ~300 rad/s).
+
+use crate::config::{load_toml, Checker, ConfigError};
+use crate::kinematics::{model_wrench, structure_matrix};
+use crate::robot::Robot;
+use crate::tension::{TensionSettings, TensionSolver};
+use nalgebra::Vector3;
+use serde::Deserialize;
+use std::collections::VecDeque;
+use std::f64::consts::PI;
+use std::path::Path;
+
+/// The true world, where it differs from the controllers' model.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantParams {
+    /// True platform mass, kg. Default 1.05 (the model says 1.0: 5 % payload mismatch).
+    pub mass_kg: f64,
+    /// True cable stiffness as a multiple of the robot file's. Default 0.8.
+    pub stiffness_scale: f64,
+    /// Viscous friction per axis, N·s/m. Default 2.0.
+    pub viscous_ns_per_m: f64,
+    /// Coulomb friction per axis, N. Default 0.15.
+    pub coulomb_n: f64,
+    /// Speed below which Coulomb friction is smoothed (tanh), m/s. Default 1e-3.
+    pub coulomb_smoothing_mps: f64,
+    /// Camera noise, σ per axis, m. Default 0.2e-3 (the paper's camera accuracy).
+    pub mocap_noise_m: f64,
+    /// Camera latency, s. Default 2e-3.
+    pub mocap_delay_s: f64,
+    /// Longest integration substep, s. Default 1e-4.
+    pub max_substep_s: f64,
+    /// Share of the cable's geometric rate L̇ the drive feeds forward in its
+    /// tension loop (0..1). Default 0.98. At 0 the drive is a pure admittance
+    /// loop and drags the platform with k/ω_d ≈ 80 N·s/m per cable; at 1 it is
+    /// an ideal force source with a first-order lag.
+    pub rate_compensation: f64,
+    /// Seed of the camera-noise generator. Default 1.
+    pub seed: u64,
+}
+
+impl Default for PlantParams {
+    fn default() -> Self {
+        Self {
+            mass_kg: 1.05,
+            stiffness_scale: 0.8,
+            viscous_ns_per_m: 2.0,
+            coulomb_n: 0.15,
+            coulomb_smoothing_mps: 1e-3,
+            mocap_noise_m: 0.2e-3,
+            mocap_delay_s: 2e-3,
+            max_substep_s: 1e-4,
+            rate_compensation: 0.98,
+            seed: 1,
+        }
+    }
+}
+
+impl PlantParams {
+    /// The shipped default world.
+    pub fn lab_default() -> Self {
+        Self::default()
+    }
+
+    /// A world with no mismatch, friction, noise or delay (for tests).
+    pub fn ideal(robot: &Robot) -> Self {
+        Self {
+            mass_kg: robot.mass_kg,
+            stiffness_scale: 1.0,
+            viscous_ns_per_m: 0.0,
+            coulomb_n: 0.0,
+            mocap_noise_m: 0.0,
+            mocap_delay_s: 0.0,
+            rate_compensation: 1.0,
+            ..Self::default()
+        }
+    }
+
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let p: PlantParams = load_toml(path)?;
+        p.validate(&path.display().to_string())
+    }
+
+    pub fn validate(self, file: &str) -> Result<Self, ConfigError> {
+        let c = Checker { file };
+        c.positive("mass_kg", self.mass_kg)?;
+        c.positive("stiffness_scale", self.stiffness_scale)?;
+        c.non_negative("viscous_ns_per_m", self.viscous_ns_per_m)?;
+        c.non_negative("coulomb_n", self.coulomb_n)?;
+        c.positive("coulomb_smoothing_mps", self.coulomb_smoothing_mps)?;
+        c.non_negative("mocap_noise_m", self.mocap_noise_m)?;
+        c.non_negative("mocap_delay_s", self.mocap_delay_s)?;
+        c.positive("max_substep_s", self.max_substep_s)?;
+        c.non_negative("rate_compensation", self.rate_compensation)?;
+        if self.rate_compensation > 1.0 {
+            return c.fail(
+                "rate_compensation",
+                format!("must be in [0, 1], got {}", self.rate_compensation),
+            );
+        }
+        Ok(self)
+    }
+}
+
+/// A small deterministic Gaussian generator (xorshift64* + Box–Muller).
+#[derive(Debug, Clone)]
+struct Gauss {
+    s: u64,
+    spare: Option<f64>,
+}
+
+impl Gauss {
+    fn new(seed: u64) -> Self {
+        Self {
+            s: seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
+            spare: None,
+        }
+    }
+    fn uniform(&mut self) -> f64 {
+        self.s ^= self.s >> 12;
+        self.s ^= self.s << 25;
+        self.s ^= self.s >> 27;
+        let x = self.s.wrapping_mul(0x2545_F491_4F6C_DD1D);
+        ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    fn next(&mut self) -> f64 {
+        if let Some(v) = self.spare.take() {
+            return v;
+        }
+        let (u1, u2) = (self.uniform(), self.uniform());
+        let r = (-2.0 * u1.ln()).sqrt();
+        self.spare = Some(r * (2.0 * PI * u2).sin());
+        r * (2.0 * PI * u2).cos()
+    }
+}
+
+/// The simulated robot.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    robot: Robot,
+    params: PlantParams,
+    k_true: f64,
+    k_force: f64,
+    pos: Vector3<f64>,
+    vel: Vector3<f64>,
+    /// Unstretched cable lengths ρ_i, m.
+    rho: Vec<f64>,
+    tension: Vec<f64>,
+    lengths: Vec<f64>,
+    /// Setpoints currently applied (held between commands).
+    setpoint: Vec<f64>,
+    history: VecDeque<Vector3<f64>>,
+    noise: Gauss,
+    time_s: f64,
+}
+
+impl Plant {
+    /// A plant at rest at `position_m`, its cables pre-tensioned to hold it there
+    /// (the QP optimum for the true gravity load).
+    pub fn new(robot: &Robot, params: PlantParams, position_m: Vector3<f64>) -> Self {
+        let n = robot.n_cables();
+        let k_true = robot.drive.cable_stiffness_n_per_m * params.stiffness_scale;
+        let j = structure_matrix(robot, &position_m);
+        let mut true_robot = robot.clone();
+        true_robot.mass_kg = params.mass_kg;
+        let w = model_wrench(&true_robot, &Vector3::zeros());
+        let f0: Vec<f64> = match TensionSolver::new(n, TensionSettings::from_robot(robot)) {
+            Ok(mut s) => {
+                let sol = s.solve(&j, &w);
+                sol.tension_n[..n].to_vec()
+            }
+            Err(_) => vec![robot.f_ref_n; n],
+        };
+        let mut lengths = Vec::with_capacity(n);
+        for i in 0..n {
+            lengths.push((robot.anchors_m[i] - robot.attach_m[i] - position_m).norm());
+        }
+        let rho = (0..n).map(|i| lengths[i] - f0[i] / k_true).collect();
+        Self {
+            robot: robot.clone(),
+            params,
+            k_true,
+            k_force: 2.0 * PI * robot.drive.bandwidth_hz / robot.drive.cable_stiffness_n_per_m,
+            pos: position_m,
+            vel: Vector3::zeros(),
+            rho,
+            tension: f0.clone(),
+            lengths,
+            setpoint: f0,
+            history: VecDeque::new(),
+            noise: Gauss::new(params.seed),
+            time_s: 0.0,
+        }
+    }
+
+    /// Advances the world by `dt_s` with these tension setpoints (held constant
+    /// over the interval). Non-finite setpoints are ignored (the previous ones stay).
+    pub fn step(&mut self, tension_setpoints_n: &[f64], dt_s: f64) {
+        let n = self.robot.n_cables();
+        for (i, f) in tension_setpoints_n.iter().take(n).enumerate() {
+            if f.is_finite() {
+                self.setpoint[i] = *f;
+            }
+        }
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return;
+        }
+        let subs = (dt_s / self.params.max_substep_s).ceil().max(1.0) as usize;
+        let h = dt_s / subs as f64;
+        for _ in 0..subs {
+            self.substep(h);
+        }
+        self.time_s += dt_s;
+        self.history.push_back(self.pos);
+        let keep = (self.params.mocap_delay_s / dt_s).round() as usize + 1;
+        while self.history.len() > keep {
+            self.history.pop_front();
+        }
+    }
+
+    fn substep(&mut self, h: f64) {
+        let p = &self.params;
+        let n = self.robot.n_cables();
+        let mut force = Vector3::new(0.0, 0.0, -p.mass_kg * self.robot.gravity_mps2);
+        for i in 0..n {
+            let l_vec = self.robot.anchors_m[i] - self.robot.attach_m[i] - self.pos;
+            let len = l_vec.norm();
+            let u = if len > 1e-12 {
+                l_vec / len
+            } else {
+                Vector3::zeros()
+            };
+            let l_dot = -u.dot(&self.vel);
+            // Drive: tension loop through the cable pay-out speed, with feed-forward
+            // of the cable's own rate.
+            let rho_dot = (p.rate_compensation * l_dot
+                - self.k_force * (self.setpoint[i] - self.tension[i]))
+                .clamp(
+                    -self.robot.drive.max_speed_mps,
+                    self.robot.drive.max_speed_mps,
+                );
+            self.rho[i] += rho_dot * h;
+            let stretch = len - self.rho[i];
+            let f = if stretch > 0.0 {
+                (self.k_true * stretch
+                    + self.robot.drive.cable_damping_ns_per_m * (l_dot - rho_dot))
+                    .max(0.0)
+            } else {
+                0.0
+            };
+            self.tension[i] = f;
+            self.lengths[i] = len;
+            force += u * f;
+        }
+        let fric = self.vel * p.viscous_ns_per_m
+            + self
+                .vel
+                .map(|v| p.coulomb_n * (v / p.coulomb_smoothing_mps).tanh());
+        force -= fric;
+        self.vel += force / p.mass_kg * h;
+        self.pos += self.vel * h;
+    }
+
+    /// A camera frame: the position `mocap_delay_s` ago plus noise, m.
+    pub fn camera(&mut self) -> Vector3<f64> {
+        let base = self.history.front().copied().unwrap_or(self.pos);
+        let s = self.params.mocap_noise_m;
+        if s > 0.0 {
+            base + Vector3::new(self.noise.next(), self.noise.next(), self.noise.next()) * s
+        } else {
+            base
+        }
+    }
+
+    /// True position and velocity, m and m/s.
+    pub fn truth(&self) -> (Vector3<f64>, Vector3<f64>) {
+        (self.pos, self.vel)
+    }
+
+    /// What the force sensors read, N.
+    pub fn measured_tensions_n(&self) -> &[f64] {
+        &self.tension
+    }
+
+    /// What the encoders read: cable lengths between pulley and platform, m.
+    pub fn cable_lengths_m(&self) -> &[f64] {
+        &self.lengths
+    }
+
+    /// Simulated time since start, s.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    pub fn params(&self) -> &PlantParams {
+        &self.params
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn robot() -> Robot {
+        Robot::lab_default().unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn hold_tensions(r: &Robot, p: &Vector3<f64>, mass: f64) -> Vec<f64> {
+        let mut s = TensionSolver::new(r.n_cables(), TensionSettings::from_robot(r))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let w = Vector3::new(0.0, 0.0, mass * r.gravity_mps2);
+        s.solve(&structure_matrix(r, p), &w).tension_n[..r.n_cables()].to_vec()
+    }
+
+    #[test]
+    fn plant_at_rest_with_hold_tensions_stays_put() {
+        let r = robot();
+        let params = PlantParams::ideal(&r);
+        let mut p = Plant::new(&r, params, r.home_m);
+        let f = hold_tensions(&r, &r.home_m, params.mass_kg);
+        for _ in 0..2000 {
+            p.step(&f, 1e-3);
+        }
+        let (x, v) = p.truth();
+        assert!(
+            (x - r.home_m).norm() < 1e-6,
+            "drifted {}",
+            (x - r.home_m).norm()
+        );
+        assert!(v.norm() < 1e-5);
+    }
+
+    #[test]
+    fn drive_tracks_a_tension_step_with_its_bandwidth() {
+        // Raise every setpoint by 5 N (the wrench changes, so the platform moves a
+        // little; the drives must still reach the new tensions within a few time constants).
+        let r = robot();
+        let mut p = Plant::new(&r, PlantParams::ideal(&r), r.home_m);
+        let f: Vec<f64> = hold_tensions(&r, &r.home_m, r.mass_kg)
+            .iter()
+            .map(|x| x + 5.0)
+            .collect();
+        let tau = 1.0 / (2.0 * PI * r.drive.bandwidth_hz);
+        let mut t = 0.0;
+        while t < tau {
+            p.step(&f, 1e-4);
+            t += 1e-4;
+        }
+        // One time constant: ~63 % of the way.
+        let got = p.measured_tensions_n()[3];
+        let start = f[3] - 5.0;
+        let frac = (got - start) / 5.0;
+        assert!(
+            frac > 0.4 && frac < 0.85,
+            "after one τ the tension went {frac:.2} of the way"
+        );
+        for _ in 0..200 {
+            p.step(&f, 1e-3);
+        }
+        let err: f64 = p
+            .measured_tensions_n()
+            .iter()
+            .zip(&f)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 0.5, "steady tension error {err} N");
+    }
+
+    #[test]
+    fn a_net_force_accelerates_the_platform_like_a_free_mass() {
+        // Drives are force sources: commanding a net +x force of 1 N on a 1 kg platform
+        // accelerates it at ~1 m/s² (not pinned by stiff cables).
+        let r = robot();
+        let mut p = Plant::new(&r, PlantParams::ideal(&r), r.home_m);
+        let mut s = TensionSolver::new(6, TensionSettings::from_robot(&r))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let dt = 1e-3;
+        for _ in 0..200 {
+            let (x, _) = p.truth();
+            let w = Vector3::new(1.0, 0.0, r.mass_kg * r.gravity_mps2);
+            let sol = s.solve(&structure_matrix(&r, &x), &w);
+            p.step(&sol.tension_n[..6], dt);
+        }
+        let (x, _) = p.truth();
+        let dx = x.x - r.home_m.x;
+        // ½·a·t² with a = 1 m/s², t = 0.2 s → 20 mm, less the drive lag (~4 ms).
+        assert!(dx > 0.015 && dx < 0.021, "moved {dx} m");
+    }
+
+    #[test]
+    fn slack_cable_carries_no_force() {
+        let r = robot();
+        let mut p = Plant::new(&r, PlantParams::ideal(&r), r.home_m);
+        // Pay cable 0 far out: it must go slack (zero), never negative.
+        p.rho[0] += 0.05;
+        p.step(&[0.0, 10.0, 10.0, 10.0, 10.0, 10.0], 1e-3);
+        assert_eq!(p.measured_tensions_n()[0], 0.0);
+        assert!(p.measured_tensions_n().iter().all(|f| *f >= 0.0));
+    }
+
+    #[test]
+    fn camera_noise_has_the_configured_sigma_and_delay() {
+        let r = robot();
+        let params = PlantParams {
+            mocap_delay_s: 3e-3,
+            ..PlantParams::lab_default()
+        };
+        let mut p = Plant::new(&r, params, r.home_m);
+        let f = hold_tensions(&r, &r.home_m, params.mass_kg);
+        let mut sum2 = 0.0;
+        let n = 20000;
+        for _ in 0..n {
+            p.step(&f, 1e-3);
+            let (x, _) = p.truth();
+            let c = p.camera();
+            sum2 += (c.x - x.x).powi(2);
+        }
+        let sd = (sum2 / n as f64).sqrt();
+        assert!((sd - 0.2e-3).abs() < 0.01e-3, "σ = {sd}");
+        assert_eq!(p.history.len(), 4, "3 ticks of delay plus the current one");
+    }
+}
