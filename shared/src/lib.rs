@@ -9,12 +9,14 @@
 //! - [`plant`]: the simulated robot (cables, drives, friction, camera);
 //! - [`closed_loop`]: the single-process closed loop behind `taut sim`;
 //! - [`node`]: the node runtime every service is built on (iceoryx2);
+//! - [`mcaplog`]: the MCAP run log (JSON samples with JSON Schemas), writer and reader;
 //! - [`config`]: TOML loading with errors that name file, key and reason.
 
 pub mod closed_loop;
 pub mod config;
 pub mod control;
 pub mod kinematics;
+pub mod mcaplog;
 pub mod msg;
 pub mod node;
 pub mod plant;

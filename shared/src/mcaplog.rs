@@ -1,0 +1,864 @@
+//! The run log: one MCAP file per run, one channel per topic.
+//!
+//! Every sample is written as JSON (`message_encoding = "json"`) on a channel
+//! named after its topic (`pose`, `wrench/a`, ...), with a `jsonschema` schema
+//! generated from the sample type by schemars and named after the type
+//! (`Pose`, `WrenchCommand`, ...). Field names are the fields of
+//! [`crate::msg`], so Foxglove and the `mcap` CLI can read and plot every
+//! numeric field without knowing taut.
+//!
+//! The file is chunked and zstd-compressed, with message and chunk indexes and
+//! a summary written by [`McapLog::finish`]. Chunks are closed and flushed to
+//! the file regularly (every [`LogOptions::chunk_bytes`] of JSON, or every
+//! [`LogOptions::flush_interval_ns`] of log time), so a run that ends without
+//! `finish` (a crash, `kill -9`, a full disk) still leaves every flushed chunk
+//! readable by [`read_log`] / [`scan_log`].
+//!
+//! A write error latches: the log stops writing and every later call returns
+//! [`LogError::Failed`], so the logger can count the drops and carry on.
+//!
+//! The run's description (robot, law, trajectory, rate, taut version) is a
+//! metadata record named [`RUN_METADATA`], written before the first message.
+
+use std::any::TypeId;
+use std::collections::{BTreeMap, HashMap};
+use std::fs::{self, File};
+use std::io::{self, BufWriter};
+use std::path::{Path, PathBuf};
+
+use mcap::records::{MessageHeader, Metadata, Record};
+use mcap::{McapError, WriteOptions, Writer};
+
+use crate::msg::Sample;
+
+/// Name of the metadata record that describes the run.
+pub const RUN_METADATA: &str = "taut.run";
+
+/// Message encoding of every channel.
+pub const MESSAGE_ENCODING: &str = "json";
+
+/// Schema encoding of every schema.
+pub const SCHEMA_ENCODING: &str = "jsonschema";
+
+/// MCAP profile written in the header (empty: no ROS profile applies).
+const PROFILE: &str = "";
+
+/// Errors of the run log. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The log's directory could not be created (a parent is a file, or the
+    /// file system is read-only or not permitted).
+    #[error("cannot create the log directory for {path}: {source}")]
+    CreateDir { path: PathBuf, source: io::Error },
+    /// The log file could not be created (read-only directory or file system,
+    /// permission denied, ...).
+    #[error("cannot create log file {path}: {source}")]
+    Create { path: PathBuf, source: io::Error },
+    /// The disk (or quota) is full. Writing has stopped; every chunk flushed
+    /// before stays readable.
+    #[error(
+        "disk full while writing {path}: logging stopped, the part written so far stays readable"
+    )]
+    DiskFull { path: PathBuf },
+    /// Any other error while writing (I/O or MCAP encoding).
+    #[error("cannot write log file {path}: {source}")]
+    Write { path: PathBuf, source: McapError },
+    /// An earlier write failed; the log no longer writes (the message is dropped).
+    #[error("log file {path} stopped after an earlier write error; message dropped")]
+    Failed { path: PathBuf },
+    /// A sample could not be encoded as JSON.
+    #[error("cannot encode a sample for {topic} in {path} as JSON: {source}")]
+    Encode {
+        path: PathBuf,
+        topic: String,
+        source: serde_json::Error,
+    },
+    /// The topic was already registered with another sample type, or a
+    /// channel id was used with a type other than the one it was made for.
+    #[error("topic {topic} in {path} is registered with type {registered}, not {requested}")]
+    TypeMismatch {
+        path: PathBuf,
+        topic: String,
+        registered: String,
+        requested: String,
+    },
+    /// The channel id was not made by this log.
+    #[error("channel id {id} is not a channel of {path}")]
+    UnknownChannel { path: PathBuf, id: u16 },
+    /// The log file could not be opened or read.
+    #[error("cannot read log file {path}: {source}")]
+    Open { path: PathBuf, source: io::Error },
+    /// The file is not an MCAP file (bad magic or an unreadable start).
+    #[error("{path} is not a readable MCAP file: {source}")]
+    Format { path: PathBuf, source: McapError },
+}
+
+/// Tuning of the writer. The defaults suit a 1 kHz run with ~10 topics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LogOptions {
+    /// Close the current chunk and flush it to the file once this many bytes
+    /// of JSON are in it, bytes. Default 262144 (256 KiB).
+    pub chunk_bytes: u64,
+    /// Close and flush the current chunk when this much log time has passed
+    /// since the last flush, ns. Bounds what a crash can lose. Default 1e9 (1 s).
+    pub flush_interval_ns: u64,
+    /// zstd compression level (0 = zstd's default, 1 fastest .. 19). Default 1.
+    pub zstd_level: u32,
+}
+
+impl Default for LogOptions {
+    fn default() -> Self {
+        Self {
+            chunk_bytes: 256 * 1024,
+            flush_interval_ns: 1_000_000_000,
+            zstd_level: 1,
+        }
+    }
+}
+
+/// A channel of a [`McapLog`], made by [`McapLog::channel`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ChannelId(u16);
+
+/// What a finished log holds.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LogStats {
+    /// Messages written per topic.
+    pub messages: BTreeMap<String, u64>,
+    /// Size of the file, bytes.
+    pub bytes: u64,
+    /// Chunks written.
+    pub chunks: u32,
+}
+
+struct ChannelInfo {
+    topic: String,
+    type_id: TypeId,
+    type_name: String,
+    count: u64,
+}
+
+/// Writer of one run log. See the module documentation.
+pub struct McapLog {
+    path: PathBuf,
+    writer: Writer<BufWriter<File>>,
+    options: LogOptions,
+    channels: HashMap<u16, ChannelInfo>,
+    by_topic: HashMap<String, u16>,
+    buf: Vec<u8>,
+    unflushed_bytes: u64,
+    last_flush_ns: Option<u64>,
+    failed: bool,
+}
+
+impl McapLog {
+    /// Creates the log at `path` (and its parent directories) with default
+    /// options, and writes `metadata` as the [`RUN_METADATA`] record. A
+    /// `taut_version` entry is added unless given.
+    pub fn create(path: &Path, metadata: &[(&str, String)]) -> Result<Self, LogError> {
+        Self::create_with(path, metadata, LogOptions::default())
+    }
+
+    /// [`McapLog::create`] with explicit options.
+    pub fn create_with(
+        path: &Path,
+        metadata: &[(&str, String)],
+        options: LogOptions,
+    ) -> Result<Self, LogError> {
+        let p = path.to_path_buf();
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            fs::create_dir_all(dir).map_err(|source| LogError::CreateDir {
+                path: p.clone(),
+                source,
+            })?;
+        }
+        let file = File::create(path).map_err(|source| LogError::Create {
+            path: p.clone(),
+            source,
+        })?;
+        let writer = WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(options.zstd_level)
+            .compression_threads(0)
+            .chunk_size(None)
+            .profile(PROFILE)
+            .library(format!("taut {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(|e| write_error(&p, e))?;
+        let mut log = Self {
+            path: p,
+            writer,
+            options,
+            channels: HashMap::new(),
+            by_topic: HashMap::new(),
+            buf: Vec::with_capacity(4096),
+            unflushed_bytes: 0,
+            last_flush_ns: None,
+            failed: false,
+        };
+        log.write_run_metadata(metadata)?;
+        Ok(log)
+    }
+
+    fn write_run_metadata(&mut self, metadata: &[(&str, String)]) -> Result<(), LogError> {
+        let mut map: BTreeMap<String, String> = metadata
+            .iter()
+            .map(|(k, v)| ((*k).to_string(), v.clone()))
+            .collect();
+        map.entry("taut_version".into())
+            .or_insert_with(|| env!("CARGO_PKG_VERSION").to_string());
+        let record = Metadata {
+            name: RUN_METADATA.into(),
+            metadata: map,
+        };
+        let r = self.writer.write_metadata(&record);
+        self.check(r)?;
+        // Put the header and the run description on disk at once.
+        let r = self.writer.flush();
+        self.check(r)
+    }
+
+    /// The path of the log file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// True once a write has failed; the log then drops every message.
+    pub fn has_failed(&self) -> bool {
+        self.failed
+    }
+
+    /// Registers `topic` for samples of type `T` (schema = `T`'s JSON Schema,
+    /// named after `T`). Registering the same topic and type again returns
+    /// the same id; another type is [`LogError::TypeMismatch`].
+    pub fn channel<T: Sample>(&mut self, topic: &str) -> Result<ChannelId, LogError> {
+        let type_name = <T as schemars::JsonSchema>::schema_name().into_owned();
+        if let Some(&id) = self.by_topic.get(topic) {
+            return match self.channels.get(&id) {
+                Some(c) if c.type_id == TypeId::of::<T>() => Ok(ChannelId(id)),
+                Some(c) => Err(self.mismatch(topic, &c.type_name, &type_name)),
+                None => Err(LogError::UnknownChannel {
+                    path: self.path.clone(),
+                    id,
+                }),
+            };
+        }
+        if self.failed {
+            return Err(LogError::Failed {
+                path: self.path.clone(),
+            });
+        }
+        let schema = schema_json::<T>();
+        let r = self
+            .writer
+            .add_schema(&type_name, SCHEMA_ENCODING, schema.as_bytes());
+        let schema_id = self.check(r)?;
+        let r = self
+            .writer
+            .add_channel(schema_id, topic, MESSAGE_ENCODING, &BTreeMap::new());
+        let id = self.check(r)?;
+        self.channels.insert(
+            id,
+            ChannelInfo {
+                topic: topic.to_string(),
+                type_id: TypeId::of::<T>(),
+                type_name,
+                count: 0,
+            },
+        );
+        self.by_topic.insert(topic.to_string(), id);
+        Ok(ChannelId(id))
+    }
+
+    /// Writes one sample: publish time = `header.t_pub_ns`, log time =
+    /// `log_time_ns` (the logger's receive time, monotonic ns), sequence =
+    /// `header.seq` truncated to u32.
+    pub fn write<T: Sample>(
+        &mut self,
+        ch: ChannelId,
+        sample: &T,
+        log_time_ns: u64,
+    ) -> Result<(), LogError> {
+        if self.failed {
+            return Err(LogError::Failed {
+                path: self.path.clone(),
+            });
+        }
+        let Some(info) = self.channels.get(&ch.0) else {
+            return Err(LogError::UnknownChannel {
+                path: self.path.clone(),
+                id: ch.0,
+            });
+        };
+        if info.type_id != TypeId::of::<T>() {
+            let requested = <T as schemars::JsonSchema>::schema_name().into_owned();
+            let (topic, registered) = (info.topic.clone(), info.type_name.clone());
+            return Err(self.mismatch(&topic, &registered, &requested));
+        }
+        self.buf.clear();
+        if let Err(source) = serde_json::to_writer(&mut self.buf, sample) {
+            return Err(LogError::Encode {
+                path: self.path.clone(),
+                topic: info.topic.clone(),
+                source,
+            });
+        }
+        let h = sample.header();
+        let header = MessageHeader {
+            channel_id: ch.0,
+            sequence: h.seq as u32,
+            log_time: log_time_ns,
+            publish_time: h.t_pub_ns,
+        };
+        let r = self.writer.write_to_known_channel(&header, &self.buf);
+        self.check(r)?;
+        if let Some(info) = self.channels.get_mut(&ch.0) {
+            info.count += 1;
+        }
+        self.unflushed_bytes += self.buf.len() as u64;
+        self.maybe_flush(log_time_ns)
+    }
+
+    fn maybe_flush(&mut self, now_ns: u64) -> Result<(), LogError> {
+        let last = *self.last_flush_ns.get_or_insert(now_ns);
+        let due_time = now_ns.saturating_sub(last) >= self.options.flush_interval_ns;
+        if self.unflushed_bytes >= self.options.chunk_bytes || due_time {
+            self.last_flush_ns = Some(now_ns);
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Closes the current chunk and writes it to the file. Everything written
+    /// before this call is then readable even if the process dies.
+    pub fn flush(&mut self) -> Result<(), LogError> {
+        if self.failed {
+            return Err(LogError::Failed {
+                path: self.path.clone(),
+            });
+        }
+        self.unflushed_bytes = 0;
+        let r = self.writer.flush();
+        self.check(r)
+    }
+
+    /// Writes the last chunk, the indexes and the summary, and closes the file.
+    pub fn finish(mut self) -> Result<LogStats, LogError> {
+        if self.failed {
+            return Err(LogError::Failed {
+                path: self.path.clone(),
+            });
+        }
+        let r = self.writer.finish();
+        let summary = self.check(r)?;
+        let messages = self
+            .channels
+            .values()
+            .map(|c| (c.topic.clone(), c.count))
+            .collect();
+        let chunks = summary.chunk_indexes.len() as u32;
+        let path = self.path.clone();
+        // Dropping the writer drops the BufWriter: flush it explicitly to see errors.
+        let mut inner = self.writer.into_inner();
+        io::Write::flush(&mut inner).map_err(|e| write_error(&path, McapError::Io(e)))?;
+        let bytes = inner.get_ref().metadata().map(|m| m.len()).unwrap_or(0);
+        Ok(LogStats {
+            messages,
+            bytes,
+            chunks,
+        })
+    }
+
+    fn check<R>(&mut self, r: Result<R, McapError>) -> Result<R, LogError> {
+        r.map_err(|e| {
+            self.failed = true;
+            write_error(&self.path, e)
+        })
+    }
+
+    fn mismatch(&self, topic: &str, registered: &str, requested: &str) -> LogError {
+        LogError::TypeMismatch {
+            path: self.path.clone(),
+            topic: topic.to_string(),
+            registered: registered.to_string(),
+            requested: requested.to_string(),
+        }
+    }
+}
+
+/// Maps an MCAP write error to [`LogError`], singling out a full disk.
+fn write_error(path: &Path, e: McapError) -> LogError {
+    if let McapError::Io(io) = &e {
+        if matches!(io.raw_os_error(), Some(libc::ENOSPC) | Some(libc::EDQUOT)) {
+            return LogError::DiskFull {
+                path: path.to_path_buf(),
+            };
+        }
+    }
+    LogError::Write {
+        path: path.to_path_buf(),
+        source: e,
+    }
+}
+
+/// The JSON Schema of `T` as text, as written in the log.
+pub fn schema_json<T: schemars::JsonSchema>() -> String {
+    let schema = schemars::schema_for!(T);
+    serde_json::to_string(&schema).unwrap_or_else(|_| "{}".to_string())
+}
+
+/// One message read from a log.
+#[derive(Debug, Clone, Copy)]
+pub struct LogMessage<'a> {
+    /// Topic (channel name).
+    pub topic: &'a str,
+    /// Schema name (the sample type's name).
+    pub schema_name: &'a str,
+    /// MCAP sequence: `header.seq` as u32.
+    pub sequence: u32,
+    /// The logger's receive time, monotonic ns.
+    pub log_time_ns: u64,
+    /// `header.t_pub_ns`.
+    pub publish_time_ns: u64,
+    /// The JSON text of the sample.
+    pub data: &'a [u8],
+}
+
+impl LogMessage<'_> {
+    /// Decodes the sample as JSON into any type whose fields match (unknown
+    /// fields are ignored unless `T` denies them).
+    pub fn decode<T: serde::de::DeserializeOwned>(&self) -> Result<T, serde_json::Error> {
+        serde_json::from_slice(self.data)
+    }
+}
+
+/// What [`scan_log`] found besides the messages.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ScanInfo {
+    /// Metadata records by name ([`RUN_METADATA`] describes the run).
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Messages read.
+    pub messages: u64,
+    /// Why reading stopped early, when it did: the file was not finished
+    /// (crash, full disk) or is damaged. Every message before is delivered.
+    pub truncated: Option<String>,
+}
+
+/// Reads every message of the log at `path` in file order and hands it to
+/// `f`. A file that was never finished is read up to its last complete
+/// chunk; [`ScanInfo::truncated`] then says why reading stopped.
+pub fn scan_log(path: &Path, mut f: impl FnMut(LogMessage<'_>)) -> Result<ScanInfo, LogError> {
+    let p = path.to_path_buf();
+    let buf = fs::read(path).map_err(|source| LogError::Open {
+        path: p.clone(),
+        source,
+    })?;
+    if !buf.starts_with(mcap::MAGIC) {
+        return Err(LogError::Format {
+            path: p,
+            source: McapError::BadMagic,
+        });
+    }
+    let mut info = ScanInfo {
+        metadata: read_metadata(&buf),
+        ..ScanInfo::default()
+    };
+    let opts = mcap::read::Options::IgnoreEndMagic.into();
+    let stream = mcap::MessageStream::new_with_options(&buf, opts)
+        .map_err(|source| LogError::Format { path: p, source })?;
+    for m in stream {
+        match m {
+            Ok(m) => {
+                let schema_name = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
+                f(LogMessage {
+                    topic: &m.channel.topic,
+                    schema_name,
+                    sequence: m.sequence,
+                    log_time_ns: m.log_time,
+                    publish_time_ns: m.publish_time,
+                    data: &m.data,
+                });
+                info.messages += 1;
+            }
+            Err(e) => {
+                info.truncated = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    Ok(info)
+}
+
+/// Metadata records found by a linear scan (works on unfinished files too).
+fn read_metadata(buf: &[u8]) -> BTreeMap<String, BTreeMap<String, String>> {
+    let mut out = BTreeMap::new();
+    let opts = mcap::read::Options::IgnoreEndMagic.into();
+    let Ok(reader) = mcap::read::LinearReader::new_with_options(buf, opts) else {
+        return out;
+    };
+    for rec in reader {
+        match rec {
+            Ok(Record::Metadata(m)) => {
+                out.insert(m.name, m.metadata);
+            }
+            Ok(Record::DataEnd(_)) | Err(_) => break,
+            Ok(_) => {}
+        }
+    }
+    out
+}
+
+/// One message of a [`LogData`], decoded to JSON.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoggedMessage {
+    /// MCAP sequence: `header.seq` as u32.
+    pub sequence: u32,
+    /// The logger's receive time, monotonic ns.
+    pub log_time_ns: u64,
+    /// `header.t_pub_ns`.
+    pub publish_time_ns: u64,
+    /// The sample (NaN and infinities, which JSON lacks, read as `null`).
+    pub value: serde_json::Value,
+}
+
+/// The messages of one topic, in file order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TopicLog {
+    /// Schema name: the sample type's name.
+    pub schema_name: String,
+    /// The messages.
+    pub messages: Vec<LoggedMessage>,
+}
+
+/// A whole log in memory. For long runs prefer [`scan_log`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LogData {
+    /// Metadata records by name.
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Messages per topic.
+    pub topics: BTreeMap<String, TopicLog>,
+    /// Messages whose JSON could not be parsed (should stay 0).
+    pub undecodable: u64,
+    /// See [`ScanInfo::truncated`].
+    pub truncated: Option<String>,
+}
+
+/// Reads the whole log at `path` into memory, every sample as JSON.
+pub fn read_log(path: &Path) -> Result<LogData, LogError> {
+    let mut data = LogData::default();
+    let info = scan_log(path, |m| {
+        let Ok(value) = serde_json::from_slice(m.data) else {
+            data.undecodable += 1;
+            return;
+        };
+        let topic = data.topics.entry(m.topic.to_string()).or_default();
+        if topic.schema_name.is_empty() {
+            topic.schema_name = m.schema_name.to_string();
+        }
+        topic.messages.push(LoggedMessage {
+            sequence: m.sequence,
+            log_time_ns: m.log_time_ns,
+            publish_time_ns: m.publish_time_ns,
+            value,
+        });
+    })?;
+    data.metadata = info.metadata;
+    data.truncated = info.truncated;
+    Ok(data)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::{Header, Pose, Reference, TensionSetpoint, WrenchCommand};
+    use serde_json::Value;
+
+    /// A fresh, empty directory under the system temp dir.
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("taut-mcaplog-{}-{name}", std::process::id()));
+        let _ = fs::remove_dir_all(&d);
+        d
+    }
+
+    fn header(seq: u64) -> Header {
+        Header {
+            seq,
+            tick: 1000 + seq,
+            t_meas_ns: 5_000_000 + seq * 1_000_000,
+            t_pub_ns: 5_000_000 + seq * 1_000_000 + 123 + seq % 7,
+        }
+    }
+
+    fn pose(seq: u64) -> Pose {
+        let mut p = Pose {
+            header: header(seq),
+            position_m: [0.1 * seq as f64, -0.25, 1.0 + 1e-9 * seq as f64],
+            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            status: (seq % 2) as u32,
+            ..Pose::default()
+        };
+        p.rejected_total = seq / 3;
+        p
+    }
+
+    fn tension(seq: u64) -> TensionSetpoint {
+        let mut t = TensionSetpoint {
+            header: header(seq),
+            controller_id: 42,
+            n_cables: 6,
+            status: (seq % 5) as u32,
+            residual_n: 1e-12,
+            solve_time_us: 3.5,
+            ..TensionSetpoint::default()
+        };
+        for (i, f) in t.tension_n.iter_mut().take(6).enumerate() {
+            *f = 10.0 + i as f64 + seq as f64 * 0.01;
+        }
+        t
+    }
+
+    const N: u64 = 3000;
+
+    fn write_sample_log(path: &Path, opts: LogOptions) -> LogStats {
+        let meta = [("robot", "lab".to_string()), ("law", "smc-ht".to_string())];
+        let mut log = McapLog::create_with(path, &meta, opts).expect("create");
+        let p = log.channel::<Pose>("pose").expect("pose channel");
+        let t = log.channel::<TensionSetpoint>("tension").expect("tension");
+        let w = log.channel::<WrenchCommand>("wrench/a").expect("wrench");
+        for seq in 0..N {
+            let now = 10_000_000 + seq * 1_000_000;
+            log.write(p, &pose(seq), now).expect("write pose");
+            log.write(t, &tension(seq), now + 1).expect("write tension");
+            if seq % 10 == 0 {
+                let wc = WrenchCommand {
+                    header: header(seq / 10),
+                    ..WrenchCommand::default()
+                };
+                log.write(w, &wc, now + 2).expect("write wrench");
+            }
+        }
+        log.finish().expect("finish")
+    }
+
+    #[test]
+    fn every_sample_field_and_sequence_round_trips_through_the_log() {
+        let dir = scratch("roundtrip");
+        let path = dir.join("nested").join("run.mcap");
+        let stats = write_sample_log(&path, LogOptions::default());
+        assert_eq!(stats.messages["pose"], N);
+        assert_eq!(stats.messages["tension"], N);
+        assert_eq!(stats.messages["wrench/a"], N / 10);
+        assert!(stats.chunks > 1, "256 KiB chunks: {} chunks", stats.chunks);
+        assert_eq!(stats.bytes, fs::metadata(&path).expect("stat").len());
+
+        let data = read_log(&path).expect("read");
+        assert_eq!(data.truncated, None);
+        assert_eq!(data.undecodable, 0);
+        let run = &data.metadata[RUN_METADATA];
+        assert_eq!(run["robot"], "lab");
+        assert_eq!(run["law"], "smc-ht");
+        assert_eq!(run["taut_version"], env!("CARGO_PKG_VERSION"));
+        let poses = &data.topics["pose"];
+        assert_eq!(poses.schema_name, "Pose");
+        assert_eq!(poses.messages.len() as u64, N);
+        for (seq, m) in poses.messages.iter().enumerate() {
+            let want = pose(seq as u64);
+            assert_eq!(m.value, serde_json::to_value(want).expect("json"));
+            assert_eq!(m.sequence, seq as u32);
+            assert_eq!(m.publish_time_ns, want.header.t_pub_ns);
+            assert_eq!(m.log_time_ns, 10_000_000 + seq as u64 * 1_000_000);
+        }
+        let tensions = &data.topics["tension"];
+        assert_eq!(tensions.schema_name, "TensionSetpoint");
+        for (seq, m) in tensions.messages.iter().enumerate() {
+            assert_eq!(
+                m.value,
+                serde_json::to_value(tension(seq as u64)).expect("json")
+            );
+        }
+        assert_eq!(data.topics["wrench/a"].schema_name, "WrenchCommand");
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    /// Every key of `value` (recursively) is a property of `schema`.
+    fn assert_schema_names(schema: &Value, root: &Value, value: &Value, at: &str) {
+        let schema = match schema.get("$ref").and_then(Value::as_str) {
+            Some(r) => {
+                let name = r.rsplit('/').next().unwrap_or("");
+                &root["$defs"][name]
+            }
+            None => schema,
+        };
+        if let Value::Object(fields) = value {
+            let props = &schema["properties"];
+            assert!(props.is_object(), "{at}: no properties in {schema}");
+            for (k, v) in fields {
+                let sub = &props[k];
+                assert!(!sub.is_null(), "{at}.{k} missing from schema");
+                assert_schema_names(sub, root, v, &format!("{at}.{k}"));
+            }
+        }
+    }
+
+    #[test]
+    fn each_channel_has_a_json_schema_naming_every_field() {
+        let dir = scratch("schema");
+        let path = dir.join("run.mcap");
+        write_sample_log(&path, LogOptions::default());
+        let buf = fs::read(&path).expect("read");
+        let summary = mcap::Summary::read(&buf)
+            .expect("summary")
+            .expect("has summary");
+        let mut seen = 0;
+        for ch in summary.channels.values() {
+            assert_eq!(ch.message_encoding, MESSAGE_ENCODING);
+            let schema = ch.schema.as_ref().expect("schema");
+            assert_eq!(schema.encoding, SCHEMA_ENCODING);
+            let root: Value = serde_json::from_slice(&schema.data).expect("schema is JSON");
+            assert!(root["$schema"]
+                .as_str()
+                .unwrap_or("")
+                .contains("json-schema.org"));
+            assert_eq!(root["title"], schema.name.as_str());
+            let sample = match ch.topic.as_str() {
+                "pose" => serde_json::to_value(pose(1)),
+                "tension" => serde_json::to_value(tension(1)),
+                _ => serde_json::to_value(WrenchCommand::default()),
+            }
+            .expect("json");
+            assert_schema_names(&root, &root, &sample, &ch.topic);
+            seen += 1;
+        }
+        assert_eq!(seen, 3);
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_topic_keeps_its_type() {
+        let dir = scratch("types");
+        let mut log = McapLog::create(&dir.join("run.mcap"), &[]).expect("create");
+        let a = log.channel::<Pose>("pose").expect("pose");
+        assert_eq!(log.channel::<Pose>("pose").expect("again"), a);
+        let err = log.channel::<Reference>("pose").err();
+        assert!(
+            matches!(err, Some(LogError::TypeMismatch { .. })),
+            "{err:?}"
+        );
+        let err = log.write(a, &Reference::default(), 0).err();
+        assert!(
+            matches!(err, Some(LogError::TypeMismatch { .. })),
+            "{err:?}"
+        );
+        log.finish().expect("finish");
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn create_under_a_file_fails_naming_the_path() {
+        let dir = scratch("notdir");
+        fs::create_dir_all(&dir).expect("mkdir");
+        let blocker = dir.join("file");
+        fs::write(&blocker, b"x").expect("write");
+        let path = blocker.join("sub").join("run.mcap");
+        let err = McapLog::create(&path, &[]).err().expect("must fail");
+        assert!(matches!(err, LogError::CreateDir { .. }), "{err:?}");
+        assert!(
+            err.to_string().contains(&path.display().to_string()),
+            "{err}"
+        );
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn create_in_a_read_only_directory_fails_naming_the_path() {
+        // Root ignores permission bits, so use the kernel's sysfs there.
+        let path = if unsafe { libc::geteuid() } == 0 {
+            PathBuf::from("/sys/taut-run.mcap")
+        } else {
+            use std::os::unix::fs::PermissionsExt;
+            let dir = scratch("readonly");
+            fs::create_dir_all(&dir).expect("mkdir");
+            fs::set_permissions(&dir, fs::Permissions::from_mode(0o555)).expect("chmod");
+            dir.join("run.mcap")
+        };
+        let err = McapLog::create(&path, &[]).err().expect("must fail");
+        assert!(matches!(err, LogError::Create { .. }), "{err:?}");
+        assert!(
+            err.to_string().contains(&path.display().to_string()),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_full_disk_is_reported_as_such_and_latches() {
+        let path = PathBuf::from("/dev/full");
+        if !path.exists() {
+            return;
+        }
+        // The header flush at create, or the first chunk flush, hits ENOSPC.
+        let err = match McapLog::create(&path, &[]) {
+            Err(e) => e,
+            Ok(mut log) => {
+                let ch = log.channel::<Pose>("pose").expect("channel");
+                let first = log.write(ch, &pose(0), 0).and_then(|()| log.flush());
+                let err = first.err().expect("must fail");
+                let again = log.write(ch, &pose(1), 1).err();
+                assert!(matches!(again, Some(LogError::Failed { .. })), "{again:?}");
+                err
+            }
+        };
+        assert!(matches!(err, LogError::DiskFull { .. }), "{err:?}");
+        assert!(err.to_string().contains("/dev/full"), "{err}");
+    }
+
+    #[test]
+    fn an_unfinished_log_keeps_every_flushed_chunk_readable() {
+        let dir = scratch("crash");
+        let path = dir.join("run.mcap");
+        let mut log = McapLog::create(&path, &[("robot", "lab".into())]).expect("create");
+        let ch = log.channel::<Pose>("pose").expect("channel");
+        for seq in 0..100 {
+            log.write(ch, &pose(seq), seq).expect("write");
+        }
+        log.flush().expect("flush");
+        for seq in 100..150 {
+            log.write(ch, &pose(seq), seq).expect("write");
+        }
+        // A crash: nothing after the flush reaches the file, no summary is written.
+        std::mem::forget(log);
+        let data = read_log(&path).expect("read");
+        assert!(data.truncated.is_some());
+        assert_eq!(data.metadata[RUN_METADATA]["robot"], "lab");
+        let msgs = &data.topics["pose"].messages;
+        assert_eq!(msgs.len(), 100);
+        assert!(msgs.iter().enumerate().all(|(i, m)| m.sequence == i as u32));
+
+        // Cut the file in the middle of a later chunk: the earlier chunks stay readable.
+        let full = dir.join("full.mcap");
+        write_sample_log(&full, LogOptions::default());
+        let bytes = fs::read(&full).expect("read");
+        let cut = dir.join("cut.mcap");
+        fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write");
+        let data = read_log(&cut).expect("read cut");
+        assert!(data.truncated.is_some());
+        let n = data.topics["pose"].messages.len() as u64;
+        assert!(n > 0 && n < N, "{n} poses survive the cut");
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_file_that_is_not_mcap_is_a_format_error() {
+        let dir = scratch("notmcap");
+        fs::create_dir_all(&dir).expect("mkdir");
+        let path = dir.join("x.mcap");
+        fs::write(&path, b"not an mcap file at all").expect("write");
+        let err = read_log(&path).err();
+        assert!(matches!(err, Some(LogError::Format { .. })), "{err:?}");
+        let missing = read_log(&dir.join("missing.mcap")).err();
+        assert!(
+            matches!(missing, Some(LogError::Open { .. })),
+            "{missing:?}"
+        );
+        let _ = fs::remove_dir_all(&dir);
+    }
+}
