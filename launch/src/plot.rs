@@ -1,0 +1,266 @@
+//! SVG plots of a run (plotters, SVG backend; text is SVG `<text>`, no font
+//! files needed):
+//!
+//! - `tracking_error.svg`: e = x_d − x per axis over trajectory time, mm (the
+//!   paper's Figs. 5, 9, 12), measured and, in simulation, true;
+//! - `path.svg`: the path against the reference in three projections x-y,
+//!   x-z, y-z, mm;
+//! - `tensions.svg`: each cable's tension setpoint over time with the f_min /
+//!   f_max lines, N (Figs. 6, 10, 13).
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::report::{errors, RunData};
+
+/// Most points drawn per line; longer series are thinned evenly.
+const MAX_POINTS: usize = 4000;
+
+const CABLE_COLORS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+const MEASURED: RGBColor = RGBColor(31, 119, 180);
+const TRUTH: RGBColor = RGBColor(214, 39, 40);
+const REFERENCE: RGBColor = RGBColor(60, 60, 60);
+
+type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+
+/// One labelled line.
+struct Line {
+    label: String,
+    color: RGBColor,
+    points: Vec<(f64, f64)>,
+}
+
+/// Writes the three plots into `dir` (created if needed); returns their paths.
+pub fn write_plots(data: &RunData, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let files = [
+        dir.join("tracking_error.svg"),
+        dir.join("path.svg"),
+        dir.join("tensions.svg"),
+    ];
+    plot_errors(data, &files[0]).with_context(|| format!("plotting {}", files[0].display()))?;
+    plot_path(data, &files[1]).with_context(|| format!("plotting {}", files[1].display()))?;
+    plot_tensions(data, &files[2]).with_context(|| format!("plotting {}", files[2].display()))?;
+    Ok(files.to_vec())
+}
+
+fn thin<T: Copy>(v: &[T]) -> Vec<T> {
+    let step = v.len().div_ceil(MAX_POINTS).max(1);
+    v.iter().step_by(step).copied().collect()
+}
+
+/// The range of all points of `lines` on one axis, padded so a flat line shows.
+fn span(lines: &[Line], axis: impl Fn(&(f64, f64)) -> f64) -> Range<f64> {
+    let vals = lines.iter().flat_map(|l| l.points.iter().map(&axis));
+    let (lo, hi) = vals
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if lo > hi {
+        return 0.0..1.0;
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-3 * hi.abs().max(1.0));
+    (lo - pad)..(hi + pad)
+}
+
+/// Draws `lines` in one panel with a legend.
+fn panel(area: &Area<'_>, title: &str, xd: &str, yd: &str, lines: &[Line]) -> anyhow::Result<()> {
+    let (xr, yr) = (span(lines, |p| p.0), span(lines, |p| p.1));
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(8)
+        .x_label_area_size(36)
+        .y_label_area_size(64)
+        .build_cartesian_2d(xr, yr)?;
+    chart
+        .configure_mesh()
+        .x_desc(xd)
+        .y_desc(yd)
+        .label_style(("sans-serif", 13))
+        .draw()?;
+    for l in lines.iter().filter(|l| !l.points.is_empty()) {
+        let c = l.color;
+        chart
+            .draw_series(LineSeries::new(l.points.iter().copied(), c.stroke_width(2)))?
+            .label(l.label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()?;
+    Ok(())
+}
+
+fn no_data(area: &Area<'_>, what: &str) -> anyhow::Result<()> {
+    area.draw(&Text::new(
+        format!("no {what} in this log"),
+        (40, 40),
+        ("sans-serif", 20),
+    ))?;
+    Ok(())
+}
+
+fn plot_errors(data: &RunData, file: &Path) -> anyhow::Result<()> {
+    let root = SVGBackend::new(file, (1000, 900)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let e = thin(&errors(data, &data.poses));
+    let et = thin(&errors(data, &data.truth));
+    if e.is_empty() && et.is_empty() {
+        no_data(&root, "running ticks with pose and reference")?;
+        root.present()?;
+        return Ok(());
+    }
+    let series =
+        |v: &[(f64, [f64; 3])], i: usize| v.iter().map(|(t, e)| (*t, e[i] * 1e3)).collect();
+    for (i, area) in root.split_evenly((3, 1)).iter().enumerate() {
+        let axis = ["x", "y", "z"][i];
+        let lines = [
+            Line {
+                label: "measured (pose)".into(),
+                color: MEASURED,
+                points: series(&e, i),
+            },
+            Line {
+                label: "true (sim/truth)".into(),
+                color: TRUTH,
+                points: series(&et, i),
+            },
+        ];
+        let title = format!("tracking error e_{axis} = {axis}_d - {axis}");
+        panel(
+            area,
+            &title,
+            "trajectory time (s)",
+            &format!("e_{axis} (mm)"),
+            &lines,
+        )?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+fn plot_path(data: &RunData, file: &Path) -> anyhow::Result<()> {
+    let root = SVGBackend::new(file, (1500, 520)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let run: Vec<_> = data.running().map(|(k, r)| (k, r.position_m)).collect();
+    if run.is_empty() {
+        no_data(&root, "running reference")?;
+        root.present()?;
+        return Ok(());
+    }
+    let pts = |src: Option<&std::collections::HashMap<u64, [f64; 3]>>| -> Vec<[f64; 3]> {
+        let v: Vec<[f64; 3]> = match src {
+            None => run.iter().map(|(_, p)| *p).collect(),
+            Some(m) => run.iter().filter_map(|(k, _)| m.get(k).copied()).collect(),
+        };
+        thin(&v)
+    };
+    let (r, m, t) = (pts(None), pts(Some(&data.poses)), pts(Some(&data.truth)));
+    let names = ["x", "y", "z"];
+    for (area, (a, b)) in root
+        .split_evenly((1, 3))
+        .iter()
+        .zip([(0, 1), (0, 2), (1, 2)])
+    {
+        let proj = |v: &[[f64; 3]]| v.iter().map(|p| (p[a] * 1e3, p[b] * 1e3)).collect();
+        let lines = [
+            Line {
+                label: "reference".into(),
+                color: REFERENCE,
+                points: proj(&r),
+            },
+            Line {
+                label: "measured (pose)".into(),
+                color: MEASURED,
+                points: proj(&m),
+            },
+            Line {
+                label: "true (sim/truth)".into(),
+                color: TRUTH,
+                points: proj(&t),
+            },
+        ];
+        let title = format!("path, {}-{} projection", names[a], names[b]);
+        let (xd, yd) = (format!("{} (mm)", names[a]), format!("{} (mm)", names[b]));
+        panel(area, &title, &xd, &yd, &lines)?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// f_min, f_max (N): from the run metadata, else the lab robot's.
+fn tension_bounds(data: &RunData) -> Option<(f64, f64)> {
+    let get = |k: &str| data.metadata.get(k).and_then(|v| v.parse::<f64>().ok());
+    if let (Some(lo), Some(hi)) = (get("f_min_n"), get("f_max_n")) {
+        return Some((lo, hi));
+    }
+    taut::robot::Robot::lab_default()
+        .ok()
+        .map(|r| (r.f_min_n, r.f_max_n))
+}
+
+fn plot_tensions(data: &RunData, file: &Path) -> anyhow::Result<()> {
+    let root = SVGBackend::new(file, (1000, 600)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let pts: Vec<_> = data
+        .setpoints
+        .iter()
+        .filter_map(|p| {
+            data.refs
+                .get(&p.tick)
+                .filter(|r| r.phase == 1)
+                .map(|r| (r.t_traj_s, p))
+        })
+        .collect();
+    let pts = thin(&pts);
+    let n = pts.iter().map(|(_, p)| p.n_cables).max().unwrap_or(0);
+    if n == 0 {
+        no_data(&root, "tension setpoints while running")?;
+        root.present()?;
+        return Ok(());
+    }
+    let mut lines: Vec<Line> = (0..n)
+        .map(|i| Line {
+            label: format!("cable {}", i + 1),
+            color: CABLE_COLORS[i % CABLE_COLORS.len()],
+            points: pts.iter().map(|(t, p)| (*t, p.tension_n[i])).collect(),
+        })
+        .collect();
+    if let (Some((lo, hi)), Some(t0), Some(t1)) = (tension_bounds(data), pts.first(), pts.last()) {
+        for (label, f) in [("f_min", lo), ("f_max", hi)] {
+            let points = vec![(t0.0, f), (t1.0, f)];
+            lines.push(Line {
+                label: label.into(),
+                color: BLACK,
+                points,
+            });
+        }
+    }
+    panel(
+        &root,
+        "cable tension setpoints",
+        "trajectory time (s)",
+        "tension (N)",
+        &lines,
+    )?;
+    root.present()?;
+    Ok(())
+}
