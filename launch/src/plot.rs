@@ -181,11 +181,12 @@ fn plot_path(data: &RunData, file: &Path) -> anyhow::Result<()> {
         .zip([(0, 1), (0, 2), (1, 2)])
     {
         let proj = |v: &[[f64; 3]]| v.iter().map(|p| (p[a] * 1e3, p[b] * 1e3)).collect();
+        // The reference last, so it stays visible where a path lies on it.
         let lines = [
             Line {
-                label: "reference".into(),
-                color: REFERENCE,
-                points: proj(&r),
+                label: "true (sim/truth)".into(),
+                color: TRUTH,
+                points: proj(&t),
             },
             Line {
                 label: "measured (pose)".into(),
@@ -193,9 +194,9 @@ fn plot_path(data: &RunData, file: &Path) -> anyhow::Result<()> {
                 points: proj(&m),
             },
             Line {
-                label: "true (sim/truth)".into(),
-                color: TRUTH,
-                points: proj(&t),
+                label: "reference".into(),
+                color: REFERENCE,
+                points: proj(&r),
             },
         ];
         let title = format!("path, {}-{} projection", names[a], names[b]);
@@ -248,7 +249,7 @@ fn plot_tensions(data: &RunData, file: &Path) -> anyhow::Result<()> {
         for (label, f) in [("f_min", lo), ("f_max", hi)] {
             let points = vec![(t0.0, f), (t1.0, f)];
             lines.push(Line {
-                label: label.into(),
+                label: format!("{label} = {f} N"),
                 color: BLACK,
                 points,
             });
