@@ -16,6 +16,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::report::{errors, RunData};
+use taut::mcaplog::meta;
 
 /// Most points drawn per line; longer series are thinned evenly.
 const MAX_POINTS: usize = 4000;
@@ -210,7 +211,7 @@ fn plot_path(data: &RunData, file: &Path) -> anyhow::Result<()> {
 /// f_min, f_max (N): from the run metadata, else the lab robot's.
 fn tension_bounds(data: &RunData) -> Option<(f64, f64)> {
     let get = |k: &str| data.metadata.get(k).and_then(|v| v.parse::<f64>().ok());
-    if let (Some(lo), Some(hi)) = (get("f_min_n"), get("f_max_n")) {
+    if let (Some(lo), Some(hi)) = (get(meta::F_MIN_N), get(meta::F_MAX_N)) {
         return Some((lo, hi));
     }
     taut::robot::Robot::lab_default()

@@ -1,5 +1,7 @@
 //! Tests of [`super`]: kept beside it so the module stays short.
 
+#![allow(clippy::expect_used)] // a failed expectation is a failed test
+
 use super::*;
 use taut::mcaplog::McapLog;
 use taut::msg::{
@@ -31,7 +33,11 @@ fn x_meas(tick: u64) -> [f64; 3] {
     if !RUN.contains(&tick) {
         return [d[0] + 0.05, d[1] + 0.05, d[2] + 0.05];
     }
-    let z = if tick % 2 == 0 { 0.002 } else { -0.002 };
+    let z = if tick.is_multiple_of(2) {
+        0.002
+    } else {
+        -0.002
+    };
     [d[0] + 0.001, d[1], d[2] + z]
 }
 
@@ -85,7 +91,7 @@ fn write_tick(log: &mut McapLog, ch: &[Ch; 9], k: u64, pose_seq: &mut u64) {
     };
     t.status = if !running {
         4
-    } else if k % 10 == 0 {
+    } else if k.is_multiple_of(10) {
         1
     } else {
         0
@@ -121,7 +127,7 @@ fn write_tick(log: &mut McapLog, ch: &[Ch; 9], k: u64, pose_seq: &mut u64) {
     };
     truth.position_m[1] += 0.0005;
     log.write(ch[7], &truth, now).expect("truth");
-    if k % 10 == 0 {
+    if k.is_multiple_of(10) {
         for (j, name) in ["controller", "driveio"].iter().enumerate() {
             let mut h = Health {
                 header: hdr(k / 10, k, 1),

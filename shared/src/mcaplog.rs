@@ -34,6 +34,25 @@ use crate::msg::Sample;
 /// Name of the metadata record that describes the run.
 pub const RUN_METADATA: &str = "taut.run";
 
+/// Keys of the [`RUN_METADATA`] record. The writer adds [`meta::TAUT_VERSION`];
+/// the others are the caller's (the logger's) to fill, and the report reads them.
+pub mod meta {
+    /// Robot name (the robot file's `name`).
+    pub const ROBOT: &str = "robot";
+    /// Control law: `smc-ht`, `pid` or `olc`.
+    pub const LAW: &str = "law";
+    /// Trajectory name or file.
+    pub const TRAJECTORY: &str = "trajectory";
+    /// Control rate, Hz.
+    pub const RATE_HZ: &str = "rate_hz";
+    /// Lower tension bound, N (drawn in the tension plot).
+    pub const F_MIN_N: &str = "f_min_n";
+    /// Upper tension bound, N (drawn in the tension plot).
+    pub const F_MAX_N: &str = "f_max_n";
+    /// taut's version, added by the writer.
+    pub const TAUT_VERSION: &str = "taut_version";
+}
+
 /// Message encoding of every channel.
 pub const MESSAGE_ENCODING: &str = "json";
 
@@ -205,7 +224,7 @@ impl McapLog {
             .iter()
             .map(|(k, v)| ((*k).to_string(), v.clone()))
             .collect();
-        map.entry("taut_version".into())
+        map.entry(meta::TAUT_VERSION.into())
             .or_insert_with(|| env!("CARGO_PKG_VERSION").to_string());
         let record = Metadata {
             name: RUN_METADATA.into(),

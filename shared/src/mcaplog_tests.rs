@@ -1,5 +1,7 @@
 //! Tests of [`super`]: kept beside it so the module stays short.
 
+#![allow(clippy::expect_used)] // a failed expectation is a failed test
+
 use super::*;
 use crate::msg::{Header, Pose, Reference, TensionSetpoint, WrenchCommand};
 use serde_json::Value;
@@ -232,7 +234,7 @@ fn a_full_disk_is_reported_as_such_and_latches() {
         Ok(mut log) => {
             let ch = log.channel::<Pose>("pose").expect("channel");
             let first = log.write(ch, &pose(0), 0).and_then(|()| log.flush());
-            let err = first.err().expect("must fail");
+            let err = first.expect_err("must fail");
             let again = log.write(ch, &pose(1), 1).err();
             assert!(matches!(again, Some(LogError::Failed { .. })), "{again:?}");
             err
