@@ -16,6 +16,7 @@ pub mod closed_loop;
 pub mod config;
 pub mod control;
 pub mod kinematics;
+pub mod logsink;
 pub mod mcaplog;
 pub mod msg;
 pub mod node;
