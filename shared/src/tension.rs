@@ -50,6 +50,11 @@ const TOL_MULT_N: f64 = 1e-9;
 const TOL_RESIDUAL_N: f64 = 1e-6;
 /// Relative pivot threshold under which the free-set matrix J_F J_Fᵀ counts as rank-deficient.
 const RANK_TOL: f64 = 1e-10;
+/// clarabel's gap and feasibility tolerances (its default 1e-8 leaves tensions off by up to
+/// ~1e-5 N near an active bound; this brings them within ~1e-8 N of the exact optimum).
+const CLARABEL_TOL: f64 = 1e-11;
+/// Weight of the fixed cables in the regularised Newton matrix J_F J_Fᵀ + δ J_W J_Wᵀ.
+const REGULARISE: f64 = 0.1;
 /// Residual reported when the input was not finite (kept finite so the sample stays valid), N.
 pub const RESIDUAL_UNKNOWN_N: f64 = f64::MAX;
 
@@ -213,18 +218,7 @@ pub struct TensionSolver {
 
 /// The clarabel form of the QP: ½ fᵀ I f − F_refᵀ f  s.t.  [J; I; −I] f + s = [w; f_max; −f_min],
 /// s ∈ {0}³ × ℝ₊²ⁿ. Every J entry is stored explicitly so that data updates keep the pattern.
-fn clarabel_problem(
-    n: usize,
-    j: &JFixed,
-    w: &Vector3<f64>,
-    s: &TensionSettings,
-) -> (
-    CscMatrix<f64>,
-    Vec<f64>,
-    CscMatrix<f64>,
-    Vec<f64>,
-    Vec<SupportedConeT<f64>>,
-) {
+fn clarabel_problem(n: usize, j: &JFixed, w: &Vector3<f64>, s: &TensionSettings) -> QpData {
     let p = CscMatrix::identity(n);
     let q = vec![-s.f_ref_n; n];
     let mut colptr = Vec::with_capacity(n + 1);
@@ -243,7 +237,23 @@ fn clarabel_problem(
         SupportedConeT::ZeroConeT(3),
         SupportedConeT::NonnegativeConeT(2 * n),
     ];
-    (p, q, a, b, cones)
+    QpData { p, q, a, b, cones }
+}
+
+/// The data of one clarabel problem (see [`clarabel_problem`]).
+struct QpData {
+    p: CscMatrix<f64>,
+    q: Vec<f64>,
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+}
+
+impl QpData {
+    fn solver(&self, settings: DefaultSettings<f64>) -> Result<DefaultSolver<f64>, String> {
+        DefaultSolver::new(&self.p, &self.q, &self.a, &self.b, &self.cones, settings)
+            .map_err(|e| e.to_string())
+    }
 }
 
 /// Writes the non-zeros of [J; I; −I] in CSC order into `a_nz` (length 5n).
@@ -271,6 +281,9 @@ fn clarabel_settings(time_limit_s: f64, presolve: bool) -> DefaultSettings<f64> 
         time_limit: time_limit_s,
         presolve_enable: presolve,
         input_sparse_dropzeros: false,
+        tol_gap_abs: CLARABEL_TOL,
+        tol_gap_rel: CLARABEL_TOL,
+        tol_feas: CLARABEL_TOL,
         ..DefaultSettings::default()
     }
 }
@@ -313,6 +326,21 @@ fn read_outcome(
     }
 }
 
+/// Solves m x = rhs for a symmetric m by Cholesky; `None` when m is not safely positive
+/// definite (smallest pivot² below [`RANK_TOL`] times the trace).
+fn spd_solve(m: &Matrix3<f64>, rhs: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let chol = m.cholesky()?;
+    let l = chol.l_dirty();
+    let min_pivot = (0..3)
+        .map(|k| l[(k, k)] * l[(k, k)])
+        .fold(f64::INFINITY, f64::min);
+    if min_pivot > RANK_TOL * m.trace() {
+        Some(chol.solve(rhs))
+    } else {
+        None
+    }
+}
+
 /// True when every entry is finite.
 fn all_finite(j: &Matrix3xX<f64>, w: &Vector3<f64>) -> bool {
     j.iter().chain(w.iter()).all(|x| x.is_finite())
@@ -343,7 +371,7 @@ fn clamp_into(f: &mut FVec, n: usize, lo: f64, hi: f64, tol: f64) -> bool {
     let mut moved = false;
     for x in f.iter_mut().take(n) {
         let c = if x.is_finite() { x.clamp(lo, hi) } else { lo };
-        moved |= !((c - *x).abs() <= tol);
+        moved |= !x.is_finite() || (c - *x).abs() > tol;
         *x = c;
     }
     moved
@@ -366,11 +394,10 @@ impl TensionSolver {
             j.set_column(i, &Vector3::new(a.cos(), a.sin(), z).normalize());
         }
         let w = Vector3::zeros();
-        let (p, q, a, b, cones) = clarabel_problem(n, &j, &w, &settings);
-        let a_nz = a.nzval.clone();
+        let qp = clarabel_problem(n, &j, &w, &settings);
+        let (a_nz, b) = (qp.a.nzval.clone(), qp.b.clone());
         let cs = clarabel_settings(settings.qp_time_budget_us * 1e-6, false);
-        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, cs)
-            .map_err(|e| TensionError::SolverSetup(e.to_string()))?;
+        let solver = qp.solver(cs).map_err(TensionError::SolverSetup)?;
         if !solver.is_data_update_allowed() {
             return Err(TensionError::SolverSetup("data updates refused".into()));
         }
@@ -452,15 +479,8 @@ impl TensionSolver {
         if !self.load(j, w) {
             return self.rejected(start);
         }
-        let (p, q, a, b, cones) = clarabel_problem(self.n, &self.j, &self.w, &self.settings);
-        let outcome = match DefaultSolver::new(
-            &p,
-            &q,
-            &a,
-            &b,
-            &cones,
-            clarabel_settings(f64::INFINITY, true),
-        ) {
+        let qp = clarabel_problem(self.n, &self.j, &self.w, &self.settings);
+        let outcome = match qp.solver(clarabel_settings(f64::INFINITY, true)) {
             Ok(mut solver) => {
                 solver.solve();
                 read_outcome(&solver, self.n, &self.j, &self.w, &self.settings)
@@ -530,43 +550,52 @@ impl TensionSolver {
         let mut fix = [Fix::Free; MAX_CABLES];
         let mut lambda = Vector3::zeros();
         for it in 0..self.max_active_iter {
-            let target = self.newton_target(&fix).ok_or(())?;
-            if self.consistent(&fix, &target) {
+            let (target, exact) = self.newton_target(&fix, &lambda).ok_or(())?;
+            if exact && self.consistent(&fix, &target) {
                 return Ok((self.tensions(&fix, &target), it));
             }
-            lambda = self.line_search(&lambda, &target);
+            lambda = self.line_search(&lambda, &target).ok_or(())?;
             fix = self.partition(&lambda);
         }
         Err(())
     }
 
-    /// Solves (J_F J_Fᵀ) λ = w − Σ_W u_i b_i − Σ_F u_i F_ref; `None` if J_F J_Fᵀ is rank-deficient.
-    fn newton_target(&self, fix: &[Fix; MAX_CABLES]) -> Option<Vector3<f64>> {
+    /// Solves (J_F J_Fᵀ) λ = w − Σ_W u_i b_i − Σ_F u_i F_ref. When J_F J_Fᵀ is rank-deficient
+    /// (too few free cables), steps from `lambda` along (J_F J_Fᵀ + δ J_W J_Wᵀ)⁻¹ ∇d instead:
+    /// still an ascent direction of the dual, but not an exact target (`false`).
+    /// `None` if J itself is singular.
+    fn newton_target(
+        &self,
+        fix: &[Fix; MAX_CABLES],
+        lambda: &Vector3<f64>,
+    ) -> Option<(Vector3<f64>, bool)> {
         let s = &self.settings;
-        let mut m = Matrix3::zeros();
+        let (mut m, mut m_fixed) = (Matrix3::zeros(), Matrix3::zeros());
         let mut rhs = self.w;
-        let mut free = 0.0;
         for (i, fx) in fix.iter().enumerate().take(self.n) {
             let u = self.j.fixed_view::<3, 1>(0, i);
-            match fx {
+            let b = match fx {
                 Fix::Free => {
                     m += u * u.transpose();
-                    rhs -= u * s.f_ref_n;
-                    free += u.norm_squared();
+                    s.f_ref_n
                 }
-                Fix::Lower => rhs -= u * s.f_min_n,
-                Fix::Upper => rhs -= u * s.f_max_n,
-            }
+                Fix::Lower | Fix::Upper => {
+                    m_fixed += u * u.transpose();
+                    if *fx == Fix::Lower {
+                        s.f_min_n
+                    } else {
+                        s.f_max_n
+                    }
+                }
+            };
+            rhs -= u * b;
         }
-        let chol = m.cholesky()?;
-        let l = chol.l_dirty();
-        let min_pivot = (0..3)
-            .map(|k| l[(k, k)] * l[(k, k)])
-            .fold(f64::INFINITY, f64::min);
-        if !(min_pivot > RANK_TOL * free) {
-            return None;
+        if let Some(l) = spd_solve(&m, &rhs) {
+            return Some((l, true));
         }
-        Some(chol.solve(&rhs))
+        // ∇d(λ) = w − J f(λ) = rhs − J_F J_Fᵀ λ on this split.
+        let grad = rhs - m * lambda;
+        spd_solve(&(m + m_fixed * REGULARISE), &grad).map(|d| (lambda + d, false))
     }
 
     /// The clamp split at λ: a cable whose unconstrained value F_ref + u_iᵀλ is past a bound is fixed there.
@@ -629,7 +658,8 @@ impl TensionSolver {
     }
 
     /// Backtracking (Armijo) step from λ towards `target` on the concave dual; full step first.
-    fn line_search(&self, lambda: &Vector3<f64>, target: &Vector3<f64>) -> Vector3<f64> {
+    /// `None` when no step along the direction increases the dual enough.
+    fn line_search(&self, lambda: &Vector3<f64>, target: &Vector3<f64>) -> Option<Vector3<f64>> {
         let (d0, g0) = self.dual(lambda);
         let dir = target - lambda;
         let slope = g0.dot(&dir);
@@ -637,11 +667,11 @@ impl TensionSolver {
         for _ in 0..40 {
             let cand = lambda + dir * t;
             if self.dual(&cand).0 >= d0 + 1e-4 * t * slope {
-                return cand;
+                return Some(cand);
             }
             t *= 0.5;
         }
-        lambda + dir * t
+        None
     }
 
     /// Runs the persistent clarabel solver on the loaded J, w (data updates, time budget).
@@ -700,3 +730,6 @@ impl TensionSolver {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;
