@@ -32,9 +32,13 @@
 use crate::msg::{TensionStatus, MAX_CABLES};
 use crate::robot::Robot;
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultInfo, DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 use nalgebra::{Matrix3, Matrix3xX, SMatrix, SVector, Vector3};
 use serde::Deserialize;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Structure matrix padded to [`MAX_CABLES`] columns (unused columns zero).
@@ -200,6 +204,10 @@ struct SlowPath {
     a_nz: Vec<f64>,
     /// b = [w; f_max·1; −f_min·1].
     b: Vec<f64>,
+    /// Clock origin of `deadline_ns`.
+    epoch: Instant,
+    /// Deadline of the running solve, ns after `epoch`; read by clarabel's termination callback.
+    deadline_ns: Arc<AtomicU64>,
 }
 
 /// The tension solver for one robot. Build once with [`TensionSolver::new`], call every tick.
@@ -396,8 +404,18 @@ impl TensionSolver {
         let w = Vector3::zeros();
         let qp = clarabel_problem(n, &j, &w, &settings);
         let (a_nz, b) = (qp.a.nzval.clone(), qp.b.clone());
-        let cs = clarabel_settings(settings.qp_time_budget_us * 1e-6, false);
-        let solver = qp.solver(cs).map_err(TensionError::SolverSetup)?;
+        // clarabel's own `time_limit` is not usable on a reused solver: in 0.11.1 it compares
+        // against a total that keeps the "setup" and "post-process" timers of earlier solves, so
+        // after a few thousand solves every solve stops at once with MaxTime. The budget is
+        // enforced by a termination callback on our own clock instead.
+        let mut solver = qp
+            .solver(clarabel_settings(f64::INFINITY, false))
+            .map_err(TensionError::SolverSetup)?;
+        let (epoch, deadline_ns) = (Instant::now(), Arc::new(AtomicU64::new(u64::MAX)));
+        let deadline = Arc::clone(&deadline_ns);
+        solver.set_termination_callback(move |_: &DefaultInfo<f64>| {
+            epoch.elapsed().as_nanos() as u64 > deadline.load(Ordering::Relaxed)
+        });
         if !solver.is_data_update_allowed() {
             return Err(TensionError::SolverSetup("data updates refused".into()));
         }
@@ -406,7 +424,13 @@ impl TensionSolver {
             settings,
             j,
             w,
-            slow: SlowPath { solver, a_nz, b },
+            slow: SlowPath {
+                solver,
+                a_nz,
+                b,
+                epoch,
+                deadline_ns,
+            },
             max_active_iter: 4 * n + 4,
             last_path: SolvePath::Rejected,
             stats: SolveStats::default(),
@@ -682,6 +706,10 @@ impl TensionSolver {
         if slow.solver.update_A(&slow.a_nz).is_err() || slow.solver.update_b(&slow.b).is_err() {
             return QpOutcome::Failed;
         }
+        let budget_ns = (self.settings.qp_time_budget_us * 1e3) as u64;
+        let now_ns = slow.epoch.elapsed().as_nanos() as u64;
+        slow.deadline_ns
+            .store(now_ns.saturating_add(budget_ns), Ordering::Relaxed);
         slow.solver.solve();
         read_outcome(&slow.solver, n, &self.j, &self.w, &self.settings)
     }

@@ -97,7 +97,7 @@ fn kkt(
 #[test]
 fn interior_optimum_satisfies_kkt_with_no_active_bound() {
     let r = lab();
-    let s = TensionSettings::from_robot(&r);
+    let s = untimed(&r);
     let mut t = solver(&r, s);
     let j = structure_matrix(&r, &(r.home_m + Vector3::new(0.05, -0.02, 0.1)));
     let w = r.gravity_load() + Vector3::new(0.5, -0.3, 1.0);
@@ -113,7 +113,7 @@ fn kkt_check_rejects_a_feasible_point_that_is_not_optimal() {
     // Guards the checker itself: the optimum moved along the null space of J stays feasible
     // (J f = w, inside the bounds) but is no longer optimal.
     let r = lab();
-    let s = TensionSettings::from_robot(&r);
+    let s = untimed(&r);
     let mut t = solver(&r, s);
     let j = structure_matrix(&r, &r.home_m);
     let w = r.gravity_load();
@@ -137,7 +137,7 @@ fn kkt_check_rejects_a_feasible_point_that_is_not_optimal() {
 fn active_lower_bound_optimum_satisfies_kkt() {
     // f_min just above what the lower cables would carry: the bound must become active.
     let r = lab();
-    let mut s = TensionSettings::from_robot(&r);
+    let mut s = untimed(&r);
     let mut t = solver(&r, s);
     let j = structure_matrix(&r, &(r.home_m + Vector3::new(0.1, 0.05, 0.2)));
     let w = r.gravity_load() + Vector3::new(1.0, 0.0, 0.0);
@@ -158,7 +158,7 @@ fn active_lower_bound_optimum_satisfies_kkt() {
 #[test]
 fn active_upper_bound_optimum_satisfies_kkt() {
     let r = lab();
-    let mut s = TensionSettings::from_robot(&r);
+    let mut s = untimed(&r);
     let mut t = solver(&r, s);
     let j = structure_matrix(&r, &(r.home_m + Vector3::new(-0.1, 0.1, 0.25)));
     let w = r.gravity_load() + Vector3::new(0.0, 2.0, 3.0);
@@ -178,10 +178,20 @@ fn active_upper_bound_optimum_satisfies_kkt() {
         .any(|f| (f - s.f_max_n).abs() < 1e-9));
 }
 
+/// The robot's settings with a slow-path budget no solve can reach (10 s).
+fn untimed(r: &Robot) -> TensionSettings {
+    TensionSettings {
+        qp_time_budget_us: 1e7,
+        ..TensionSettings::from_robot(r)
+    }
+}
+
 /// Settings that make bounds active on part of the random cases: the lab bounds, a raised
 /// f_min close to the optimum, and a tight box on both sides.
+/// A 10 s slow-path budget keeps these correctness tests free of timing (the machine may
+/// preempt a solve for longer than the 500 µs default).
 fn settings_variants(r: &Robot) -> [TensionSettings; 3] {
-    let base = TensionSettings::from_robot(r);
+    let base = untimed(r);
     [
         base,
         TensionSettings {
@@ -277,7 +287,7 @@ fn slow_path_with_updated_data_equals_fresh_clarabel() {
 #[test]
 fn pseudoinverse_is_eq_14_with_our_sign() {
     let r = lab();
-    let mut t = solver(&r, TensionSettings::from_robot(&r));
+    let mut t = solver(&r, untimed(&r));
     let j = structure_matrix(&r, &(r.home_m + Vector3::new(0.02, 0.03, 0.05)));
     let w = r.gravity_load() + Vector3::new(0.3, 0.2, -0.4);
     let sol = t.solve_pseudoinverse(&j, &w);
@@ -299,7 +309,7 @@ fn pseudoinverse_is_eq_14_with_our_sign() {
 #[test]
 fn infeasible_wrench_takes_the_fallback_clamped_inside_the_bounds() {
     let r = lab();
-    let s = TensionSettings::from_robot(&r);
+    let s = untimed(&r);
     let mut t = solver(&r, s);
     let j = structure_matrix(&r, &r.home_m);
     let w = Vector3::new(0.0, 0.0, 2000.0);
@@ -328,7 +338,7 @@ fn infeasible_wrench_takes_the_fallback_clamped_inside_the_bounds() {
 #[test]
 fn non_finite_input_gives_finite_clamped_output_marked_infeasible() {
     let r = lab();
-    let s = TensionSettings::from_robot(&r);
+    let s = untimed(&r);
     let mut t = solver(&r, s);
     let good_j = structure_matrix(&r, &r.home_m);
     let mut nan_j = good_j.clone();
@@ -419,4 +429,42 @@ fn bad_settings_are_refused_naming_the_field() {
         TensionSolver::new(MAX_CABLES + 1, base).err(),
         Some(TensionError::CableCount(MAX_CABLES + 1))
     );
+}
+
+#[test]
+fn slow_path_keeps_solving_after_thousands_of_reuses() {
+    // Regression: clarabel's own time limit counts timers of earlier solves on a reused
+    // solver, which turned every solve after a few thousand into MaxTime.
+    let r = lab();
+    let mut g = Lcg(5);
+    let mut t = solver(&r, untimed(&r));
+    let j = structure_matrix(&r, &r.home_m);
+    for _ in 0..6000 {
+        t.solve_slow_path(&j, &r.gravity_load());
+    }
+    for case in 0..50 {
+        let (j, w) = (random_pose(&r, &mut g), gravity_plus(&r, &mut g, 3.0));
+        assert_eq!(
+            t.solve_slow_path(&j, &w).status,
+            TensionStatus::Optimal,
+            "case {case}"
+        );
+    }
+}
+
+#[test]
+fn slow_path_over_its_time_budget_falls_back_to_the_clamped_pseudoinverse() {
+    // A 1 ns budget is over before clarabel's first iteration ends.
+    let r = lab();
+    let s = TensionSettings {
+        qp_time_budget_us: 1e-3,
+        ..TensionSettings::from_robot(&r)
+    };
+    let mut t = solver(&r, s);
+    let j = structure_matrix(&r, &(r.home_m + Vector3::new(0.1, 0.0, 0.1)));
+    let w = r.gravity_load();
+    let sol = t.solve_slow_path(&j, &w);
+    let pinv = t.solve_pseudoinverse(&j, &w);
+    assert_eq!(sol.status, TensionStatus::Fallback);
+    assert_eq!(sol.tension_n, pinv.tension_n);
 }
