@@ -10,13 +10,36 @@
 //! Run: `cargo bench -p taut-bench --bench tension` (optional argument: number of ticks).
 
 use nalgebra::{Matrix3xX, Vector3};
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::error::Error;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 use taut::kinematics::{model_wrench, structure_matrix};
 use taut::msg::TensionStatus;
 use taut::robot::Robot;
 use taut::tension::{SolvePath, TensionSettings, TensionSolution, TensionSolver};
 use taut_bench::{spiral_sim, summarize, Summary};
+
+/// Counts heap allocations, to show which solvers allocate per tick.
+struct Counting;
+
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+// SAFETY: forwards every call unchanged to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Kind {
@@ -62,26 +85,30 @@ fn ticks(r: &Robot, n: usize) -> Vec<Tick> {
 
 type Method = fn(&mut TensionSolver, &Matrix3xX<f64>, &Vector3<f64>) -> TensionSolution;
 
-/// One warm-up pass, then one timed pass; returns per-tick wall times (µs), solutions, paths.
+/// One warm-up pass, then one timed pass; returns per-tick wall times (µs), solutions, paths,
+/// and the heap allocations made inside the solver calls.
 fn run(
     solver: &mut TensionSolver,
     ticks: &[Tick],
     m: Method,
-) -> (Vec<f64>, Vec<TensionSolution>, Vec<SolvePath>) {
+) -> (Vec<f64>, Vec<TensionSolution>, Vec<SolvePath>, u64) {
     for t in ticks.iter().take(1000) {
         std::hint::black_box(m(solver, &t.j, &t.w));
     }
     let mut times = Vec::with_capacity(ticks.len());
     let mut sols = Vec::with_capacity(ticks.len());
     let mut paths = Vec::with_capacity(ticks.len());
+    let mut allocs = 0;
     for t in ticks {
+        let a0 = ALLOCS.load(Ordering::Relaxed);
         let start = Instant::now();
         let s = std::hint::black_box(m(solver, &t.j, &t.w));
         times.push(start.elapsed().as_secs_f64() * 1e6);
+        allocs += ALLOCS.load(Ordering::Relaxed) - a0;
         sols.push(s);
         paths.push(solver.last_path());
     }
-    (times, sols, paths)
+    (times, sols, paths, allocs)
 }
 
 fn row(name: &str, s: &Summary) {
@@ -148,7 +175,11 @@ fn main() -> Result<(), Box<dyn Error>> {
     ];
     let mut results = Vec::new();
     for (name, m) in methods {
-        let (mut times, sols, paths) = run(&mut solver, &ticks, m);
+        let (mut times, sols, paths, allocs) = run(&mut solver, &ticks, m);
+        println!(
+            "  heap allocations inside {name}: {allocs} ({:.1} per tick)",
+            allocs as f64 / ticks.len() as f64
+        );
         let by_kind: Vec<Summary> = KINDS
             .iter()
             .map(|(k, _)| {

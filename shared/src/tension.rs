@@ -26,7 +26,7 @@
 //!    clamped to the bounds.
 //!
 //! A numerical outcome is a [`TensionStatus`], not an error. Non-finite input
-//! never yields a non-finite tension (FAULTS.md rows 10 and 11). The hot path
+//! never yields a non-finite tension (fault table rows 10 and 11). The hot path
 //! (steps 1–2) does not allocate: everything is sized [`MAX_CABLES`].
 
 use crate::msg::{TensionStatus, MAX_CABLES};
