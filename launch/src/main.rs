@@ -1,1 +1,39 @@
-fn main() {}
+//! `taut`: the lab's command-line tool.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod plot;
+mod report;
+mod sim;
+
+/// taut: real-time control of a cable-driven parallel robot (CDPR).
+///
+/// `taut sim` runs the closed loop in one process, faster than real time;
+/// `taut report` recomputes a run's summary from its MCAP log.
+#[derive(Debug, Parser)]
+#[command(name = "taut", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Closed loop in one process, faster than real time; prints the paper's Table I.
+    Sim(sim::SimArgs),
+    /// Summarise a run from its MCAP log: tracking error, tensions, latency, drops.
+    Report(report::ReportArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let res: Result<()> = match cli.cmd {
+        Cmd::Sim(a) => sim::run_sim(a),
+        Cmd::Report(a) => report::run_report(a),
+    };
+    if let Err(e) = res {
+        eprintln!("taut: error: {e:#}");
+        std::process::exit(1);
+    }
+}
