@@ -865,15 +865,18 @@ mod tests {
         pose.header.tick = 7;
         pose.header.t_meas_ns = 123;
         pose.position_m = [0.1, 0.2, 0.3];
-        let sent = match publisher {
+        // The publisher stays alive until the reader is done: a dropped publisher's
+        // unread samples go with it.
+        let sent = match &publisher {
             Ok(Ok(p)) => p.publish(pose).map_err(|e| e.to_string()),
             Ok(Err(e)) => Err(e.to_string()),
-            Err(e) => Err(e.clone()),
+            Err(e) => Err(e.to_string()),
         };
         assert_eq!(sent, Ok(()));
         let got = reader.join().map_err(|_| "reader panicked".to_string());
         let got = got.and_then(|r| r.map_err(|e| e.to_string()));
         let got = got.ok().flatten();
+        drop(publisher);
         assert_eq!(got.map(|p| p.header.tick), Some(7));
         assert_eq!(got.map(|p| p.header.t_meas_ns), Some(123));
         assert_eq!(got.map(|p| p.header.seq), Some(0));
