@@ -14,7 +14,9 @@
 pub mod closed_loop;
 pub mod config;
 pub mod control;
+pub mod drive;
 pub mod kinematics;
+pub mod mocap;
 pub mod msg;
 pub mod node;
 pub mod plant;

@@ -1,0 +1,310 @@
+//! Pose validation: the boundary where camera data enters the control loop.
+//!
+//! [`PoseValidator::step`] is a pure step (time is passed in): it rejects
+//! non-finite values, jumps beyond `v_max·dt`, duplicate or out-of-order frames
+//! and lost tracking (FAULTS 8, 9, 10), and counts every rejection. The frames
+//! come from a [`PoseSource`] so a VRPN, NatNet or replay source slots in later.
+
+use crate::config::ConfigError;
+use crate::msg::{all_finite, CameraFrame, Pose, PoseStatus};
+
+/// Settings of the validator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValidatorSettings {
+    /// Fastest plausible platform speed, m/s. Default 2.0.
+    pub v_max_mps: f64,
+    /// Extra distance allowed on top of `v_max·dt` for measurement noise, m. Default 0.002.
+    pub noise_margin_m: f64,
+}
+
+impl Default for ValidatorSettings {
+    fn default() -> Self {
+        Self {
+            v_max_mps: 2.0,
+            noise_margin_m: 0.002,
+        }
+    }
+}
+
+impl ValidatorSettings {
+    /// Checks every field; `file` names the source in the error.
+    pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
+        let c = crate::config::Checker { file };
+        c.positive("v_max_mps", self.v_max_mps)?;
+        c.non_negative("noise_margin_m", self.noise_margin_m)?;
+        Ok(())
+    }
+}
+
+/// Why a frame was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum Reject {
+    /// A position or orientation value is NaN or infinite.
+    #[error("non-finite value in frame")]
+    NonFinite,
+    /// The tracker reports the body as not tracked.
+    #[error("tracking lost")]
+    TrackingLost,
+    /// Same tick as the last accepted frame.
+    #[error("duplicate frame (tick {tick})")]
+    Duplicate { tick: u64 },
+    /// Older tick, or a measurement time not after the last accepted one (frozen clock).
+    #[error("out-of-order frame (tick {tick} after {last})")]
+    OutOfOrder { tick: u64, last: u64 },
+    /// Moved farther than `v_max·dt + margin` since the last accepted frame.
+    #[error("jump of {distance_m:.4} m exceeds the limit {limit_m:.4} m")]
+    Jump { distance_m: f64, limit_m: f64 },
+}
+
+impl Reject {
+    /// Whether the chain should still see a (stale) pose for this frame's tick: yes for
+    /// a bad *measurement* of a new tick, no for a duplicate or out-of-order frame
+    /// (that tick was already served, or is older than one that was).
+    pub fn publishes_stale(&self) -> bool {
+        matches!(
+            self,
+            Reject::NonFinite | Reject::TrackingLost | Reject::Jump { .. }
+        )
+    }
+}
+
+/// Validates a stream of camera frames.
+#[derive(Debug, Clone)]
+pub struct PoseValidator {
+    settings: ValidatorSettings,
+    /// Last accepted frame (the reference for jump and order checks).
+    last: Option<CameraFrame>,
+    /// Highest tick seen (accepted or not, for duplicate/order checks).
+    last_tick: Option<u64>,
+    last_t_meas_ns: u64,
+    rejected: u64,
+}
+
+impl PoseValidator {
+    pub fn new(settings: ValidatorSettings) -> Self {
+        Self {
+            settings,
+            last: None,
+            last_tick: None,
+            last_t_meas_ns: 0,
+            rejected: 0,
+        }
+    }
+
+    /// Frames rejected so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    /// Validates one frame. On success returns the pose to publish (the camera's tick and
+    /// t_meas_ns unchanged, status Valid). `now_ns` is the monotonic receive time (kept
+    /// for staleness checks by the caller; the logic uses the frame's own times).
+    pub fn step(&mut self, frame: &CameraFrame, _now_ns: u64) -> Result<Pose, Reject> {
+        let r = self.check(frame);
+        let tick = frame.header.tick;
+        if !matches!(
+            r,
+            Err(Reject::Duplicate { .. }) | Err(Reject::OutOfOrder { .. })
+        ) {
+            self.last_tick = Some(tick);
+            self.last_t_meas_ns = frame.header.t_meas_ns;
+        }
+        match r {
+            Ok(()) => {
+                self.last = Some(*frame);
+                Ok(self.pose_from(frame, frame, PoseStatus::Valid))
+            }
+            Err(e) => {
+                self.rejected += 1;
+                Err(e)
+            }
+        }
+    }
+
+    fn check(&self, f: &CameraFrame) -> Result<(), Reject> {
+        if !all_finite(&f.position_m) || !all_finite(&f.orientation_xyzw) {
+            return Err(Reject::NonFinite);
+        }
+        let tick = f.header.tick;
+        if let Some(last) = self.last_tick {
+            if tick == last {
+                return Err(Reject::Duplicate { tick });
+            }
+            if tick < last || f.header.t_meas_ns <= self.last_t_meas_ns {
+                return Err(Reject::OutOfOrder { tick, last });
+            }
+        }
+        if f.tracked == 0 {
+            return Err(Reject::TrackingLost);
+        }
+        if let Some(prev) = &self.last {
+            let dt_s = f.header.t_meas_ns.saturating_sub(prev.header.t_meas_ns) as f64 * 1e-9;
+            let d: f64 = (0..3)
+                .map(|i| (f.position_m[i] - prev.position_m[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let limit = self.settings.v_max_mps * dt_s + self.settings.noise_margin_m;
+            if d > limit {
+                return Err(Reject::Jump {
+                    distance_m: d,
+                    limit_m: limit,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn pose_from(&self, header_of: &CameraFrame, pos_of: &CameraFrame, s: PoseStatus) -> Pose {
+        Pose {
+            header: header_of.header,
+            position_m: pos_of.position_m,
+            orientation_xyzw: pos_of.orientation_xyzw,
+            status: s as u32,
+            _pad: 0,
+            rejected_total: self.rejected,
+        }
+    }
+
+    /// The pose to publish for a rejected frame whose tick the chain still needs
+    /// ([`Reject::publishes_stale`]): the frame's header, the last accepted position,
+    /// status Stale. `None` before any frame was accepted.
+    pub fn stale_pose(&self, frame: &CameraFrame) -> Option<Pose> {
+        self.last
+            .as_ref()
+            .map(|last| self.pose_from(frame, last, PoseStatus::Stale))
+    }
+}
+
+/// Where camera frames come from (the sim's `camera` topic now; VRPN, NatNet or an
+/// MCAP replay later).
+pub trait PoseSource {
+    /// The error of this source.
+    type Error: std::error::Error + Send + Sync + 'static;
+    /// The next unread frame, if any; never blocks.
+    fn next_frame(&mut self) -> Result<Option<CameraFrame>, Self::Error>;
+}
+
+/// The `camera` topic as a [`PoseSource`].
+impl PoseSource for crate::node::Subscriber<CameraFrame> {
+    type Error = crate::node::NodeError;
+    fn next_frame(&mut self) -> Result<Option<CameraFrame>, Self::Error> {
+        self.receive()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn frame(tick: u64, x: f64) -> CameraFrame {
+        let mut f = CameraFrame {
+            position_m: [x, 0.2, 0.3],
+            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            tracked: 1,
+            ..CameraFrame::default()
+        };
+        f.header.tick = tick;
+        f.header.t_meas_ns = 1_000 * MS + tick * MS;
+        f
+    }
+
+    fn validator() -> PoseValidator {
+        PoseValidator::new(ValidatorSettings::default())
+    }
+
+    #[test]
+    fn valid_frame_passes_with_tick_and_t_meas_unchanged() {
+        let mut v = validator();
+        let f = frame(5, 0.1);
+        let p = v.step(&f, 0);
+        assert_eq!(
+            p.map(|p| (p.header.tick, p.header.t_meas_ns)),
+            Ok((5, f.header.t_meas_ns))
+        );
+        assert_eq!(p.map(|p| p.status), Ok(PoseStatus::Valid as u32));
+        assert_eq!(v.rejected(), 0);
+    }
+
+    #[test]
+    fn non_finite_position_or_orientation_is_rejected_and_counted() {
+        let mut v = validator();
+        let mut f = frame(1, f64::NAN);
+        assert_eq!(v.step(&f, 0), Err(Reject::NonFinite));
+        f = frame(2, 0.1);
+        f.orientation_xyzw[3] = f64::INFINITY;
+        assert_eq!(v.step(&f, 0), Err(Reject::NonFinite));
+        assert_eq!(v.rejected(), 2);
+    }
+
+    #[test]
+    fn jump_beyond_v_max_dt_is_rejected_but_slower_motion_passes() {
+        let mut v = validator();
+        assert!(v.step(&frame(1, 0.100), 0).is_ok());
+        // 1 ms later: limit = 2 m/s · 1 ms + 2 mm = 4 mm.
+        assert!(v.step(&frame(2, 0.103), 0).is_ok());
+        assert!(matches!(
+            v.step(&frame(3, 0.110), 0),
+            Err(Reject::Jump { .. })
+        ));
+        // The limit grows with the time since the last accepted frame (2 ms → 6 mm).
+        assert!(v.step(&frame(4, 0.108), 0).is_ok());
+        assert_eq!(v.rejected(), 1);
+    }
+
+    #[test]
+    fn duplicate_and_out_of_order_ticks_are_rejected() {
+        let mut v = validator();
+        assert!(v.step(&frame(10, 0.1), 0).is_ok());
+        assert_eq!(
+            v.step(&frame(10, 0.1), 0),
+            Err(Reject::Duplicate { tick: 10 })
+        );
+        assert_eq!(
+            v.step(&frame(9, 0.1), 0),
+            Err(Reject::OutOfOrder { tick: 9, last: 10 })
+        );
+        assert!(v.step(&frame(11, 0.1), 0).is_ok());
+        assert_eq!(v.rejected(), 2);
+    }
+
+    #[test]
+    fn frozen_measurement_clock_is_rejected_as_out_of_order() {
+        let mut v = validator();
+        assert!(v.step(&frame(1, 0.1), 0).is_ok());
+        let mut f = frame(2, 0.1);
+        f.header.t_meas_ns = frame(1, 0.1).header.t_meas_ns;
+        assert!(matches!(v.step(&f, 0), Err(Reject::OutOfOrder { .. })));
+    }
+
+    #[test]
+    fn lost_tracking_is_rejected_and_serves_a_stale_pose_at_the_last_position() {
+        let mut v = validator();
+        assert!(v.step(&frame(1, 0.1), 0).is_ok());
+        let mut f = frame(2, 0.5);
+        f.tracked = 0;
+        let r = v.step(&f, 0);
+        assert_eq!(r, Err(Reject::TrackingLost));
+        assert!(r.err().is_some_and(|e| e.publishes_stale()));
+        let stale = v.stale_pose(&f);
+        assert_eq!(stale.map(|p| p.header.tick), Some(2));
+        assert_eq!(stale.map(|p| p.position_m[0]), Some(0.1));
+        assert_eq!(stale.map(|p| p.status), Some(PoseStatus::Stale as u32));
+        assert_eq!(stale.map(|p| p.rejected_total), Some(1));
+        assert!(!Reject::Duplicate { tick: 1 }.publishes_stale());
+    }
+
+    #[test]
+    fn settings_refuse_non_positive_speed() {
+        let s = ValidatorSettings {
+            v_max_mps: 0.0,
+            ..ValidatorSettings::default()
+        };
+        assert_eq!(
+            s.validate("mocap").map_err(|e| e.key),
+            Err("v_max_mps".to_string())
+        );
+        assert!(ValidatorSettings::default().validate("mocap").is_ok());
+    }
+}
