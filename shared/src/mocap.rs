@@ -184,8 +184,9 @@ pub trait PoseSource {
     fn next_frame(&mut self) -> Result<Option<CameraFrame>, Self::Error>;
 }
 
-/// The `camera` topic as a [`PoseSource`].
-impl PoseSource for crate::node::Subscriber<CameraFrame> {
+/// The `camera` topic as a [`PoseSource`] (by shared reference, so the same subscriber
+/// can also wake a [`crate::node::Waiter`]).
+impl PoseSource for &crate::node::Subscriber<CameraFrame> {
     type Error = crate::node::NodeError;
     fn next_frame(&mut self) -> Result<Option<CameraFrame>, Self::Error> {
         self.receive()

@@ -1,1 +1,203 @@
-fn main() {}
+//! taut-sim: the physical world when no robot is attached.
+//!
+//! Tick k: publish `camera` (noisy, delayed), `sim/sensors` and `sim/truth` for k, get the
+//! `drive/command` for tick k, advance the plant one period. Real time: the command is the
+//! newest one when the absolute deadline k+1 comes (a command for another tick is a
+//! deadline miss; the previous setpoints are held). Lockstep: wait until the command for k
+//! arrives. Before `system/command` says Arm the world is frozen (plant not stepped) and
+//! frames go out at `--idle-rate`, so every stage can come up and report ready; ticks keep
+//! counting so the chain runs on them. Until a first drive command arrives the plant holds
+//! its initial (gravity-holding) tensions. Stops on Shutdown, SIGINT/SIGTERM or `--duration`.
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use std::path::PathBuf;
+use std::time::Duration;
+use taut::msg::{CameraFrame, Command, DriveCommand, Header, NodeState, SensorFrame, Truth};
+use taut::node::{now_ns, CommandTracker, NodeBuilder, PeriodicTimer, Publisher, Wake};
+use taut::plant::{Plant, PlantParams};
+use taut::robot::Robot;
+use taut::topics;
+
+#[derive(Parser, Debug)]
+#[command(about = "The simulated robot: plant, drives, force sensors, encoders and camera.")]
+struct Args {
+    /// Robot file (TOML); default: the built-in lab robot.
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Plant file (TOML, true-world mismatch); default: the built-in lab world.
+    #[arg(long)]
+    plant: Option<PathBuf>,
+    /// Tick rate, Hz.
+    #[arg(long, default_value_t = 1000.0)]
+    rate: f64,
+    /// Step only when the drive command for the current tick has arrived.
+    #[arg(long)]
+    lockstep: bool,
+    /// Stop after this much simulated time once armed, s.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Frame rate while not armed (world frozen), Hz.
+    #[arg(long, default_value_t = 10.0)]
+    idle_rate: f64,
+}
+
+struct World {
+    plant: Plant,
+    setpoints: Vec<f64>,
+    camera: Publisher<CameraFrame>,
+    sensors: Publisher<SensorFrame>,
+    truth: Publisher<Truth>,
+}
+
+impl World {
+    fn publish(&mut self, k: u64) -> Result<()> {
+        let header = Header {
+            tick: k,
+            t_meas_ns: now_ns(),
+            ..Header::default()
+        };
+        let cam = CameraFrame {
+            header,
+            position_m: self.plant.camera().into(),
+            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            tracked: 1,
+            _pad: 0,
+        };
+        self.camera.publish(cam)?;
+        let mut s = SensorFrame {
+            header,
+            ..SensorFrame::default()
+        };
+        let n = self.setpoints.len().min(taut::msg::MAX_CABLES);
+        s.n_cables = n as u32;
+        s.tension_n[..n].copy_from_slice(&self.plant.measured_tensions_n()[..n]);
+        s.cable_length_m[..n].copy_from_slice(&self.plant.cable_lengths_m()[..n]);
+        self.sensors.publish(s)?;
+        let (p, v) = self.plant.truth();
+        self.truth.publish(Truth {
+            header,
+            position_m: p.into(),
+            velocity_mps: v.into(),
+        })?;
+        Ok(())
+    }
+
+    /// Takes a command's tensions if it is for tick `k`; returns whether it was.
+    fn apply(&mut self, cmd: Option<DriveCommand>, k: u64) -> bool {
+        match cmd {
+            Some(c) if c.header.tick == k && taut::msg::all_finite(&c.tension_n) => {
+                let n = self.setpoints.len();
+                self.setpoints.copy_from_slice(&c.tension_n[..n]);
+                true
+            }
+            _ => false,
+        }
+    }
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    if !(args.rate.is_finite() && args.rate > 0.0 && args.idle_rate > 0.0) {
+        bail!("--rate and --idle-rate must be finite and > 0 Hz");
+    }
+    let robot = match &args.robot {
+        Some(p) => Robot::load(p).context("loading the robot")?,
+        None => Robot::lab_default().context("the built-in robot")?,
+    };
+    let params = match &args.plant {
+        Some(p) => PlantParams::load(p).context("loading the plant")?,
+        None => PlantParams::lab_default(),
+    };
+    let node = NodeBuilder::new("sim")
+        .create()
+        .context("starting the node")?;
+    let plant = Plant::new(&robot, params, robot.home_m);
+    let mut w = World {
+        setpoints: plant.measured_tensions_n().to_vec(),
+        plant,
+        camera: node.publisher(&topics::CAMERA)?,
+        sensors: node.publisher(&topics::SIM_SENSORS)?,
+        truth: node.publisher(&topics::SIM_TRUTH)?,
+    };
+    let drive = node.subscriber(&topics::DRIVE_COMMAND)?;
+    let system = node.subscriber(&topics::SYSTEM_COMMAND)?;
+    let ws = node.waitset()?;
+    let mut waiter = node.waiter(&ws, &[&drive, &system])?;
+    let period_ns = (1e9 / args.rate) as u64;
+    let dt_s = period_ns as f64 * 1e-9;
+    let idle = Duration::from_secs_f64(1.0 / args.idle_rate);
+    let mut cmds = CommandTracker::default();
+    let (mut k, mut k_armed) = (0u64, 0u64);
+    let mut timer: Option<PeriodicTimer> = None;
+    node.set_state(NodeState::Ready);
+    while !node.shutdown_requested() {
+        cmds.update(&system)?;
+        match cmds.command() {
+            Some(Command::Shutdown) => break,
+            Some(Command::Arm) => {}
+            _ if timer.is_none() && k_armed == 0 => {
+                // Not armed yet: frozen world, slow frames.
+                w.publish(k)?;
+                k += 1;
+                if waiter.wait(idle)? == Wake::Shutdown {
+                    break;
+                }
+                continue;
+            }
+            _ => {}
+        }
+        node.set_state(NodeState::Running);
+        w.publish(k)?;
+        let got = if args.lockstep {
+            wait_for_command(&mut waiter, &drive, k)?
+        } else {
+            let t = match timer.as_mut() {
+                Some(t) => t,
+                None => timer.insert(PeriodicTimer::new(now_ns(), period_ns)?),
+            };
+            match t.wait_next(&node) {
+                Some(tick) => node.add_deadline_misses(tick.missed),
+                None => break,
+            }
+            node.heartbeat_if_due(now_ns())?;
+            drive.latest()?
+        };
+        if !w.apply(got, k) {
+            node.add_deadline_misses(1);
+        }
+        w.plant.step(&w.setpoints, dt_s);
+        node.add_ticks(1);
+        k += 1;
+        k_armed += 1;
+        if args.duration.is_some_and(|d| k_armed as f64 * dt_s >= d) {
+            break;
+        }
+    }
+    node.set_state(NodeState::Stopping);
+    node.heartbeat()?;
+    Ok(())
+}
+
+/// Lockstep: waits (woken by `drive/command`) until the command for tick `k` arrives.
+/// `None` on shutdown or when no command came for 2 s (the previous setpoints hold).
+fn wait_for_command(
+    waiter: &mut taut::node::Waiter<'_, '_>,
+    drive: &taut::node::Subscriber<DriveCommand>,
+    k: u64,
+) -> Result<Option<DriveCommand>> {
+    let give_up = now_ns() + 2_000_000_000;
+    loop {
+        if let Some(c) = drive.receive_until(|c| c.header.tick >= k)? {
+            return Ok(Some(c));
+        }
+        let left = give_up.saturating_sub(now_ns());
+        if left == 0 {
+            return Ok(None);
+        }
+        match waiter.wait(Duration::from_nanos(left))? {
+            Wake::Shutdown => return Ok(None),
+            Wake::Inputs(_) | Wake::Timeout => {}
+        }
+    }
+}
