@@ -428,6 +428,14 @@ impl TautNode {
     pub fn ticks(&self) -> u64 {
         self.stats.ticks.get()
     }
+    /// Deadline misses counted so far.
+    pub fn deadline_misses(&self) -> u64 {
+        self.stats.deadline_misses.get()
+    }
+    /// Rejected input samples counted so far.
+    pub fn rejected(&self) -> u64 {
+        self.stats.rejected.get()
+    }
 
     /// Publishes a heartbeat now.
     pub fn heartbeat(&self) -> Result<(), NodeError> {

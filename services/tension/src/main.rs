@@ -1,1 +1,141 @@
-fn main() {}
+//! taut-tension: cable tensions for the active controller's wrench.
+//!
+//! Woken by `wrench/a`, `wrench/b` and `pose`. The active slot comes from
+//! `system/command` (slot a before any command); only an Active command from that slot is
+//! followed: J at `cmd.jacobian_position_m`, `TensionSolver::solve`, published on
+//! `tension` with the command's tick/t_meas. Hold (FAULTS 1): when a pose's tick gets no
+//! active command within 3 periods (its controller is late, dead, in standby, or absent),
+//! the tensions for that tick are gravity compensation at that pose, status Hold.
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use std::path::PathBuf;
+use std::time::Duration;
+use taut::kinematics::structure_matrix;
+use taut::msg::{Command, ControllerMode, Header, NodeState, Pose, TensionSetpoint, TensionStatus};
+use taut::node::{now_ns, CommandTracker, NodeBuilder, Wake};
+use taut::robot::Robot;
+use taut::tension::{TensionSettings, TensionSolution, TensionSolver};
+use taut::topics;
+
+#[derive(Parser, Debug)]
+#[command(
+    about = "Tension distribution: wrench command to cable tensions, gravity hold when stale."
+)]
+struct Args {
+    /// Robot file (TOML); default: the built-in lab robot.
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Control rate, Hz (the hold triggers after 3 periods without a command).
+    #[arg(long, default_value_t = 1000.0)]
+    rate: f64,
+    /// Lockstep: the hold waits at least 50 ms for the command (slow machines).
+    #[arg(long)]
+    lockstep: bool,
+}
+
+fn setpoint(sol: &TensionSolution, header: Header, controller_id: u64) -> TensionSetpoint {
+    TensionSetpoint {
+        header: Header {
+            tick: header.tick,
+            t_meas_ns: header.t_meas_ns,
+            ..Header::default()
+        },
+        controller_id,
+        n_cables: sol.n_cables as u32,
+        status: sol.status as u32,
+        tension_n: sol.tension_n,
+        residual_n: sol.residual_n,
+        solve_time_us: sol.solve_time_us,
+    }
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    if !(args.rate.is_finite() && args.rate > 0.0) {
+        bail!("--rate must be finite and > 0 Hz, got {}", args.rate);
+    }
+    let robot = match &args.robot {
+        Some(p) => Robot::load(p).context("loading the robot")?,
+        None => Robot::lab_default().context("the built-in robot")?,
+    };
+    let mut solver = TensionSolver::new(robot.n_cables(), TensionSettings::from_robot(&robot))
+        .map_err(|e| anyhow::anyhow!("tension solver: {e}"))?;
+    let period_ns = (1e9 / args.rate) as u64;
+    let stale_ns = if args.lockstep {
+        (3 * period_ns).max(50_000_000)
+    } else {
+        3 * period_ns
+    };
+
+    let node = NodeBuilder::new("tension")
+        .create()
+        .context("starting the node")?;
+    let wrench = [
+        node.subscriber(&topics::WRENCH_A)?,
+        node.subscriber(&topics::WRENCH_B)?,
+    ];
+    let pose = node.subscriber(&topics::POSE)?;
+    let system = node.subscriber(&topics::SYSTEM_COMMAND)?;
+    let out = node.publisher(&topics::TENSION)?;
+    let ws = node.waitset()?;
+    let mut waiter = node.waiter(&ws, &[&wrench[0], &wrench[1], &pose, &system])?;
+    let mut cmds = CommandTracker::default();
+    // The newest pose with no tension published yet, and when it arrived.
+    let mut pending: Option<(Pose, u64)> = None;
+    let mut latest_pose: Option<Pose> = None;
+    let mut last_tick: Option<u64> = None;
+    node.set_state(NodeState::Ready);
+    loop {
+        let timeout = match pending {
+            Some((_, at)) => Duration::from_nanos((at + stale_ns).saturating_sub(now_ns()).max(1)),
+            None => Duration::from_secs(1),
+        };
+        if waiter.wait(timeout)? == Wake::Shutdown {
+            break;
+        }
+        if cmds.update(&system)? && cmds.command() == Some(Command::Shutdown) {
+            break;
+        }
+        let active = cmds.latest.map_or(0, |c| c.active_slot as usize).min(1);
+        if let Some(p) = pose.latest()? {
+            latest_pose = Some(p);
+            if last_tick.is_none_or(|t| p.header.tick > t) {
+                pending = Some((p, now_ns()));
+            }
+        }
+        let _ = wrench[1 - active].latest()?; // the other slot is not followed
+        while let Some(c) = wrench[active].receive()? {
+            let fresh = last_tick.is_none_or(|t| c.header.tick > t);
+            if c.mode != ControllerMode::Active as u32 || !fresh {
+                continue;
+            }
+            let w = [c.wrench_n[0], c.wrench_n[1], c.wrench_n[2]].into();
+            let sol = solver.solve(&structure_matrix(&robot, &c.jacobian_position_m.into()), &w);
+            out.publish(setpoint(&sol, c.header, c.controller_id))?;
+            last_tick = Some(c.header.tick);
+            node.add_ticks(1);
+            node.set_state(NodeState::Running);
+            if pending.is_some_and(|(p, _)| p.header.tick <= c.header.tick) {
+                pending = None;
+            }
+        }
+        if let Some((p, at)) = pending {
+            if now_ns().saturating_sub(at) >= stale_ns {
+                // Hold: gravity compensation at the newest pose.
+                let at_pose = latest_pose.unwrap_or(p);
+                let j = structure_matrix(&robot, &at_pose.position_m.into());
+                let mut sol = solver.solve(&j, &robot.gravity_load());
+                sol.status = TensionStatus::Hold;
+                out.publish(setpoint(&sol, p.header, 0))?;
+                last_tick = Some(p.header.tick);
+                pending = None;
+                node.add_deadline_misses(1);
+                node.set_state(NodeState::Holding);
+            }
+        }
+    }
+    node.set_state(NodeState::Stopping);
+    node.heartbeat()?;
+    Ok(())
+}
