@@ -140,7 +140,7 @@ fn main() -> Result<()> {
                 // Not armed yet: frozen world, slow frames.
                 w.publish(k)?;
                 k += 1;
-                if waiter.wait(idle)? == Wake::Shutdown {
+                if !idle_wait(&mut waiter, &drive, &system, &mut cmds, idle)? {
                     break;
                 }
                 continue;
@@ -177,6 +177,31 @@ fn main() -> Result<()> {
     node.set_state(NodeState::Stopping);
     node.heartbeat()?;
     Ok(())
+}
+
+/// Waits out one idle period (drive commands are read and dropped); returns early when
+/// the operator's command changes, and `false` on shutdown.
+fn idle_wait(
+    waiter: &mut taut::node::Waiter<'_, '_>,
+    drive: &taut::node::Subscriber<DriveCommand>,
+    system: &taut::node::Subscriber<taut::msg::SystemCommand>,
+    cmds: &mut CommandTracker,
+    idle: Duration,
+) -> Result<bool> {
+    let until = now_ns() + idle.as_nanos() as u64;
+    loop {
+        let left = until.saturating_sub(now_ns());
+        if left == 0 {
+            return Ok(true);
+        }
+        if waiter.wait(Duration::from_nanos(left))? == Wake::Shutdown {
+            return Ok(false);
+        }
+        drive.latest()?;
+        if cmds.update(system)? {
+            return Ok(true);
+        }
+    }
 }
 
 /// Lockstep: waits (woken by `drive/command`) until the command for tick `k` arrives.
