@@ -5,10 +5,14 @@ use clap::{Parser, Subcommand};
 
 mod plot;
 mod report;
+mod launchfile;
 mod sim;
+mod supervisor;
+mod up;
 
 /// taut: real-time control of a cable-driven parallel robot (CDPR).
 ///
+/// `taut up` launches the process set (on the built-in simulated robot by default);
 /// `taut sim` runs the closed loop in one process, faster than real time;
 /// `taut report` recomputes a run's summary from its MCAP log.
 #[derive(Debug, Parser)]
@@ -20,6 +24,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Cmd {
+    /// Launch the process set, run a trajectory, stop in order, print the summary (the main job).
+    Up(up::UpArgs),
     /// Closed loop in one process, faster than real time; prints the paper's Table I.
     Sim(sim::SimArgs),
     /// Summarise a run from its MCAP log: tracking error, tensions, latency, drops.
@@ -29,6 +35,7 @@ enum Cmd {
 fn main() {
     let cli = Cli::parse();
     let res: Result<()> = match cli.cmd {
+        Cmd::Up(a) => up::run_up(a),
         Cmd::Sim(a) => sim::run_sim(a),
         Cmd::Report(a) => report::run_report(a),
     };

@@ -9,15 +9,20 @@
 //! - [`plant`]: the simulated robot (cables, drives, friction, camera);
 //! - [`closed_loop`]: the single-process closed loop behind `taut sim`;
 //! - [`node`]: the node runtime every service is built on (iceoryx2);
+//! - [`mocap`], [`drive`]: the pure logic of the mocap and driveio services
+//!   (pose validation; clamp, rate limit, watchdog, arming);
+//! - [`mcaplog`], [`logsink`]: the MCAP run log and the logger's writer thread;
 //! - [`mcaplog`]: the MCAP run log (JSON samples with JSON Schemas), writer and reader;
 //! - [`config`]: TOML loading with errors that name file, key and reason.
 
 pub mod closed_loop;
 pub mod config;
 pub mod control;
+pub mod drive;
 pub mod kinematics;
 pub mod logsink;
 pub mod mcaplog;
+pub mod mocap;
 pub mod msg;
 pub mod node;
 pub mod plant;

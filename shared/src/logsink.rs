@@ -64,7 +64,7 @@ impl LogSink {
 
     /// Queues one sample for `ch`, stamped with its receive time. Never blocks:
     /// returns false (and counts a drop) when the queue is full.
-    pub fn submit<T: Sample + Send>(&self, ch: ChannelId, sample: T, log_time_ns: u64) -> bool {
+    pub fn submit<T: Sample>(&self, ch: ChannelId, sample: T, log_time_ns: u64) -> bool {
         let Some(tx) = &self.tx else { return false };
         let job: Job = Box::new(move |log: &mut McapLog| log.write(ch, &sample, log_time_ns));
         match tx.try_send(job) {

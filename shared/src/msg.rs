@@ -416,7 +416,7 @@ impl Health {
 
 /// Every sample type starts with a [`Header`]; this gives generic code access to it.
 pub trait Sample:
-    Copy + core::fmt::Debug + Serialize + JsonSchema + ZeroCopySend + 'static
+    Copy + Send + core::fmt::Debug + Serialize + JsonSchema + ZeroCopySend + 'static
 {
     fn header(&self) -> &Header;
     fn header_mut(&mut self) -> &mut Header;

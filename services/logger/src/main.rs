@@ -47,7 +47,7 @@ struct TopicDrain<T: Sample> {
     ch: ChannelId,
 }
 
-impl<T: Sample + Send> Drain for TopicDrain<T> {
+impl<T: Sample> Drain for TopicDrain<T> {
     fn input(&self) -> &dyn Input {
         &self.sub
     }
