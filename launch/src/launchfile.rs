@@ -89,8 +89,15 @@ pub enum RestartPolicy {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessSpec {
-    /// Name; also the node name it reports on `health`.
+    /// Name, unique in the file.
     pub name: String,
+    /// Node name it reports on `health`, if not `name` (e.g. `controller-a`).
+    #[serde(default)]
+    pub node: Option<String>,
+    /// Arguments added when the supervisor restarts it (e.g. `--standby`: a restarted
+    /// controller never takes control by itself). Default none.
+    #[serde(default)]
+    pub restart_args: Vec<String>,
     /// Executable: a bare name is looked up beside `taut`, then on PATH.
     pub binary: String,
     /// Arguments, with placeholders.
@@ -136,6 +143,13 @@ fn default_true() -> bool {
     true
 }
 
+impl ProcessSpec {
+    /// The node name this process reports on `health`.
+    pub fn node_name(&self) -> &str {
+        self.node.as_deref().unwrap_or(&self.name)
+    }
+}
+
 /// A validated launch file with its location (relative paths resolve against it).
 #[derive(Debug, Clone)]
 pub struct Launch {
@@ -167,11 +181,28 @@ impl Launch {
         if file.process.is_empty() {
             return c.fail("process", "the launch file lists no process");
         }
-        let known = ["{robot}", "{law}", "{trajectory}", "{gains}", "{rate}", "{log}", "{lockstep}", "{standby}"];
+        let known = [
+            "{robot}",
+            "{law}",
+            "{trajectory}",
+            "{gains}",
+            "{rate}",
+            "{log}",
+            "{lockstep}",
+            "{standby}",
+        ];
         for (i, p) in file.process.iter().enumerate() {
             let key = |k: &str| format!("process[{i}].{k}");
-            if p.name.is_empty() || !p.name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_') {
-                return c.fail(&key("name"), format!("`{}`: use letters, digits, - and _", p.name));
+            if p.name.is_empty()
+                || !p
+                    .name
+                    .chars()
+                    .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
+            {
+                return c.fail(
+                    &key("name"),
+                    format!("`{}`: use letters, digits, - and _", p.name),
+                );
             }
             if file.process[..i].iter().any(|q| q.name == p.name) {
                 return c.fail(&key("name"), format!("`{}` is listed twice", p.name));
@@ -181,10 +212,16 @@ impl Launch {
             }
             for a in &p.args {
                 if let Some(start) = a.find('{') {
-                    let end = a[start..].find('}').map(|e| start + e + 1).unwrap_or(a.len());
+                    let end = a[start..]
+                        .find('}')
+                        .map(|e| start + e + 1)
+                        .unwrap_or(a.len());
                     let ph = &a[start..end];
                     if !known.contains(&ph) {
-                        return c.fail(&key("args"), format!("unknown placeholder `{ph}`; known: {}", known.join(" ")));
+                        return c.fail(
+                            &key("args"),
+                            format!("unknown placeholder `{ph}`; known: {}", known.join(" ")),
+                        );
                     }
                 }
             }
@@ -289,7 +326,15 @@ mod tests {
             log: "x.mcap".into(),
             lockstep: false,
         };
-        let a = expand(&["--law".into(), "{law}".into(), "{lockstep}".into(), "--rate={rate}".into()], &v);
+        let a = expand(
+            &[
+                "--law".into(),
+                "{law}".into(),
+                "{lockstep}".into(),
+                "--rate={rate}".into(),
+            ],
+            &v,
+        );
         assert_eq!(a, vec!["--law", "pid", "--rate=500"]);
     }
 }

@@ -3,9 +3,9 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod launchfile;
 mod plot;
 mod report;
-mod launchfile;
 mod sim;
 mod supervisor;
 mod up;

@@ -35,11 +35,19 @@ pub struct Proc {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
     /// The process exited; it will be restarted after the backoff.
-    Exited { name: String, status: String, restart_in_s: f64 },
+    Exited {
+        name: String,
+        status: String,
+        restart_in_s: f64,
+    },
     /// The process was restarted.
     Restarted { name: String, count: usize },
     /// The process exited and will not come back.
-    Gone { name: String, status: String, critical: bool },
+    Gone {
+        name: String,
+        status: String,
+        critical: bool,
+    },
 }
 
 pub struct Supervisor {
@@ -57,7 +65,10 @@ pub fn find_binary(name: &str) -> Result<PathBuf> {
         bail!("binary `{name}` does not exist");
     }
     let mut searched = Vec::new();
-    if let Some(dir) = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf)) {
+    if let Some(dir) = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf))
+    {
         let c = dir.join(name);
         if c.is_file() {
             return Ok(c);
@@ -96,18 +107,39 @@ pub fn tail(path: &Path, n: usize) -> String {
 
 impl Supervisor {
     /// Resolves every binary first, so a missing one fails before anything starts.
-    pub fn new(specs: Vec<(ProcessSpec, Vec<String>)>, log_stem: &Path, prefix: &str) -> Result<Self> {
+    pub fn new(
+        specs: Vec<(ProcessSpec, Vec<String>)>,
+        log_stem: &Path,
+        prefix: &str,
+    ) -> Result<Self> {
         let mut procs = Vec::new();
         for (spec, args) in specs {
-            let exe = find_binary(&spec.binary).with_context(|| format!("process `{}`", spec.name))?;
+            let exe =
+                find_binary(&spec.binary).with_context(|| format!("process `{}`", spec.name))?;
             let log = PathBuf::from(format!("{}.{}.log", log_stem.display(), spec.name));
-            procs.push(Proc { spec, args, exe, log, child: None, restarts: Vec::new(), next_start: None, gone: None });
+            procs.push(Proc {
+                spec,
+                args,
+                exe,
+                log,
+                child: None,
+                restarts: Vec::new(),
+                next_start: None,
+                gone: None,
+            });
         }
-        Ok(Self { procs, prefix: prefix.to_string() })
+        Ok(Self {
+            procs,
+            prefix: prefix.to_string(),
+        })
     }
 
     fn spawn(&self, p: &Proc, extra: &[&str]) -> Result<Child> {
-        let out = File::options().create(true).append(true).open(&p.log).with_context(|| format!("{}", p.log.display()))?;
+        let out = File::options()
+            .create(true)
+            .append(true)
+            .open(&p.log)
+            .with_context(|| format!("{}", p.log.display()))?;
         let err = out.try_clone()?;
         let mut cmd = Command::new(&p.exe);
         cmd.args(&p.args)
@@ -127,7 +159,8 @@ impl Supervisor {
                 Ok(())
             });
         }
-        cmd.spawn().with_context(|| format!("cannot start `{}` ({})", p.spec.name, p.exe.display()))
+        cmd.spawn()
+            .with_context(|| format!("cannot start `{}` ({})", p.spec.name, p.exe.display()))
     }
 
     /// Starts the process at `i`.
@@ -139,11 +172,14 @@ impl Supervisor {
 
     /// Pid of a running process.
     pub fn pid(&self, name: &str) -> Option<u32> {
-        self.procs.iter().find(|p| p.spec.name == name).and_then(|p| p.child.as_ref().map(|c| c.id()))
+        self.procs
+            .iter()
+            .find(|p| p.spec.name == name)
+            .and_then(|p| p.child.as_ref().map(|c| c.id()))
     }
 
-    /// Reaps exits and performs due restarts. Restarted controllers come back in
-    /// standby (`--standby`), never in control.
+    /// Reaps exits and performs due restarts (with the process's `restart_args`:
+    /// a restarted controller comes back in standby, never in control).
     pub fn poll(&mut self) -> Vec<Event> {
         let mut events = Vec::new();
         let now = Instant::now();
@@ -159,18 +195,30 @@ impl Supervisor {
             let due = self.procs[i].next_start.is_some_and(|t| now >= t);
             if due {
                 self.procs[i].next_start = None;
-                let extra: &[&str] = if self.procs[i].spec.name.starts_with("controller") { &["--standby"] } else { &[] };
-                match self.spawn(&self.procs[i], extra) {
+                let extra: Vec<&str> = self.procs[i]
+                    .spec
+                    .restart_args
+                    .iter()
+                    .map(String::as_str)
+                    .collect();
+                match self.spawn(&self.procs[i], &extra) {
                     Ok(c) => {
                         self.procs[i].child = Some(c);
                         self.procs[i].restarts.push(now);
                         let count = self.procs[i].restarts.len();
-                        events.push(Event::Restarted { name: self.procs[i].spec.name.clone(), count });
+                        events.push(Event::Restarted {
+                            name: self.procs[i].spec.name.clone(),
+                            count,
+                        });
                     }
                     Err(e) => {
                         let p = &mut self.procs[i];
                         p.gone = Some(format!("{e:#}"));
-                        events.push(Event::Gone { name: p.spec.name.clone(), status: format!("{e:#}"), critical: p.spec.critical });
+                        events.push(Event::Gone {
+                            name: p.spec.name.clone(),
+                            status: format!("{e:#}"),
+                            critical: p.spec.critical,
+                        });
                     }
                 }
             }
@@ -192,16 +240,33 @@ impl Supervisor {
         if wants && n < p.spec.max_restarts {
             let delay = p.spec.backoff_s * 2f64.powi(n as i32);
             p.next_start = Some(now + Duration::from_secs_f64(delay));
-            return Event::Exited { name: p.spec.name.clone(), status, restart_in_s: delay };
+            return Event::Exited {
+                name: p.spec.name.clone(),
+                status,
+                restart_in_s: delay,
+            };
         }
-        let why = if wants { format!("{status}; restart budget of {} in {:.0} s used up", p.spec.max_restarts, p.spec.restart_window_s) } else { status };
+        let why = if wants {
+            format!(
+                "{status}; restart budget of {} in {:.0} s used up",
+                p.spec.max_restarts, p.spec.restart_window_s
+            )
+        } else {
+            status
+        };
         p.gone = Some(why.clone());
-        Event::Gone { name: p.spec.name.clone(), status: why, critical: p.spec.critical }
+        Event::Gone {
+            name: p.spec.name.clone(),
+            status: why,
+            critical: p.spec.critical,
+        }
     }
 
     /// True when the process is running now.
     pub fn running(&self, name: &str) -> bool {
-        self.procs.iter().any(|p| p.spec.name == name && p.child.is_some())
+        self.procs
+            .iter()
+            .any(|p| p.spec.name == name && p.child.is_some())
     }
 
     /// Stops every process in reverse start order: SIGTERM, then SIGKILL after
@@ -210,14 +275,18 @@ impl Supervisor {
         let mut ended = Vec::new();
         for i in (0..self.procs.len()).rev() {
             self.procs[i].next_start = None;
-            let Some(mut child) = self.procs[i].child.take() else { continue };
+            let Some(mut child) = self.procs[i].child.take() else {
+                continue;
+            };
             let name = self.procs[i].spec.name.clone();
             signal(child.id(), libc::SIGTERM);
             let t0 = Instant::now();
             let how = loop {
                 match child.try_wait() {
                     Ok(Some(st)) => break describe(st),
-                    Ok(None) if t0.elapsed() < grace => std::thread::sleep(Duration::from_millis(10)),
+                    Ok(None) if t0.elapsed() < grace => {
+                        std::thread::sleep(Duration::from_millis(10))
+                    }
                     _ => {
                         let _ = child.kill();
                         let _ = child.wait();

@@ -74,21 +74,30 @@ struct Plan {
 fn plan(a: &UpArgs) -> Result<Plan> {
     let launch = match &a.launch_file {
         Some(p) => Launch::load(p)?,
-        None if Path::new("launch/sim.toml").is_file() => Launch::load(Path::new("launch/sim.toml"))?,
+        None if Path::new("launch/sim.toml").is_file() => {
+            Launch::load(Path::new("launch/sim.toml"))?
+        }
         None => Launch::builtin()?,
     };
     let run = &launch.file.run;
     let law = a.law.clone().unwrap_or_else(|| run.law.clone());
-    law.parse::<LawKind>().map_err(|e| anyhow::anyhow!("--law: {e}"))?;
+    law.parse::<LawKind>()
+        .map_err(|e| anyhow::anyhow!("--law: {e}"))?;
     let gains = a.gains.clone().unwrap_or_else(|| run.gains.clone());
     Gains::from_arg(&gains)?;
     let rate = a.rate.unwrap_or(run.rate_hz);
     if !(rate.is_finite() && rate > 0.0) {
         bail!("--rate: must be a positive number of Hz, got {rate}");
     }
-    let robot_path = a.robot.clone().or_else(|| (!run.robot.is_empty()).then(|| launch.resolve(&run.robot)));
+    let robot_path = a
+        .robot
+        .clone()
+        .or_else(|| (!run.robot.is_empty()).then(|| launch.resolve(&run.robot)));
     let robot = load_robot(&robot_path)?;
-    let trajectory = a.trajectory.clone().unwrap_or_else(|| run.trajectory.clone());
+    let trajectory = a
+        .trajectory
+        .clone()
+        .unwrap_or_else(|| run.trajectory.clone());
     let traj = Trajectory::from_arg(&trajectory, &robot)?;
     check_feasible(&robot, &traj, 1.0 / rate.min(100.0)).context("refusing to start")?;
     let log = match &a.log {
@@ -96,14 +105,16 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         None => PathBuf::from("logs").join(format!("{}.mcap", utc_stamp())),
     };
     if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create log directory {}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create log directory {}", dir.display()))?;
     }
     // Every run records the exact robot it ran: the built-in one is written beside the log.
     let robot_file = match robot_path {
         Some(p) => p,
         None => {
             let p = PathBuf::from(format!("{}.robot.toml", stem(&log).display()));
-            std::fs::write(&p, taut::robot::LAB_6C3D).with_context(|| format!("{}", p.display()))?;
+            std::fs::write(&p, taut::robot::LAB_6C3D)
+                .with_context(|| format!("{}", p.display()))?;
             p
         }
     };
@@ -121,7 +132,13 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         log: log.display().to_string(),
         lockstep: a.lockstep || run.lockstep,
     };
-    Ok(Plan { launch, vars, log, prefix, traj_duration_s: traj.duration_s() })
+    Ok(Plan {
+        launch,
+        vars,
+        log,
+        prefix,
+        traj_duration_s: traj.duration_s(),
+    })
 }
 
 fn stem(p: &Path) -> PathBuf {
@@ -145,7 +162,12 @@ fn utc_stamp() -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
 }
 
 /// The launcher's own ports.
@@ -160,7 +182,10 @@ struct Ports {
 
 impl Ports {
     fn open(prefix: &str) -> Result<Self> {
-        let node = NodeBuilder::new("launcher").prefix(prefix).handle_signals(false).create()?;
+        let node = NodeBuilder::new("launcher")
+            .prefix(prefix)
+            .handle_signals(false)
+            .create()?;
         let command = match node.publisher(&topics::SYSTEM_COMMAND) {
             Err(NodeError::PublisherRefused { .. }) => bail!(
                 "another `taut up` is already running on prefix `{prefix}` (system/command has its one publisher); \
@@ -170,12 +195,24 @@ impl Ports {
         };
         let health = node.subscriber_with_buffer(&topics::HEALTH, 64)?;
         let reference = node.subscriber(&topics::REFERENCE)?;
-        Ok(Self { node, command, health, reference, epoch: 0, beats: BTreeMap::new() })
+        Ok(Self {
+            node,
+            command,
+            health,
+            reference,
+            epoch: 0,
+            beats: BTreeMap::new(),
+        })
     }
 
     fn send(&mut self, c: Command) -> Result<()> {
         self.epoch += 1;
-        let s = SystemCommand { command: c as u32, active_slot: 0, epoch: self.epoch, ..Default::default() };
+        let s = SystemCommand {
+            command: c as u32,
+            active_slot: 0,
+            epoch: self.epoch,
+            ..Default::default()
+        };
         self.command.publish(s)?;
         Ok(())
     }
@@ -190,7 +227,10 @@ impl Ports {
 
     fn is_ready(&self, name: &str) -> bool {
         self.beats.get(name).is_some_and(|h| {
-            matches!(NodeState::from_u32(h.state), Some(NodeState::Ready | NodeState::Running | NodeState::Holding))
+            matches!(
+                NodeState::from_u32(h.state),
+                Some(NodeState::Ready | NodeState::Running | NodeState::Holding)
+            )
         })
     }
 }
@@ -199,7 +239,8 @@ pub fn run_up(a: UpArgs) -> Result<()> {
     let plan = plan(&a)?;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).context("cannot install the Ctrl-C handler")?;
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+        .context("cannot install the Ctrl-C handler")?;
     let specs = plan
         .launch
         .file
@@ -218,7 +259,11 @@ pub fn run_up(a: UpArgs) -> Result<()> {
             plan.vars.law,
             plan.vars.trajectory,
             plan.vars.rate,
-            if plan.vars.lockstep { " (lockstep)" } else { "" },
+            if plan.vars.lockstep {
+                " (lockstep)"
+            } else {
+                ""
+            },
             plan.prefix,
             plan.log.display()
         );
@@ -261,6 +306,7 @@ fn drive_run(
     let t0 = Instant::now();
     let mut last_print = Instant::now();
     let mut seen_running = false;
+    let mut phase: Option<(Option<PlanPhase>, f64)> = None;
     let mut last_ticks = (0u64, Instant::now());
     let mut failures = Vec::new();
     let tty = std::io::stderr().is_terminal();
@@ -273,14 +319,32 @@ fn drive_run(
         ports.read_health()?;
         for ev in sup.poll() {
             match ev {
-                Event::Exited { name, status, restart_in_s } => {
-                    eprintln!("\ntaut up: `{name}` exited ({status}); restarting in {restart_in_s:.1} s");
+                Event::Exited {
+                    name,
+                    status,
+                    restart_in_s,
+                } => {
+                    eprintln!(
+                        "\ntaut up: `{name}` exited ({status}); restarting in {restart_in_s:.1} s"
+                    );
                 }
-                Event::Restarted { name, count } => eprintln!("taut up: `{name}` restarted ({count})"),
-                Event::Gone { name, status, critical } => {
-                    let log = sup.procs.iter().find(|p| p.spec.name == name).map(|p| p.log.clone());
+                Event::Restarted { name, count } => {
+                    eprintln!("taut up: `{name}` restarted ({count})")
+                }
+                Event::Gone {
+                    name,
+                    status,
+                    critical,
+                } => {
+                    let log = sup
+                        .procs
+                        .iter()
+                        .find(|p| p.spec.name == name)
+                        .map(|p| p.log.clone());
                     let t = log.as_deref().map(|l| tail(l, 8)).unwrap_or_default();
-                    let msg = format!("process `{name}` died during the run ({status}); its last output:\n{t}");
+                    let msg = format!(
+                        "process `{name}` died during the run ({status}); its last output:\n{t}"
+                    );
                     if critical {
                         failures.push(msg);
                         return Ok(failures);
@@ -289,7 +353,9 @@ fn drive_run(
                 }
             }
         }
-        let phase = ports.reference.latest()?.map(|r| (PlanPhase::from_u32(r.phase), r.t_traj_s));
+        if let Some(r) = ports.reference.latest()? {
+            phase = Some((PlanPhase::from_u32(r.phase), r.t_traj_s));
+        }
         if let Some((Some(PlanPhase::Running), _)) = phase {
             seen_running = true;
         }
@@ -306,7 +372,8 @@ fn drive_run(
         if progress && last_print.elapsed() >= Duration::from_secs(1) {
             last_print = Instant::now();
             let ticks = ports.beats.get("sim").map(|h| h.ticks).unwrap_or(0);
-            let rate = (ticks.saturating_sub(last_ticks.0)) as f64 / last_ticks.1.elapsed().as_secs_f64().max(1e-3);
+            let rate = (ticks.saturating_sub(last_ticks.0)) as f64
+                / last_ticks.1.elapsed().as_secs_f64().max(1e-3);
             last_ticks = (ticks, Instant::now());
             let misses: u64 = ports.beats.values().map(|h| h.deadline_misses).sum();
             let t_traj = phase.map(|p| p.1).unwrap_or(0.0);
@@ -329,14 +396,23 @@ fn drive_run(
     Ok(failures)
 }
 
-fn wait_ready(plan: &Plan, sup: &mut Supervisor, ports: &mut Ports, stop: &AtomicBool) -> Result<()> {
+fn wait_ready(
+    plan: &Plan,
+    sup: &mut Supervisor,
+    ports: &mut Ports,
+    stop: &AtomicBool,
+) -> Result<()> {
     let timeout = Duration::from_secs_f64(plan.launch.file.run.ready_timeout_s);
     let t0 = Instant::now();
     let ws = ports.node.waitset()?;
     loop {
         for ev in sup.poll() {
             if let Event::Exited { name, status, .. } | Event::Gone { name, status, .. } = ev {
-                let log = sup.procs.iter().find(|p| p.spec.name == name).map(|p| p.log.clone());
+                let log = sup
+                    .procs
+                    .iter()
+                    .find(|p| p.spec.name == name)
+                    .map(|p| p.log.clone());
                 let t = log.as_deref().map(|l| tail(l, 12)).unwrap_or_default();
                 bail!("process `{name}` failed to start ({status}); its output:\n{t}");
             }
@@ -345,7 +421,7 @@ fn wait_ready(plan: &Plan, sup: &mut Supervisor, ports: &mut Ports, stop: &Atomi
         let missing: Vec<&str> = sup
             .procs
             .iter()
-            .filter(|p| p.spec.wait_ready && !ports.is_ready(&p.spec.name))
+            .filter(|p| p.spec.wait_ready && !ports.is_ready(p.spec.node_name()))
             .map(|p| p.spec.name.as_str())
             .collect();
         if missing.is_empty() {
@@ -381,7 +457,11 @@ fn finish(a: &UpArgs, plan: &Plan, failures: &[String]) -> Result<()> {
         None
     };
     if a.json {
-        let mut v = summary.as_ref().map(serde_json::to_value).transpose()?.unwrap_or_else(|| serde_json::json!({}));
+        let mut v = summary
+            .as_ref()
+            .map(serde_json::to_value)
+            .transpose()?
+            .unwrap_or_else(|| serde_json::json!({}));
         v["log"] = serde_json::json!(plan.log.display().to_string());
         v["failures"] = serde_json::json!(failures);
         v["lockstep"] = serde_json::json!(plan.vars.lockstep);

@@ -51,7 +51,9 @@ impl LogSink {
                         c.written.fetch_add(1, Ordering::Relaxed);
                     }
                     Err(e) => {
-                        eprintln!("logger: {e}; dropping every further sample, control is unaffected");
+                        eprintln!(
+                            "logger: {e}; dropping every further sample, control is unaffected"
+                        );
                         c.dropped.fetch_add(1, Ordering::Relaxed);
                         first_error = Some(e);
                     }
@@ -59,7 +61,11 @@ impl LogSink {
             }
             (log.finish(), first_error)
         });
-        Self { tx: Some(tx), handle: Some(handle), counters }
+        Self {
+            tx: Some(tx),
+            handle: Some(handle),
+            counters,
+        }
     }
 
     /// Queues one sample for `ch`, stamped with its receive time. Never blocks:
@@ -88,7 +94,9 @@ impl LogSink {
         match self.handle.take().map(|h| h.join()) {
             Some(Ok((stats, None))) => stats,
             Some(Ok((_, Some(e)))) => Err(e),
-            Some(Err(_)) | None => Err(LogError::Failed { path: std::path::PathBuf::from("<writer thread panicked>") }),
+            Some(Err(_)) | None => Err(LogError::Failed {
+                path: std::path::PathBuf::from("<writer thread panicked>"),
+            }),
         }
     }
 }
@@ -104,7 +112,9 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("taut-sink-{}", std::process::id()));
         let path = dir.join("a.mcap");
         let mut log = McapLog::create(&path, &[]).unwrap_or_else(|e| panic!("{e}"));
-        let ch = log.channel::<Pose>("pose").unwrap_or_else(|e| panic!("{e}"));
+        let ch = log
+            .channel::<Pose>("pose")
+            .unwrap_or_else(|e| panic!("{e}"));
         let sink = LogSink::start(log, 1024);
         for i in 0..500u64 {
             let mut p = Pose::default();
@@ -124,7 +134,9 @@ mod tests {
         let Ok(mut log) = McapLog::create(std::path::Path::new("/dev/full"), &[]) else {
             return; // creation itself reported the full disk: also a correct outcome
         };
-        let Ok(ch) = log.channel::<Pose>("pose") else { return };
+        let Ok(ch) = log.channel::<Pose>("pose") else {
+            return;
+        };
         let sink = LogSink::start(log, 16);
         let mut accepted = 0;
         for _ in 0..10_000 {
@@ -136,6 +148,9 @@ mod tests {
         let written = sink.counters().written.load(Ordering::Relaxed);
         let res = sink.finish();
         assert!(res.is_err(), "a full disk must be reported");
-        assert!(dropped + written >= 10_000 - accepted, "every sample is either written or counted as dropped");
+        assert!(
+            dropped + written >= 10_000 - accepted,
+            "every sample is either written or counted as dropped"
+        );
     }
 }

@@ -100,12 +100,21 @@ fn main() -> Result<()> {
     let extra: Vec<(String, String)> = a
         .meta
         .iter()
-        .map(|kv| kv.split_once('=').map(|(k, v)| (k.to_string(), v.to_string())).context(format!("--meta `{kv}`: expected KEY=VALUE")))
+        .map(|kv| {
+            kv.split_once('=')
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .context(format!("--meta `{kv}`: expected KEY=VALUE"))
+        })
         .collect::<Result<_>>()?;
     metadata.extend(extra.iter().map(|(k, v)| (k.as_str(), v.clone())));
     let node = NodeBuilder::new("logger").create()?;
     let mut log = McapLog::create(&a.out, &metadata)?;
-    let mut s = Subscribe { node: &node, log: &mut log, drains: Vec::new(), error: None };
+    let mut s = Subscribe {
+        node: &node,
+        log: &mut log,
+        drains: Vec::new(),
+        error: None,
+    };
     for_each_topic(&mut s);
     if let Some(e) = s.error {
         return Err(e);
@@ -127,7 +136,10 @@ fn main() -> Result<()> {
                 }
             }
         }
-        let dropped = sink.counters().dropped.load(std::sync::atomic::Ordering::Relaxed);
+        let dropped = sink
+            .counters()
+            .dropped
+            .load(std::sync::atomic::Ordering::Relaxed);
         node.set_dropped(dropped);
     }
     node.set_state(NodeState::Stopping);
@@ -135,8 +147,14 @@ fn main() -> Result<()> {
     for d in &drains {
         d.drain(&sink)?;
     }
-    let stats = sink.finish().with_context(|| format!("finishing {}", a.out.display()))?;
+    let stats = sink
+        .finish()
+        .with_context(|| format!("finishing {}", a.out.display()))?;
     let total: u64 = stats.messages.values().sum();
-    eprintln!("logger: wrote {total} messages in {} chunks to {}", stats.chunks, a.out.display());
+    eprintln!(
+        "logger: wrote {total} messages in {} chunks to {}",
+        stats.chunks,
+        a.out.display()
+    );
     Ok(())
 }
