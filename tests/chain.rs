@@ -2,11 +2,8 @@
 //! lockstep: after Arm the sim advances, every stage carries the tick, the drives are
 //! armed and the platform follows the reference.
 //!
-//! Needs the service binaries built next to this test (`cargo build --release -p
-//! taut-sim -p taut-mocap -p taut-planner -p taut-controller -p taut-tension -p
-//! taut-driveio`); it fails naming the missing binary otherwise.
+//! The harness builds the service binaries first if they are missing or stale.
 
-use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::time::Duration;
 use taut::msg::{self, SystemCommand};
@@ -26,16 +23,8 @@ impl Drop for Procs {
     }
 }
 
-fn bin_dir() -> PathBuf {
-    let exe = std::env::current_exe().unwrap_or_default();
-    exe.parent()
-        .and_then(|d| d.parent())
-        .map(PathBuf::from)
-        .unwrap_or_default()
-}
-
 fn spawn(prefix: &str, name: &str, extra: &[&str]) -> Result<Child, String> {
-    let path = bin_dir().join(format!("taut-{name}"));
+    let path = taut_tests::ensure_built()?.join(format!("taut-{name}"));
     Command::new(&path)
         .args(["--lockstep"])
         .args(extra)
