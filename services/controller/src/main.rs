@@ -1,6 +1,7 @@
 //! taut-controller: one control law on one slot (`wrench/a` or `wrench/b`).
 //!
-//! Woken by `pose`; uses the reference with the same tick. Lockstep: a pose waits until
+//! Woken by `pose`; uses the reference with the same tick. The law state is fresh on every
+//! tick up to and including the first one whose reference is Running. Lockstep: a pose waits until
 //! its reference arrives. Real time: the newest reference is used and a missing one counts
 //! as late. Runs `control::Controller::step` and publishes a `WrenchCommand` on its slot
 //! with tick/t_meas of the pose, its instance id, law, mode and internal state. Mode is
@@ -12,7 +13,9 @@ use clap::{Parser, ValueEnum};
 use std::path::PathBuf;
 use std::time::Duration;
 use taut::control::{Controller, Gains, LawInput, LawKind};
-use taut::msg::{Command, ControllerMode, LawState, NodeState, Pose, Reference, WrenchCommand};
+use taut::msg::{
+    Command, ControllerMode, LawState, NodeState, PlanPhase, Pose, Reference, WrenchCommand,
+};
 use taut::node::{now_ns, CommandTracker, NodeBuilder, Subscriber, Wake};
 use taut::robot::Robot;
 use taut::topics;
@@ -117,6 +120,7 @@ fn main() -> Result<()> {
     let mut standby_until_epoch_after: Option<u64> = args.standby.then_some(0);
     let mut state = LawState::default();
     let mut pending: Option<Pose> = None;
+    let mut started = false;
     let dt_s = 1.0 / args.rate;
     node.set_state(NodeState::Ready);
     loop {
@@ -157,6 +161,14 @@ fn main() -> Result<()> {
             },
         };
         pending = None;
+        if !started {
+            // Until the trajectory starts (and at its first tick) the law starts afresh
+            // every tick, as `closed_loop::run` does at t = 0: the idle frames before Arm,
+            // whose number depends on start-up timing, leave no integral or filter state
+            // behind, so lockstep runs are reproducible.
+            state = LawState::default();
+            started = r.phase == PlanPhase::Running as u32;
+        }
         let reference = RefPoint {
             position: r.position_m.into(),
             velocity: r.velocity_mps.into(),

@@ -6,7 +6,8 @@
 //! deadline miss; the previous setpoints are held). Lockstep: wait until the command for k
 //! arrives. Before `system/command` says Arm the world is frozen (plant not stepped) and
 //! frames go out at `--idle-rate`, so every stage can come up and report ready; ticks keep
-//! counting so the chain runs on them. Until a first drive command arrives the plant holds
+//! counting so the chain runs on them. The world restarts (noise from its seed) at the first armed
+//! tick, so the idle period leaves no trace. Until a first drive command arrives the plant holds
 //! its initial (gravity-holding) tensions. Stops on Shutdown, SIGINT/SIGTERM or `--duration`.
 
 use anyhow::{bail, Context, Result};
@@ -146,6 +147,12 @@ fn main() -> Result<()> {
                 continue;
             }
             _ => {}
+        }
+        if k_armed == 0 {
+            // First armed tick. The world was frozen, but every idle frame drew camera
+            // noise, and how many there were depends on start-up timing: restart the
+            // world (same state, noise from its seed) so lockstep runs are reproducible.
+            w.plant = Plant::new(&robot, params, robot.home_m);
         }
         node.set_state(NodeState::Running);
         w.publish(k)?;
