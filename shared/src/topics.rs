@@ -22,8 +22,12 @@ use crate::msg::{
 };
 use core::marker::PhantomData;
 
-/// Deepest subscriber buffer a service allows (the logger's), samples.
-pub const MAX_BUFFER: usize = 256;
+/// Deepest subscriber buffer a service allows (the logger's), samples. 2048 samples
+/// are 2 s of a 1 kHz topic and ~250 ms of a lockstep run (~8 kHz): the logger can
+/// be starved of CPU that long without losing a sample. The cost is shared memory:
+/// each publisher preallocates max_subscribers × (buffer + 2) samples (~3 MB for a
+/// 200-byte sample with 8 subscribers), ~40 MB for the whole process set.
+pub const MAX_BUFFER: usize = 2048;
 
 /// Quality of service of one topic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
