@@ -3,16 +3,21 @@
 //! Woken by `wrench/a`, `wrench/b` and `pose`. The active slot comes from
 //! `system/command` (slot a before any command); only an Active command from that slot is
 //! followed: J at `cmd.jacobian_position_m`, `TensionSolver::solve`, published on
-//! `tension` with the command's tick/t_meas. Hold (FAULTS 1): when a pose's tick gets no
-//! active command within 3 periods (its controller is late, dead, in standby, or absent),
-//! the tensions for that tick are gravity compensation at that pose, status Hold.
+//! `tension` with the command's tick/t_meas. Hold (FAULTS 1, [`hold::HoldGate`]): when 3
+//! ticks pass without an active command (its controller is late, dead, in standby, or
+//! absent), or 3 periods after a pose that got none, the tensions are gravity
+//! compensation at the newest pose, status Hold, and every later pose is held at once
+//! until an active command is followed again. Commands are read before poses, and every
+//! pose is looked at in order, so the count is in ticks whatever the scheduling.
+
+mod hold;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use std::path::PathBuf;
 use std::time::Duration;
 use taut::kinematics::structure_matrix;
-use taut::msg::{Command, ControllerMode, Header, NodeState, Pose, TensionSetpoint, TensionStatus};
+use taut::msg::{Command, ControllerMode, Header, NodeState, TensionSetpoint, TensionStatus};
 use taut::node::{now_ns, CommandTracker, NodeBuilder, Wake};
 use taut::robot::Robot;
 use taut::tension::{TensionSettings, TensionSolution, TensionSolver};
@@ -81,16 +86,10 @@ fn main() -> Result<()> {
     let ws = node.waitset()?;
     let mut waiter = node.waiter(&ws, &[&wrench[0], &wrench[1], &pose, &system])?;
     let mut cmds = CommandTracker::default();
-    // The newest pose with no tension published yet, and when it arrived.
-    let mut pending: Option<(Pose, u64)> = None;
-    let mut latest_pose: Option<Pose> = None;
-    let mut last_tick: Option<u64> = None;
+    let mut gate = hold::HoldGate::new(3, stale_ns);
     node.set_state(NodeState::Ready);
     loop {
-        let timeout = match pending {
-            Some((_, at)) => Duration::from_nanos((at + stale_ns).saturating_sub(now_ns()).max(1)),
-            None => Duration::from_secs(1),
-        };
+        let timeout = Duration::from_nanos(gate.timeout_ns(now_ns(), 1_000_000_000));
         if waiter.wait(timeout)? == Wake::Shutdown {
             break;
         }
@@ -98,40 +97,35 @@ fn main() -> Result<()> {
             break;
         }
         let active = cmds.latest.map_or(0, |c| c.active_slot as usize).min(1);
-        if let Some(p) = pose.latest()? {
-            latest_pose = Some(p);
-            if last_tick.is_none_or(|t| p.header.tick > t) {
-                pending = Some((p, now_ns()));
-            }
-        }
         let _ = wrench[1 - active].latest()?; // the other slot is not followed
         while let Some(c) = wrench[active].receive()? {
-            let fresh = last_tick.is_none_or(|t| c.header.tick > t);
-            if c.mode != ControllerMode::Active as u32 || !fresh {
+            if c.mode != ControllerMode::Active as u32 || !gate.accepts(c.header.tick) {
                 continue;
             }
             let w = [c.wrench_n[0], c.wrench_n[1], c.wrench_n[2]].into();
             let sol = solver.solve(&structure_matrix(&robot, &c.jacobian_position_m.into()), &w);
             out.publish(setpoint(&sol, c.header, c.controller_id))?;
-            last_tick = Some(c.header.tick);
+            gate.followed(c.header.tick);
             node.add_ticks(1);
             node.set_state(NodeState::Running);
-            if pending.is_some_and(|(p, _)| p.header.tick <= c.header.tick) {
-                pending = None;
-            }
         }
-        if let Some((p, at)) = pending {
-            if now_ns().saturating_sub(at) >= stale_ns {
+        loop {
+            let p = pose.receive()?;
+            if let Some(p) = p {
+                gate.on_pose(p, now_ns());
+            }
+            if let Some(at) = gate.due(now_ns()) {
                 // Hold: gravity compensation at the newest pose.
-                let at_pose = latest_pose.unwrap_or(p);
-                let j = structure_matrix(&robot, &at_pose.position_m.into());
+                let j = structure_matrix(&robot, &at.position_m.into());
                 let mut sol = solver.solve(&j, &robot.gravity_load());
                 sol.status = TensionStatus::Hold;
-                out.publish(setpoint(&sol, p.header, 0))?;
-                last_tick = Some(p.header.tick);
-                pending = None;
+                out.publish(setpoint(&sol, at.header, 0))?;
+                gate.held(at.header.tick);
                 node.add_deadline_misses(1);
                 node.set_state(NodeState::Holding);
+            }
+            if p.is_none() {
+                break;
             }
         }
     }
