@@ -4,7 +4,9 @@
 //! arrival, and hands each sample to a writer thread ([`taut::logsink`]), so a
 //! slow disk never delays the receive side, and the receive side never
 //! delays a publisher (publishers overwrite, never block). Drops are counted
-//! and reported in the heartbeat; sequence gaps show in `taut report`.
+//! and reported in the heartbeat; sequence gaps show in `taut report`. A log that
+//! cannot even be created (disk full, read-only directory) is reported and the logger
+//! runs on without it, every sample counted as dropped (FAULTS 17).
 
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -38,23 +40,27 @@ struct Args {
 /// One topic: its subscriber and its MCAP channel.
 trait Drain {
     fn input(&self) -> &dyn Input;
-    /// Moves every pending sample into the sink; returns how many were received.
-    fn drain(&self, sink: &LogSink) -> Result<u64>;
+    /// Moves every pending sample into the sink (or nowhere when there is no log);
+    /// returns how many were received.
+    fn drain(&self, sink: Option<&LogSink>) -> Result<u64>;
 }
 
 struct TopicDrain<T: Sample> {
     sub: Subscriber<T>,
-    ch: ChannelId,
+    /// `None` when the log could not be created: samples are read and counted as dropped.
+    ch: Option<ChannelId>,
 }
 
 impl<T: Sample> Drain for TopicDrain<T> {
     fn input(&self) -> &dyn Input {
         &self.sub
     }
-    fn drain(&self, sink: &LogSink) -> Result<u64> {
+    fn drain(&self, sink: Option<&LogSink>) -> Result<u64> {
         let mut n = 0;
         while let Some(s) = self.sub.receive()? {
-            sink.submit(self.ch, s, now_ns());
+            if let (Some(sink), Some(ch)) = (sink, self.ch) {
+                sink.submit(ch, s, now_ns());
+            }
             n += 1;
         }
         Ok(n)
@@ -64,7 +70,7 @@ impl<T: Sample> Drain for TopicDrain<T> {
 /// Subscribes to every topic and registers its channel.
 struct Subscribe<'a> {
     node: &'a TautNode,
-    log: &'a mut McapLog,
+    log: Option<&'a mut McapLog>,
     drains: Vec<Box<dyn Drain>>,
     error: Option<anyhow::Error>,
 }
@@ -76,7 +82,10 @@ impl TopicVisitor for Subscribe<'_> {
         }
         let r = (|| -> Result<Box<dyn Drain>> {
             let sub = self.node.subscriber_with_buffer(topic, MAX_BUFFER)?;
-            let ch = self.log.channel::<T>(topic.name)?;
+            let ch = match self.log.as_deref_mut() {
+                Some(log) => Some(log.channel::<T>(topic.name)?),
+                None => None,
+            };
             Ok(Box::new(TopicDrain { sub, ch }))
         })();
         match r {
@@ -108,10 +117,20 @@ fn main() -> Result<()> {
         .collect::<Result<_>>()?;
     metadata.extend(extra.iter().map(|(k, v)| (k.as_str(), v.clone())));
     let node = NodeBuilder::new("logger").create()?;
-    let mut log = McapLog::create(&a.out, &metadata)?;
+    // A log that cannot be created (disk full, read-only, FAULTS 17) is reported, and the
+    // logger runs on without it, counting every sample as dropped: the robot never
+    // stops for its log.
+    keep_existing(&a.out);
+    let mut log = match McapLog::create(&a.out, &metadata) {
+        Ok(l) => Some(l),
+        Err(e) => {
+            eprintln!("logger: {e}; logging nothing, every sample counts as dropped; control is unaffected");
+            None
+        }
+    };
     let mut s = Subscribe {
         node: &node,
-        log: &mut log,
+        log: log.as_mut(),
         drains: Vec::new(),
         error: None,
     };
@@ -120,33 +139,44 @@ fn main() -> Result<()> {
         return Err(e);
     }
     let drains = s.drains;
-    let sink = LogSink::start(log, a.queue);
+    let sink = log.map(|l| LogSink::start(l, a.queue));
     let inputs: Vec<&dyn Input> = drains.iter().map(|d| d.input()).collect();
     let ws = node.waitset()?;
     let mut waiter = node.waiter(&ws, &inputs)?;
     node.set_state(NodeState::Running);
+    // Samples received with no log to write them to.
+    let mut lost = 0u64;
     loop {
         match waiter.wait(Duration::from_millis(100))? {
             Wake::Shutdown => break,
             Wake::Timeout => {}
             Wake::Inputs(_) => {
                 for d in &drains {
-                    let n = d.drain(&sink)?;
+                    let n = d.drain(sink.as_ref())?;
                     node.add_ticks(n);
+                    lost += if sink.is_none() { n } else { 0 };
                 }
             }
         }
-        let dropped = sink
-            .counters()
-            .dropped
-            .load(std::sync::atomic::Ordering::Relaxed);
+        let dropped = sink.as_ref().map_or(lost, |s| {
+            s.counters()
+                .dropped
+                .load(std::sync::atomic::Ordering::Relaxed)
+        });
         node.set_dropped(dropped);
     }
     node.set_state(NodeState::Stopping);
     // What arrived before the stop is written too.
     for d in &drains {
-        d.drain(&sink)?;
+        d.drain(sink.as_ref())?;
     }
+    let Some(sink) = sink else {
+        eprintln!(
+            "logger: no log was written to {}; {lost} samples dropped",
+            a.out.display()
+        );
+        return Ok(());
+    };
     let stats = sink
         .finish()
         .with_context(|| format!("finishing {}", a.out.display()))?;
@@ -157,4 +187,29 @@ fn main() -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// A log already at `out` (a restarted logger's earlier part of the run, FAULTS 3) is
+/// never overwritten: it is moved aside to `<stem>.<n>.<ext>`, the first free n ≥ 1.
+fn keep_existing(out: &std::path::Path) {
+    if !out.is_file() {
+        return;
+    }
+    let ext = out.extension().map(|e| e.to_string_lossy().into_owned());
+    for n in 1..1000 {
+        let mut name = out.with_extension("").into_os_string();
+        name.push(format!(".{n}"));
+        if let Some(e) = &ext {
+            name.push(format!(".{e}"));
+        }
+        let aside = PathBuf::from(name);
+        if aside.exists() {
+            continue;
+        }
+        match std::fs::rename(out, &aside) {
+            Ok(()) => eprintln!("logger: kept the earlier log as {}", aside.display()),
+            Err(e) => eprintln!("logger: cannot move {} aside: {e}", out.display()),
+        }
+        return;
+    }
 }
