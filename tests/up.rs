@@ -148,13 +148,13 @@ fn lockstep_laws_rank_smc_ht_then_pid_then_olc_with_smc_ht_half_of_pid() -> Resu
 
 /// How far the process set's lockstep RMSE may be from `taut sim`'s, mm.
 ///
-/// Both run the same library steps in the same order from t = 0, with one
-/// difference: the process set arms one tick before the trajectory starts (the
-/// planner publishes each reference one tick ahead, so the tick the sim arms on
-/// still has a Waiting reference). The plant is stepped once holding home and
-/// the camera noise sequence is shifted by one draw. Measured effect: ≤ 4e-4 mm
-/// on ~1.4 mm (smc-ht); the laws differ from each other by > 300 %.
-const SIM_TOLERANCE_MM: f64 = 2e-3;
+/// Both run the same library steps in the same order from t = 0: the Arm
+/// carries the tick it takes effect on (`SystemCommand::at_tick`), and the sim
+/// starts moving and the planner starts the trajectory on that same tick. The
+/// only difference left is floating-point summation order (measured: equal to
+/// 9 digits). A regression (a tick lost, doubled or shifted) moves the RMSE by
+/// far more than this.
+const SIM_TOLERANCE_MM: f64 = 1e-6;
 
 /// Contract: the process set in lockstep runs the core library's steps, so its
 /// tracking error equals `taut sim`'s: (a) the summary's RMSE is exactly the

@@ -170,14 +170,6 @@ impl Supervisor {
         Ok(())
     }
 
-    /// Pid of a running process.
-    pub fn pid(&self, name: &str) -> Option<u32> {
-        self.procs
-            .iter()
-            .find(|p| p.spec.name == name)
-            .and_then(|p| p.child.as_ref().map(|c| c.id()))
-    }
-
     /// Reaps exits and performs due restarts (with the process's `restart_args`:
     /// a restarted controller comes back in standby, never in control).
     pub fn poll(&mut self) -> Vec<Event> {
@@ -260,13 +252,6 @@ impl Supervisor {
             status: why,
             critical: p.spec.critical,
         }
-    }
-
-    /// True when the process is running now.
-    pub fn running(&self, name: &str) -> bool {
-        self.procs
-            .iter()
-            .any(|p| p.spec.name == name && p.child.is_some())
     }
 
     /// Stops every process in reverse start order: SIGTERM, then SIGKILL after

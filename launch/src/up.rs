@@ -170,12 +170,18 @@ fn utc_stamp() -> String {
     )
 }
 
+/// How many camera ticks ahead of the newest one an Arm takes effect.
+const ARM_LEAD_TICKS: u64 = 3;
+
 /// The launcher's own ports.
 struct Ports {
     node: TautNode,
     command: Publisher<SystemCommand>,
     health: Subscriber<Health>,
     reference: Subscriber<taut::msg::Reference>,
+    camera: Subscriber<taut::msg::CameraFrame>,
+    /// Newest camera tick seen (the sim's clock).
+    last_tick: u64,
     epoch: u64,
     beats: BTreeMap<String, Health>,
 }
@@ -195,11 +201,14 @@ impl Ports {
         };
         let health = node.subscriber_with_buffer(&topics::HEALTH, 64)?;
         let reference = node.subscriber(&topics::REFERENCE)?;
+        let camera = node.subscriber(&topics::CAMERA)?;
         Ok(Self {
             node,
             command,
             health,
             reference,
+            camera,
+            last_tick: 0,
             epoch: 0,
             beats: BTreeMap::new(),
         })
@@ -207,10 +216,21 @@ impl Ports {
 
     fn send(&mut self, c: Command) -> Result<()> {
         self.epoch += 1;
+        // Arm takes effect a few idle frames ahead (the sim idles at 10 Hz before Arm:
+        // 300 ms), at one tick for every process.
+        if let Some(f) = self.camera.latest()? {
+            self.last_tick = f.header.tick;
+        }
+        let at_tick = if c == Command::Arm {
+            self.last_tick + ARM_LEAD_TICKS
+        } else {
+            0
+        };
         let s = SystemCommand {
             command: c as u32,
             active_slot: 0,
             epoch: self.epoch,
+            at_tick,
             ..Default::default()
         };
         self.command.publish(s)?;
@@ -272,7 +292,7 @@ pub fn run_up(a: UpArgs) -> Result<()> {
     // Ordered stop: planner stops, controller holds, drives go safe; then the processes
     // end in reverse start order, the logger last so its file is complete.
     let _ = ports.send(Command::Stop);
-    std::thread::sleep(Duration::from_millis(200));
+    settle(&mut ports, Duration::from_secs(3));
     let _ = ports.send(Command::Shutdown);
     let grace = Duration::from_secs_f64(plan.launch.file.run.stop_grace_s);
     let ended = sup.stop_all(grace);
@@ -307,6 +327,7 @@ fn drive_run(
     let mut last_print = Instant::now();
     let mut seen_running = false;
     let mut phase: Option<(Option<PlanPhase>, f64)> = None;
+    let mut at_rest = false;
     let mut last_ticks = (0u64, Instant::now());
     let mut failures = Vec::new();
     let tty = std::io::stderr().is_terminal();
@@ -355,11 +376,13 @@ fn drive_run(
         }
         if let Some(r) = ports.reference.latest()? {
             phase = Some((PlanPhase::from_u32(r.phase), r.t_traj_s));
+            at_rest = r.velocity_mps.iter().all(|v| *v == 0.0);
         }
         if let Some((Some(PlanPhase::Running), _)) = phase {
             seen_running = true;
         }
-        if seen_running && matches!(phase, Some((Some(PlanPhase::Finished), _))) {
+        // The trajectory has ended and its controlled stop has brought the reference to rest.
+        if seen_running && at_rest && matches!(phase, Some((Some(PlanPhase::Finished), _))) {
             break;
         }
         if stop.load(Ordering::SeqCst) {
@@ -440,6 +463,30 @@ fn wait_ready(
         }
         let mut w = ports.node.waiter(&ws, &[&ports.health])?;
         let _ = w.wait(Duration::from_millis(100))?;
+    }
+}
+
+/// After Stop: waits (at most `limit`) until the planner's controlled stop has
+/// brought the reference to rest, so the drives go safe with the platform still.
+fn settle(ports: &mut Ports, limit: Duration) {
+    let t0 = Instant::now();
+    let Ok(ws) = ports.node.waitset() else { return };
+    while t0.elapsed() < limit {
+        match ports.reference.latest() {
+            Ok(Some(r)) if PlanPhase::from_u32(r.phase) == Some(PlanPhase::Stopped) => {
+                if r.velocity_mps.iter().all(|v| *v == 0.0) {
+                    return;
+                }
+            }
+            Ok(_) => {}
+            Err(_) => return,
+        }
+        let Ok(mut w) = ports.node.waiter(&ws, &[&ports.reference]) else {
+            return;
+        };
+        if w.wait(Duration::from_millis(20)).is_err() {
+            return;
+        }
     }
 }
 

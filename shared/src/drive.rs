@@ -83,6 +83,8 @@ pub struct DriveLimiter {
     last_setpoint_ns: Option<u64>,
     started_ns: u64,
     consumed_epoch: Option<u64>,
+    /// An accepted Arm waiting for its tick (`SystemCommand::at_tick`).
+    arm_at: Option<u64>,
     clamped: u64,
     rejected: u64,
 }
@@ -106,6 +108,7 @@ impl DriveLimiter {
             last_setpoint_ns: None,
             started_ns,
             consumed_epoch: None,
+            arm_at: None,
             clamped: 0,
             rejected: 0,
         }
@@ -136,11 +139,17 @@ impl DriveLimiter {
         let fresh = self.consumed_epoch.is_none_or(|e| c.epoch > e);
         match Command::from_u32(c.command) {
             Some(Command::Arm) if fresh && !history => {
-                self.state = DriveState::Armed;
-                self.last_setpoint_ns = None;
+                if c.at_tick > 0 {
+                    // Arms with the first setpoint of that tick, with every other process.
+                    self.arm_at = Some(c.at_tick);
+                } else {
+                    self.state = DriveState::Armed;
+                    self.last_setpoint_ns = None;
+                }
             }
             Some(Command::Arm) => {}
             Some(Command::Stop | Command::Standby | Command::Shutdown) => {
+                self.arm_at = None;
                 if self.state != DriveState::Fault {
                     self.state = DriveState::Safe;
                 }
@@ -169,6 +178,11 @@ impl DriveLimiter {
         if !all_finite(&sp.tension_n[..self.n]) {
             self.rejected += 1;
             return Err(SetpointReject::NonFinite);
+        }
+        if self.arm_at.is_some_and(|at| sp.header.tick >= at) && self.state == DriveState::Safe {
+            self.arm_at = None;
+            self.state = DriveState::Armed;
+            self.last_setpoint_ns = None;
         }
         let ticks = match self.last_tick {
             Some(t) if sp.header.tick > t => (sp.header.tick - t).min(1000),
@@ -293,6 +307,31 @@ mod tests {
         let mut d = DriveLimiter::new(settings(), &[50.0, 50.0], START);
         assert_eq!(d.on_command(&arm(1, START + 1)), DriveState::Armed);
         d
+    }
+
+    #[test]
+    fn arm_at_a_tick_arms_with_that_ticks_setpoint_and_the_watchdog_waits_for_it() {
+        let mut d = DriveLimiter::new(settings(), &[50.0, 50.0], START);
+        let mut c = arm(1, START + 1);
+        c.at_tick = 100;
+        assert_eq!(d.on_command(&c), DriveState::Safe);
+        // Idle frames before the arm tick: still safe, and no watchdog however long.
+        let _ = d.on_setpoint(&setpoint(98, 60.0), START);
+        assert_eq!(d.state(), DriveState::Safe);
+        assert!(!d.check_watchdog(START + 1_000 * MS));
+        let _ = d.on_setpoint(&setpoint(100, 60.0), START + 1_000 * MS);
+        assert_eq!(d.state(), DriveState::Armed);
+        // A stop before the arm tick cancels it.
+        let mut d = DriveLimiter::new(settings(), &[50.0, 50.0], START);
+        assert_eq!(d.on_command(&c), DriveState::Safe);
+        let stop = SystemCommand {
+            command: Command::Stop as u32,
+            epoch: 2,
+            ..SystemCommand::default()
+        };
+        d.on_command(&stop);
+        let _ = d.on_setpoint(&setpoint(100, 60.0), START);
+        assert_eq!(d.state(), DriveState::Safe);
     }
 
     #[test]

@@ -27,6 +27,7 @@ pub mod msg;
 pub mod node;
 pub mod plant;
 pub mod robot;
+pub mod service;
 pub mod tension;
 pub mod topics;
 pub mod trajectory;

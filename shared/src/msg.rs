@@ -343,7 +343,7 @@ pub enum Command {
 
 /// `system/command`: the operator's word, broadcast by the launcher.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("taut.SystemCommand.v1")]
+#[type_name("taut.SystemCommand.v2")]
 #[repr(C)]
 pub struct SystemCommand {
     pub header: Header,
@@ -353,6 +353,10 @@ pub struct SystemCommand {
     pub active_slot: u32,
     /// Incremented at every deliberate change, so a re-sent command is recognised.
     pub epoch: u64,
+    /// Tick at which the command takes effect, so every process switches at the same
+    /// tick boundary (0 = at once). Arm uses it: the sim's first moving tick and the
+    /// planner's first Running tick are the same tick, whatever the scheduling.
+    pub at_tick: u64,
 }
 
 macro_rules! u32_enum {

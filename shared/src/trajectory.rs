@@ -346,6 +346,76 @@ fn leg_profile(g: &LegTiming, tau: f64, len: f64) -> (f64, f64, f64) {
     }
 }
 
+/// Deceleration of a controlled stop, m/s² (peak of the ramp). 2 m/s² stops the
+/// fastest paper path (0.31 m/s at the end of `spiral-sim`) in 0.25 s and 39 mm.
+pub const STOP_DECEL_MPS2: f64 = 2.0;
+
+/// A controlled stop: from a moving reference to rest without a jump in
+/// position or velocity. The speed falls as v(τ) = v₀ (1 + cos πτ/T)/2 over
+/// T = π‖v₀‖ / (2 a_max), so the deceleration peaks at a_max mid-way and is
+/// zero at both ends. Used when a trajectory ends in motion (the spirals) and
+/// when an operator stops a moving robot: holding the last point instead
+/// would be a velocity step (the sliding-mode law answers a 0.3 m/s step with
+/// tens of newtons).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StopRamp {
+    start: Vector3<f64>,
+    v0: Vector3<f64>,
+    duration_s: f64,
+}
+
+impl StopRamp {
+    /// A stop from `r` with peak deceleration `decel_mps2` (non-positive or
+    /// non-finite values fall back to [`STOP_DECEL_MPS2`]).
+    pub fn from(r: &RefPoint, decel_mps2: f64) -> Self {
+        let a = if decel_mps2.is_finite() && decel_mps2 > 0.0 {
+            decel_mps2
+        } else {
+            STOP_DECEL_MPS2
+        };
+        let speed = r.velocity.norm();
+        let duration_s = if speed.is_finite() {
+            PI * speed / (2.0 * a)
+        } else {
+            0.0
+        };
+        let v0 = if speed.is_finite() {
+            r.velocity
+        } else {
+            Vector3::zeros()
+        };
+        Self {
+            start: r.position,
+            v0,
+            duration_s,
+        }
+    }
+
+    /// How long the stop takes, s.
+    pub fn duration_s(&self) -> f64 {
+        self.duration_s
+    }
+
+    /// The reference τ seconds into the stop (at rest at the end point after it).
+    pub fn sample(&self, tau_s: f64) -> RefPoint {
+        let t_end = self.duration_s;
+        if t_end <= 0.0 {
+            return RefPoint::rest(self.start);
+        }
+        let tau = tau_s.clamp(0.0, t_end);
+        let k = PI / t_end;
+        let p = self.start + self.v0 * (tau / 2.0 + (k * tau).sin() / (2.0 * k));
+        if tau_s >= t_end {
+            return RefPoint::rest(p);
+        }
+        RefPoint {
+            position: p,
+            velocity: self.v0 * (1.0 + (k * tau).cos()) / 2.0,
+            acceleration: -self.v0 * (k / 2.0) * (k * tau).sin(),
+        }
+    }
+}
+
 /// Why a trajectory was refused before motion (FAULTS row 13).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("trajectory `{name}` is infeasible at t = {t_s:.3} s, point ({x:.1}, {y:.1}, {z:.1}) mm: {reason}",
@@ -359,7 +429,8 @@ pub struct Infeasible {
     pub reason: String,
 }
 
-/// Checks the whole path before any motion: at every point (every `dt_s`, and the
+/// Checks the whole path before any motion, including the controlled stop that
+/// follows its end ([`StopRamp`]): at every point (every `dt_s`, and the
 /// end) the platform stays inside the frame and the tensions needed for
 /// M ẍ_d + G exist inside [f_min, f_max] (the QP is feasible and its optimum
 /// needs no clamping).
@@ -536,6 +607,45 @@ mod tests {
             .map(|t| (t.duration_s() - 7.0).abs() < 1e-9)
             .unwrap_or(false));
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn stop_ramp_brings_the_spiral_end_to_rest_smoothly() {
+        let r = robot();
+        let tr = Trajectory::preset("spiral-sim", &r).unwrap_or_else(|e| panic!("{e}"));
+        let end = tr.sample(tr.duration_s());
+        let stop = StopRamp::from(&end, STOP_DECEL_MPS2);
+        // Continuous position and velocity at the hand-over.
+        let s0 = stop.sample(0.0);
+        assert!((s0.position - end.position).norm() < 1e-12);
+        assert!((s0.velocity - end.velocity).norm() < 1e-12);
+        // T = π v / (2 a); distance v T / 2; peak deceleration a.
+        let v = end.velocity.norm();
+        assert!((stop.duration_s() - PI * v / 4.0).abs() < 1e-12);
+        let fin = stop.sample(stop.duration_s() + 1.0);
+        assert!(fin.velocity.norm() == 0.0 && fin.acceleration.norm() == 0.0);
+        assert!(((fin.position - end.position).norm() - v * stop.duration_s() / 2.0).abs() < 1e-9);
+        let mut peak: f64 = 0.0;
+        let h = 1e-6;
+        for i in 1..200 {
+            let tau = stop.duration_s() * i as f64 / 200.0;
+            let (a, b, c) = (stop.sample(tau - h), stop.sample(tau), stop.sample(tau + h));
+            assert!(((c.position - a.position) / (2.0 * h) - b.velocity).norm() < 1e-6);
+            assert!(((c.velocity - a.velocity) / (2.0 * h) - b.acceleration).norm() < 1e-4);
+            peak = peak.max(b.acceleration.norm());
+        }
+        assert!(
+            (peak - STOP_DECEL_MPS2).abs() < 0.01,
+            "peak deceleration {peak}"
+        );
+    }
+
+    #[test]
+    fn stop_ramp_from_rest_is_an_immediate_hold() {
+        let p = Vector3::new(0.1, 0.2, 0.3);
+        let s = StopRamp::from(&RefPoint::rest(p), STOP_DECEL_MPS2);
+        assert_eq!(s.duration_s(), 0.0);
+        assert_eq!(s.sample(0.5), RefPoint::rest(p));
     }
 
     #[test]

@@ -10,14 +10,13 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, ValueEnum};
-use std::path::PathBuf;
 use std::time::Duration;
 use taut::control::{Controller, Gains, LawInput, LawKind};
 use taut::msg::{
     Command, ControllerMode, LawState, NodeState, PlanPhase, Pose, Reference, WrenchCommand,
 };
 use taut::node::{now_ns, CommandTracker, NodeBuilder, Subscriber, Wake};
-use taut::robot::Robot;
+use taut::service::CommonArgs;
 use taut::topics;
 use taut::trajectory::RefPoint;
 
@@ -30,15 +29,8 @@ enum Slot {
 #[derive(Parser, Debug)]
 #[command(about = "Controller: one control law (smc-ht, pid, olc) publishing wrench commands.")]
 struct Args {
-    /// Robot file (TOML); default: the built-in lab robot.
-    #[arg(long)]
-    robot: Option<PathBuf>,
-    /// Control rate, Hz (dt of the law).
-    #[arg(long, default_value_t = 1000.0)]
-    rate: f64,
-    /// Lockstep: wait for the reference of each pose's tick.
-    #[arg(long)]
-    lockstep: bool,
+    #[command(flatten)]
+    common: CommonArgs,
     /// Control law: smc-ht | pid | olc.
     #[arg(long, default_value = "smc-ht")]
     law: String,
@@ -83,13 +75,7 @@ impl RefQueue<'_> {
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    if !(args.rate.is_finite() && args.rate > 0.0) {
-        bail!("--rate must be finite and > 0 Hz, got {}", args.rate);
-    }
-    let robot = match &args.robot {
-        Some(p) => Robot::load(p).context("loading the robot")?,
-        None => Robot::lab_default().context("the built-in robot")?,
-    };
+    let robot = args.common.robot()?;
     let kind: LawKind = args
         .law
         .parse()
@@ -121,7 +107,7 @@ fn main() -> Result<()> {
     let mut state = LawState::default();
     let mut pending: Option<Pose> = None;
     let mut started = false;
-    let dt_s = 1.0 / args.rate;
+    let dt_s = 1.0 / args.common.rate;
     node.set_state(NodeState::Ready);
     loop {
         if waiter.wait(Duration::from_secs(1))? == Wake::Shutdown {
@@ -151,7 +137,7 @@ fn main() -> Result<()> {
         let Some(p) = pending else { continue };
         let r = match queue.for_tick(p.header.tick)? {
             Some(r) => r,
-            None if args.lockstep => continue, // wait for the reference
+            None if args.common.lockstep => continue, // wait for the reference
             None => match queue.ahead.or(queue.last) {
                 Some(r) => {
                     node.add_deadline_misses(1); // late reference: use the newest

@@ -8,15 +8,14 @@
 //! drives hold the gravity-hold tensions at home. The drives are a [`DriveBackend`]
 //! (the sim's topics today); `drive/feedback` reports them.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Parser;
-use std::path::PathBuf;
 use std::time::Duration;
 use taut::drive::{DriveBackend, DriveLimiter, DriveSettings, SimBackend};
 use taut::kinematics::structure_matrix;
 use taut::msg::{Command, DriveFeedback, DriveState, Header, NodeState};
 use taut::node::{now_ns, CommandTracker, NodeBuilder, Wake};
-use taut::robot::Robot;
+use taut::service::CommonArgs;
 use taut::tension::{TensionSettings, TensionSolver};
 use taut::topics;
 
@@ -25,36 +24,26 @@ use taut::topics;
     about = "Drive I/O: clamps, rate-limits and watches setpoints, then commands the drives."
 )]
 struct Args {
-    /// Robot file (TOML); default: the built-in lab robot.
-    #[arg(long)]
-    robot: Option<PathBuf>,
-    /// Control rate, Hz.
-    #[arg(long, default_value_t = 1000.0)]
-    rate: f64,
-    /// Lockstep mode: no deadline-miss counting; the watchdog waits at least 1 s.
-    #[arg(long)]
-    lockstep: bool,
+    #[command(flatten)]
+    common: CommonArgs,
     /// Fastest setpoint change, N/s.
     #[arg(long, default_value_t = 2000.0)]
     rate_limit: f64,
-    /// Watchdog: periods without a setpoint before the safe state.
-    #[arg(long, default_value_t = 10)]
+    /// Watchdog: periods without a setpoint before the safe state and a latched fault.
+    /// Default 50 (50 ms at 1 kHz): long enough for the scheduling spikes of a shared,
+    /// non-real-time machine (10 ms seen), short enough that the platform, holding its
+    /// last tensions meanwhile, barely moves.
+    #[arg(long, default_value_t = 50)]
     watchdog_periods: u32,
 }
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    if !(args.rate.is_finite() && args.rate > 0.0) {
-        bail!("--rate must be finite and > 0 Hz, got {}", args.rate);
-    }
-    let robot = match &args.robot {
-        Some(p) => Robot::load(p).context("loading the robot")?,
-        None => Robot::lab_default().context("the built-in robot")?,
-    };
-    let mut s = DriveSettings::from_robot(&robot, args.rate);
+    let robot = args.common.robot()?;
+    let mut s = DriveSettings::from_robot(&robot, args.common.rate);
     s.rate_limit_n_per_s = args.rate_limit;
     s.watchdog_ns = (f64::from(args.watchdog_periods) * s.period_s * 1e9) as u64;
-    if args.lockstep {
+    if args.common.lockstep {
         s.watchdog_ns = s.watchdog_ns.max(1_000_000_000);
     }
     s.validate("driveio command line")
@@ -99,7 +88,7 @@ fn main() -> Result<()> {
         }
         while let Some(sp) = tension.receive()? {
             let now = now_ns();
-            if !args.lockstep && now.saturating_sub(sp.header.t_meas_ns) > period_ns {
+            if !args.common.lockstep && now.saturating_sub(sp.header.t_meas_ns) > period_ns {
                 node.add_deadline_misses(1);
             }
             if limiter.on_setpoint(&sp, now).is_err() {

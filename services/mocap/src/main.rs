@@ -7,14 +7,13 @@
 //! out-of-order frames publish nothing. The frames come from a [`PoseSource`] (the
 //! `camera` topic today).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Parser;
-use std::path::PathBuf;
 use std::time::Duration;
 use taut::mocap::{PoseSource, PoseValidator, ValidatorSettings};
 use taut::msg::{Command, NodeState};
 use taut::node::{now_ns, CommandTracker, NodeBuilder, Wake};
-use taut::robot::Robot;
+use taut::service::CommonArgs;
 use taut::topics;
 
 #[derive(Parser, Debug)]
@@ -22,15 +21,8 @@ use taut::topics;
     about = "Motion capture: validates camera frames (NaN, jumps, order, tracking) into poses."
 )]
 struct Args {
-    /// Robot file (TOML); default: the built-in lab robot. Checked for validity.
-    #[arg(long)]
-    robot: Option<PathBuf>,
-    /// Nominal frame rate, Hz (sets how long a silence counts as "no input").
-    #[arg(long, default_value_t = 1000.0)]
-    rate: f64,
-    /// Lockstep mode (accepted for a uniform command line; mocap is purely event driven).
-    #[arg(long)]
-    lockstep: bool,
+    #[command(flatten)]
+    common: CommonArgs,
     /// Fastest plausible platform speed, m/s.
     #[arg(long, default_value_t = 2.0)]
     v_max: f64,
@@ -41,13 +33,7 @@ struct Args {
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    if !(args.rate.is_finite() && args.rate > 0.0) {
-        bail!("--rate must be finite and > 0 Hz, got {}", args.rate);
-    }
-    let _robot = match &args.robot {
-        Some(p) => Robot::load(p).context("loading the robot")?,
-        None => Robot::lab_default().context("the built-in robot")?,
-    };
+    let _robot = args.common.robot()?;
     let settings = ValidatorSettings {
         v_max_mps: args.v_max,
         noise_margin_m: args.noise_margin,

@@ -5,32 +5,25 @@
 //! FAULTS 13). Woken by `pose`: on pose tick k it publishes the reference for tick k+1
 //! (and, for the very first pose, also for k), so the controller finds it waiting.
 //! Phases: Waiting (hold the start) until Arm; Running with t = (k − k_arm)·dt, so lockstep
-//! is deterministic; Finished (hold the last point); Stopped on Stop (hold where stopped).
+//! is deterministic; Finished: a controlled stop from the last point (the spirals end in
+//! motion), then rest; Stopped on Stop: a controlled stop from wherever the reference was.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Parser;
-use std::path::PathBuf;
 use std::time::Duration;
-use taut::msg::{Command, NodeState, PlanPhase, Reference};
+use taut::msg::{Command, NodeState, PlanPhase, Reference, SystemCommand};
 use taut::node::{CommandTracker, NodeBuilder, Wake};
-use taut::robot::Robot;
+use taut::service::CommonArgs;
 use taut::topics;
-use taut::trajectory::{check_feasible, Trajectory};
+use taut::trajectory::{check_feasible, RefPoint, StopRamp, Trajectory, STOP_DECEL_MPS2};
 
 #[derive(Parser, Debug)]
 #[command(
     about = "Trajectory planner: checks the whole path, then publishes the reference per tick."
 )]
 struct Args {
-    /// Robot file (TOML); default: the built-in lab robot.
-    #[arg(long)]
-    robot: Option<PathBuf>,
-    /// Tick rate, Hz (t_traj advances by 1/rate per tick).
-    #[arg(long, default_value_t = 1000.0)]
-    rate: f64,
-    /// Lockstep mode (accepted for a uniform command line; the planner is tick driven).
-    #[arg(long)]
-    lockstep: bool,
+    #[command(flatten)]
+    common: CommonArgs,
     /// Trajectory preset name or TOML file.
     #[arg(long, default_value = "spiral-sim")]
     trajectory: String,
@@ -41,25 +34,40 @@ struct Plan {
     traj: Trajectory,
     dt_s: f64,
     k_arm: Option<u64>,
-    stopped_at_s: Option<f64>,
+    /// Operator stop: the tick it took effect and the controlled stop from there.
+    stopped: Option<(u64, StopRamp)>,
+    /// The controlled stop after the trajectory's end (it may end in motion).
+    end_ramp: StopRamp,
 }
 
 impl Plan {
     fn reference(&self, k: u64) -> Reference {
         let dur = self.traj.duration_s();
-        let (t, phase) = match (self.k_arm, self.stopped_at_s) {
-            (_, Some(ts)) => (ts, PlanPhase::Stopped),
-            (None, None) => (0.0, PlanPhase::Waiting),
+        let (t, phase, p) = match (self.k_arm, self.stopped) {
+            (_, Some((ks, ramp))) => {
+                let tau = k.saturating_sub(ks) as f64 * self.dt_s;
+                (self.stop_time(), PlanPhase::Stopped, ramp.sample(tau))
+            }
+            // Before Arm, and between Arm and its tick: hold the start.
+            (None, None) => (
+                0.0,
+                PlanPhase::Waiting,
+                RefPoint::rest(self.traj.sample(0.0).position),
+            ),
+            (Some(ka), None) if k < ka => (
+                0.0,
+                PlanPhase::Waiting,
+                RefPoint::rest(self.traj.sample(0.0).position),
+            ),
             (Some(ka), None) => {
                 let t = k.saturating_sub(ka) as f64 * self.dt_s;
                 if t >= dur {
-                    (dur, PlanPhase::Finished)
+                    (dur, PlanPhase::Finished, self.end_ramp.sample(t - dur))
                 } else {
-                    (t, PlanPhase::Running)
+                    (t, PlanPhase::Running, self.traj.sample(t))
                 }
             }
         };
-        let p = self.traj.sample(t);
         let mut r = Reference {
             position_m: p.position.into(),
             velocity_mps: p.velocity.into(),
@@ -69,21 +77,40 @@ impl Plan {
             phase: phase as u32,
             ..Reference::default()
         };
-        if phase != PlanPhase::Running {
-            // Holding: no feed-forward motion.
-            r.velocity_mps = [0.0; 3];
-            r.acceleration_mps2 = [0.0; 3];
-        }
         r.header.tick = k;
         r
     }
 
-    /// Follows the operator: Arm starts at tick `next`, Stop freezes where it is.
-    fn on_command(&mut self, c: Option<Command>, next: u64) {
-        match c {
-            Some(Command::Arm) if self.k_arm.is_none() => self.k_arm = Some(next),
-            Some(Command::Stop) if self.stopped_at_s.is_none() => {
-                self.stopped_at_s = Some(self.reference(next).t_traj_s)
+    /// Trajectory time at which the operator's stop took effect.
+    fn stop_time(&self) -> f64 {
+        match (self.k_arm, self.stopped) {
+            (Some(ka), Some((ks, _))) => {
+                (ks.saturating_sub(ka) as f64 * self.dt_s).min(self.traj.duration_s())
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// The reference the plan would give at tick `k` as a motion point.
+    fn point(&self, k: u64) -> RefPoint {
+        let r = self.reference(k);
+        RefPoint {
+            position: r.position_m.into(),
+            velocity: r.velocity_mps.into(),
+            acceleration: r.acceleration_mps2.into(),
+        }
+    }
+
+    /// Follows the operator: Arm starts at tick `next`; Stop brings the reference to
+    /// rest from wherever it is, with a controlled stop (no velocity step).
+    fn on_command(&mut self, c: Option<SystemCommand>, next: u64) {
+        match c.and_then(|c| Command::from_u32(c.command).map(|k| (k, c.at_tick))) {
+            // The start tick is the operator's (the sim moves from that tick on too);
+            // a late Arm starts at the next tick.
+            Some((Command::Arm, at)) if self.k_arm.is_none() => self.k_arm = Some(at.max(next)),
+            Some((Command::Stop, _)) if self.stopped.is_none() => {
+                let ramp = StopRamp::from(&self.point(next), STOP_DECEL_MPS2);
+                self.stopped = Some((next, ramp));
             }
             _ => {}
         }
@@ -92,21 +119,17 @@ impl Plan {
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    if !(args.rate.is_finite() && args.rate > 0.0) {
-        bail!("--rate must be finite and > 0 Hz, got {}", args.rate);
-    }
-    let robot = match &args.robot {
-        Some(p) => Robot::load(p).context("loading the robot")?,
-        None => Robot::lab_default().context("the built-in robot")?,
-    };
+    let robot = args.common.robot()?;
     let traj = Trajectory::from_arg(&args.trajectory, &robot).context("loading the trajectory")?;
-    let dt_s = 1.0 / args.rate;
+    let dt_s = 1.0 / args.common.rate;
     check_feasible(&robot, &traj, dt_s).context("refusing the trajectory before any motion")?;
+    let end_ramp = StopRamp::from(&traj.sample(traj.duration_s()), STOP_DECEL_MPS2);
     let mut plan = Plan {
         traj,
         dt_s,
         k_arm: None,
-        stopped_at_s: None,
+        stopped: None,
+        end_ramp,
     };
 
     let node = NodeBuilder::new("planner")
@@ -130,7 +153,7 @@ fn main() -> Result<()> {
         }
         while let Some(p) = pose.receive()? {
             let k = p.header.tick;
-            plan.on_command(cmds.command(), k + 1);
+            plan.on_command(cmds.latest, k + 1);
             let first = if last_sent.is_none() { k } else { k + 1 };
             for tick in first..=k + 1 {
                 if last_sent.is_some_and(|s| tick <= s) {

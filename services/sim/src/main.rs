@@ -17,24 +17,17 @@ use std::time::Duration;
 use taut::msg::{CameraFrame, Command, DriveCommand, Header, NodeState, SensorFrame, Truth};
 use taut::node::{now_ns, CommandTracker, NodeBuilder, PeriodicTimer, Publisher, Wake};
 use taut::plant::{Plant, PlantParams};
-use taut::robot::Robot;
+use taut::service::CommonArgs;
 use taut::topics;
 
 #[derive(Parser, Debug)]
 #[command(about = "The simulated robot: plant, drives, force sensors, encoders and camera.")]
 struct Args {
-    /// Robot file (TOML); default: the built-in lab robot.
-    #[arg(long)]
-    robot: Option<PathBuf>,
+    #[command(flatten)]
+    common: CommonArgs,
     /// Plant file (TOML, true-world mismatch); default: the built-in lab world.
     #[arg(long)]
     plant: Option<PathBuf>,
-    /// Tick rate, Hz.
-    #[arg(long, default_value_t = 1000.0)]
-    rate: f64,
-    /// Step only when the drive command for the current tick has arrived.
-    #[arg(long)]
-    lockstep: bool,
     /// Stop after this much simulated time once armed, s.
     #[arg(long)]
     duration: Option<f64>,
@@ -99,13 +92,10 @@ impl World {
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    if !(args.rate.is_finite() && args.rate > 0.0 && args.idle_rate > 0.0) {
+    if !(args.common.rate.is_finite() && args.common.rate > 0.0 && args.idle_rate > 0.0) {
         bail!("--rate and --idle-rate must be finite and > 0 Hz");
     }
-    let robot = match &args.robot {
-        Some(p) => Robot::load(p).context("loading the robot")?,
-        None => Robot::lab_default().context("the built-in robot")?,
-    };
+    let robot = args.common.robot()?;
     let params = match &args.plant {
         Some(p) => PlantParams::load(p).context("loading the plant")?,
         None => PlantParams::lab_default(),
@@ -125,7 +115,7 @@ fn main() -> Result<()> {
     let system = node.subscriber(&topics::SYSTEM_COMMAND)?;
     let ws = node.waitset()?;
     let mut waiter = node.waiter(&ws, &[&drive, &system])?;
-    let period_ns = (1e9 / args.rate) as u64;
+    let period_ns = (1e9 / args.common.rate) as u64;
     let dt_s = period_ns as f64 * 1e-9;
     let idle = Duration::from_secs_f64(1.0 / args.idle_rate);
     let mut cmds = CommandTracker::default();
@@ -134,9 +124,11 @@ fn main() -> Result<()> {
     node.set_state(NodeState::Ready);
     while !node.shutdown_requested() {
         cmds.update(&system)?;
+        // Arm takes effect at its tick (`at_tick`), the same tick the planner starts on.
+        let arm_due = cmds.latest.is_some_and(|c| k >= c.at_tick);
         match cmds.command() {
             Some(Command::Shutdown) => break,
-            Some(Command::Arm) => {}
+            Some(Command::Arm) if arm_due || k_armed > 0 => {}
             _ if timer.is_none() && k_armed == 0 => {
                 // Not armed yet: frozen world, slow frames.
                 w.publish(k)?;
@@ -156,7 +148,7 @@ fn main() -> Result<()> {
         }
         node.set_state(NodeState::Running);
         w.publish(k)?;
-        let got = if args.lockstep {
+        let got = if args.common.lockstep {
             wait_for_command(&mut waiter, &drive, k)?
         } else {
             let t = match timer.as_mut() {

@@ -107,6 +107,7 @@ impl HoldGate {
     }
 
     /// True while holding (no active command followed since the last Hold).
+    #[cfg(test)]
     pub fn holding(&self) -> bool {
         self.holding
     }

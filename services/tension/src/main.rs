@@ -12,14 +12,13 @@
 
 mod hold;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Parser;
-use std::path::PathBuf;
 use std::time::Duration;
 use taut::kinematics::structure_matrix;
 use taut::msg::{Command, ControllerMode, Header, NodeState, TensionSetpoint, TensionStatus};
 use taut::node::{now_ns, CommandTracker, NodeBuilder, Wake};
-use taut::robot::Robot;
+use taut::service::CommonArgs;
 use taut::tension::{TensionSettings, TensionSolution, TensionSolver};
 use taut::topics;
 
@@ -28,15 +27,8 @@ use taut::topics;
     about = "Tension distribution: wrench command to cable tensions, gravity hold when stale."
 )]
 struct Args {
-    /// Robot file (TOML); default: the built-in lab robot.
-    #[arg(long)]
-    robot: Option<PathBuf>,
-    /// Control rate, Hz (the hold triggers after 3 periods without a command).
-    #[arg(long, default_value_t = 1000.0)]
-    rate: f64,
-    /// Lockstep: the hold waits at least 50 ms for the command (slow machines).
-    #[arg(long)]
-    lockstep: bool,
+    #[command(flatten)]
+    common: CommonArgs,
 }
 
 fn setpoint(sol: &TensionSolution, header: Header, controller_id: u64) -> TensionSetpoint {
@@ -57,17 +49,11 @@ fn setpoint(sol: &TensionSolution, header: Header, controller_id: u64) -> Tensio
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    if !(args.rate.is_finite() && args.rate > 0.0) {
-        bail!("--rate must be finite and > 0 Hz, got {}", args.rate);
-    }
-    let robot = match &args.robot {
-        Some(p) => Robot::load(p).context("loading the robot")?,
-        None => Robot::lab_default().context("the built-in robot")?,
-    };
+    let robot = args.common.robot()?;
     let mut solver = TensionSolver::new(robot.n_cables(), TensionSettings::from_robot(&robot))
         .map_err(|e| anyhow::anyhow!("tension solver: {e}"))?;
-    let period_ns = (1e9 / args.rate) as u64;
-    let stale_ns = if args.lockstep {
+    let period_ns = (1e9 / args.common.rate) as u64;
+    let stale_ns = if args.common.lockstep {
         (3 * period_ns).max(50_000_000)
     } else {
         3 * period_ns
