@@ -79,7 +79,7 @@ impl<T> Clone for Topic<T> {
 impl<T> Copy for Topic<T> {}
 
 impl<T: Sample> Topic<T> {
-    const fn new(name: &'static str, qos: Qos) -> Self {
+    pub(crate) const fn new(name: &'static str, qos: Qos) -> Self {
         Self {
             name,
             qos,
