@@ -398,7 +398,12 @@ fn drive_run(
             let rate = (ticks.saturating_sub(last_ticks.0)) as f64
                 / last_ticks.1.elapsed().as_secs_f64().max(1e-3);
             last_ticks = (ticks, Instant::now());
-            let misses: u64 = ports.beats.values().map(|h| h.deadline_misses).sum();
+            // Setpoints that reached the drives later than one period (as the summary counts).
+            let misses = ports
+                .beats
+                .get("driveio")
+                .map(|h| h.deadline_misses)
+                .unwrap_or(0);
             let t_traj = phase.map(|p| p.1).unwrap_or(0.0);
             let line = format!(
                 "[{:6.1} s] trajectory {:6.1}/{:.1} s  ticks {ticks:>8}  {rate:7.0} Hz  deadline misses {misses}",
