@@ -59,6 +59,18 @@ fn assert_tensions_in_bounds(
 /// A regression looks like: no Hold after the kill (tension waits for a command that
 /// never comes and the drive watchdog trips instead), a Hold more than 3 ticks late, a
 /// restarted controller that takes control by itself, or no restart at all.
+/// The last drive command is Safe, or Fault if the drive watchdog latched one first:
+/// both hold, neither drives.
+fn assert_drives_not_armed_at_the_end(data: &taut::mcaplog::LogData) {
+    let last = topic(data, "drive/command")
+        .last()
+        .map(|m| u(&m.value, &["state"]));
+    assert!(
+        matches!(last, Some(s) if s != DriveState::Armed as u64),
+        "drives armed at the end"
+    );
+}
+
 #[test]
 fn killed_controller_makes_tension_hold_within_3_ticks_and_restart_comes_back_in_standby(
 ) -> Result<(), String> {
@@ -465,14 +477,7 @@ fn crash_loop_backs_off_stops_after_the_budget_and_fails_naming_the_process() ->
         "{failure}"
     );
     let data = log(&out.log)?;
-    let last = topic(&data, "drive/command")
-        .last()
-        .map(|m| u(&m.value, &["state"]));
-    // Safe, or Fault if the drive watchdog latched one first: both hold, neither drives.
-    assert!(
-        matches!(last, Some(s) if s != DriveState::Armed as u64),
-        "drives armed at the end"
-    );
+    assert_drives_not_armed_at_the_end(&data);
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
@@ -523,14 +528,7 @@ fn sigterm_to_taut_up_stops_in_order_with_a_readable_log_and_kills_a_stubborn_pr
         .iter()
         .any(|m| u(&m.value, &["phase"]) == taut::msg::PlanPhase::Stopped as u64);
     assert!(stopped, "the planner never reported Stopped");
-    let last = topic(&data, "drive/command")
-        .last()
-        .map(|m| u(&m.value, &["state"]));
-    // Safe, or Fault if the drive watchdog latched one first: both hold, neither drives.
-    assert!(
-        matches!(last, Some(s) if s != DriveState::Armed as u64),
-        "drives armed at the end"
-    );
+    assert_drives_not_armed_at_the_end(&data);
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }

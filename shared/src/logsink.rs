@@ -129,28 +129,33 @@ mod tests {
     }
 
     #[test]
-    fn a_failed_disk_drops_and_counts_without_blocking() {
-        // /dev/full accepts the open but every write fails with ENOSPC.
-        let Ok(mut log) = McapLog::create(std::path::Path::new("/dev/full"), &[]) else {
-            return; // creation itself reported the full disk: also a correct outcome
-        };
-        let Ok(ch) = log.channel::<Pose>("pose") else {
-            return;
-        };
-        let sink = LogSink::start(log, 16);
-        let mut accepted = 0;
-        for _ in 0..10_000 {
+    fn a_write_error_is_reported_and_every_later_sample_counts_as_dropped() {
+        // A channel id of another log is unknown to this one: its first write fails, as a
+        // full disk would; the sink must report that error and count every sample.
+        let dir = std::env::temp_dir().join(format!("taut-sink-err-{}", std::process::id()));
+        let mut other =
+            McapLog::create(&dir.join("other.mcap"), &[]).unwrap_or_else(|e| panic!("{e}"));
+        let ch = other
+            .channel::<Pose>("pose")
+            .unwrap_or_else(|e| panic!("{e}"));
+        let log = McapLog::create(&dir.join("b.mcap"), &[]).unwrap_or_else(|e| panic!("{e}"));
+        let sink = LogSink::start(log, 1024);
+        let counters = sink.counters.clone();
+        let mut accepted = 0u64;
+        for _ in 0..500 {
             if sink.submit(ch, Pose::default(), 0) {
                 accepted += 1;
             }
         }
-        let dropped = sink.counters().dropped.load(Ordering::Relaxed);
-        let written = sink.counters().written.load(Ordering::Relaxed);
         let res = sink.finish();
-        assert!(res.is_err(), "a full disk must be reported");
         assert!(
-            dropped + written >= 10_000 - accepted,
-            "every sample is either written or counted as dropped"
+            matches!(res, Err(LogError::UnknownChannel { .. })),
+            "{res:?}"
         );
+        assert_eq!(counters.written.load(Ordering::Relaxed), 0);
+        // Every sample is accounted for: refused at the queue, or dropped by the writer.
+        assert_eq!(counters.dropped.load(Ordering::Relaxed), 500);
+        assert!(accepted > 0);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -15,7 +15,7 @@ mod hold;
 use anyhow::{Context, Result};
 use clap::Parser;
 use std::time::Duration;
-use taut::kinematics::structure_matrix;
+use taut::kinematics::fill_structure_matrix;
 use taut::msg::{Command, ControllerMode, Header, NodeState, TensionSetpoint, TensionStatus};
 use taut::node::{now_ns, CommandTracker, NodeBuilder, Wake};
 use taut::service::CommonArgs;
@@ -76,6 +76,8 @@ fn main() -> Result<()> {
     let mut waiter = node.waiter(&ws, &[&wrench[0], &wrench[1], &pose, &system])?;
     let mut cmds = CommandTracker::default();
     let mut gate = hold::HoldGate::new(3, stale_ns);
+    // The structure matrix, reused every tick (no allocation on the control path).
+    let mut j = nalgebra::Matrix3xX::zeros(robot.n_cables());
     node.set_state(NodeState::Ready);
     loop {
         let timeout = Duration::from_nanos(gate.timeout_ns(now_ns(), 1_000_000_000));
@@ -92,7 +94,8 @@ fn main() -> Result<()> {
                 continue;
             }
             let w = [c.wrench_n[0], c.wrench_n[1], c.wrench_n[2]].into();
-            let sol = solver.solve(&structure_matrix(&robot, &c.jacobian_position_m.into()), &w);
+            fill_structure_matrix(&robot, &c.jacobian_position_m.into(), &mut j);
+            let sol = solver.solve(&j, &w);
             out.publish(setpoint(&sol, c.header, c.controller_id))?;
             gate.followed(c.header.tick);
             node.add_ticks(1);
@@ -105,7 +108,7 @@ fn main() -> Result<()> {
             }
             if let Some(at) = gate.due(now_ns()) {
                 // Hold: gravity compensation at the newest pose.
-                let j = structure_matrix(&robot, &at.position_m.into());
+                fill_structure_matrix(&robot, &at.position_m.into(), &mut j);
                 let mut sol = solver.solve(&j, &robot.gravity_load());
                 sol.status = TensionStatus::Hold;
                 out.publish(setpoint(&sol, at.header, 0))?;
