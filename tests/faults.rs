@@ -365,6 +365,72 @@ fn killed_mocap_trips_the_drive_watchdog_and_fresh_poses_do_not_resume_motion() 
     Ok(())
 }
 
+/// FAULTS 8. Contract: when the camera loses the platform (frames report tracked = 0;
+/// the sim injects a 0.5 s loss 1 s after Arm), the pose goes stale, the controller
+/// stops commanding and tension holds gravity from the 3rd stale tick; once the loss
+/// lasts 100 ms it is latched: the planner makes a controlled stop, and tension keeps
+/// holding after fresh frames return, until an operator re-arms. A regression looks
+/// like: commands computed on a frozen pose, a late hold, or motion resuming by itself
+/// when tracking comes back.
+#[test]
+fn lost_tracking_holds_then_stops_and_fresh_frames_do_not_resume_motion() -> Result<(), String> {
+    let _g = heavy();
+    let dir = scratch("r8")?;
+    let sim_args = "[\"--robot\", \"{robot}\", \"--rate\", \"{rate}\", \"{lockstep}\", \
+                    \"--lose-tracking-at\", \"1.0\", \"--lose-tracking-for\", \"0.5\"]";
+    let launch = harness::launch_file(&dir, &[("sim", "args", sim_args)], "")?
+        .display()
+        .to_string();
+    let run = Run::start("r8", &dir, &[&launch, "--duration", "3"])?;
+    let out = run.wait(RUN_TIMEOUT)?;
+    assert!(
+        out.status.success(),
+        "taut up failed: {}\n{}",
+        out.status,
+        out.stderr
+    );
+    let data = log(&out.log)?;
+    let blind: Vec<u64> = topic(&data, "camera")
+        .iter()
+        .filter(|m| u(&m.value, &["tracked"]) == 0)
+        .map(|m| u(&m.value, &["header", "tick"]))
+        .collect();
+    let (Some(&k0), Some(&k1)) = (blind.first(), blind.last()) else {
+        return Err("the sim never lost tracking".into());
+    };
+    let setpoints: Vec<(u64, u64)> = topic(&data, "tension")
+        .iter()
+        .map(|m| (u(&m.value, &["header", "tick"]), u(&m.value, &["status"])))
+        .collect();
+    let hold = TensionStatus::Hold as u64;
+    let first_hold = setpoints
+        .iter()
+        .find(|(k, s)| *k >= k0 && *s == hold)
+        .map(|(k, _)| *k)
+        .ok_or("tension never held after tracking was lost")?;
+    assert!(
+        first_hold <= k0 + 3,
+        "first hold at tick {first_hold}, tracking lost at {k0}"
+    );
+    let latched = k0 + 100;
+    let after: Vec<&(u64, u64)> = setpoints.iter().filter(|(k, _)| *k >= latched).collect();
+    assert!(
+        after.iter().any(|(k, _)| *k > k1 + 100),
+        "no setpoints after tracking came back"
+    );
+    assert!(
+        after.iter().all(|(_, s)| *s == hold),
+        "motion resumed after the latch"
+    );
+    let stopped = topic(&data, "reference")
+        .iter()
+        .any(|m| u(&m.value, &["phase"]) == taut::msg::PlanPhase::Stopped as u64);
+    assert!(stopped, "the planner did not stop");
+    assert_tensions_in_bounds(&data, "drive/command")?;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
 /// FAULTS 5. Contract: mocap frozen with SIGSTOP for ~300 ms, then SIGCONT: the freeze is
 /// caught by deadlines (driveio's watchdog latches Fault), not by dead-node detection
 /// (mocap is not restarted, its pid is unchanged, the run does not fail); after SIGCONT

@@ -175,6 +175,57 @@ impl PoseValidator {
     }
 }
 
+/// How long the pose may stay stale (tracking lost, NaN, jumps) before the loss is
+/// latched as a fault, s (FAULTS 8). 100 ms: a few dropped frames ride through on the
+/// gravity hold; a real loss stops the motion.
+pub const LOST_TRACKING_S: f64 = 0.1;
+
+/// Watches the pose stream for lost tracking (FAULTS 8): counts consecutive stale
+/// ticks and latches once they last [`LOST_TRACKING_S`]. Fresh poses do not clear
+/// the latch; only an operator's new Arm epoch does ([`TrackingWatch::rearm`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackingWatch {
+    limit_ticks: u64,
+    first_stale: Option<u64>,
+    latched: bool,
+}
+
+impl TrackingWatch {
+    /// A watch for a loop running at `rate_hz`.
+    pub fn new(rate_hz: f64) -> Self {
+        let limit_ticks = (LOST_TRACKING_S * rate_hz).ceil().max(1.0) as u64;
+        Self {
+            limit_ticks,
+            first_stale: None,
+            latched: false,
+        }
+    }
+
+    /// Takes one pose; returns true while the loss is latched.
+    pub fn on_pose(&mut self, p: &Pose) -> bool {
+        if p.status == PoseStatus::Valid as u32 {
+            self.first_stale = None;
+        } else {
+            let first = *self.first_stale.get_or_insert(p.header.tick);
+            if p.header.tick.saturating_sub(first) + 1 >= self.limit_ticks {
+                self.latched = true;
+            }
+        }
+        self.latched
+    }
+
+    /// True once tracking was lost for too long.
+    pub fn latched(&self) -> bool {
+        self.latched
+    }
+
+    /// The operator re-armed: forget the loss.
+    pub fn rearm(&mut self) {
+        self.latched = false;
+        self.first_stale = None;
+    }
+}
+
 /// Where camera frames come from (the sim's `camera` topic now; VRPN, NatNet or an
 /// MCAP replay later).
 pub trait PoseSource {
@@ -307,5 +358,36 @@ mod tests {
             Err("v_max_mps".to_string())
         );
         assert!(ValidatorSettings::default().validate("mocap").is_ok());
+    }
+
+    #[test]
+    fn tracking_loss_latches_after_its_time_and_fresh_poses_do_not_clear_it() {
+        let mut w = TrackingWatch::new(1000.0); // 100 ticks
+        let pose = |tick: u64, valid: bool| {
+            let mut p = Pose {
+                status: if valid {
+                    PoseStatus::Valid
+                } else {
+                    PoseStatus::Stale
+                } as u32,
+                ..Pose::default()
+            };
+            p.header.tick = tick;
+            p
+        };
+        // A short dropout (50 ticks) rides through.
+        for k in 0..50 {
+            assert!(!w.on_pose(&pose(k, false)));
+        }
+        assert!(!w.on_pose(&pose(50, true)));
+        // A long one latches on its 100th stale tick...
+        for k in 51..150 {
+            assert!(!w.on_pose(&pose(k, false)), "tick {k}");
+        }
+        assert!(w.on_pose(&pose(150, false)));
+        // ... and fresh data does not resume anything.
+        assert!(w.on_pose(&pose(151, true)));
+        w.rearm();
+        assert!(!w.on_pose(&pose(152, true)));
     }
 }

@@ -13,7 +13,8 @@ use clap::{Parser, ValueEnum};
 use std::time::Duration;
 use taut::control::{Controller, Gains, LawInput, LawKind};
 use taut::msg::{
-    Command, ControllerMode, LawState, NodeState, PlanPhase, Pose, Reference, WrenchCommand,
+    Command, ControllerMode, LawState, NodeState, PlanPhase, Pose, PoseStatus, Reference,
+    WrenchCommand,
 };
 use taut::node::{now_ns, CommandTracker, NodeBuilder, Subscriber, Wake};
 use taut::service::CommonArgs;
@@ -132,7 +133,9 @@ fn main() -> Result<()> {
             ControllerMode::Standby
         };
         if let Some(p) = pose.latest()? {
-            pending = Some(p);
+            // A stale pose (tracking lost, NaN, jump) is no measurement: no command for
+            // its tick, so tension holds gravity (FAULTS 8).
+            pending = (p.status == PoseStatus::Valid as u32).then_some(p);
         }
         let Some(p) = pending else { continue };
         let r = match queue.for_tick(p.header.tick)? {

@@ -11,6 +11,7 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use std::time::Duration;
+use taut::mocap::TrackingWatch;
 use taut::msg::{Command, NodeState, PlanPhase, Reference, SystemCommand};
 use taut::node::{CommandTracker, NodeBuilder, Wake};
 use taut::service::CommonArgs;
@@ -101,6 +102,14 @@ impl Plan {
         }
     }
 
+    /// Brings the reference to rest from tick `next` (once; later calls keep the first).
+    fn stop(&mut self, next: u64) {
+        if self.stopped.is_none() {
+            let ramp = StopRamp::from(&self.point(next), STOP_DECEL_MPS2);
+            self.stopped = Some((next, ramp));
+        }
+    }
+
     /// Follows the operator: Arm starts at tick `next`; Stop brings the reference to
     /// rest from wherever it is, with a controlled stop (no velocity step).
     fn on_command(&mut self, c: Option<SystemCommand>, next: u64) {
@@ -108,10 +117,7 @@ impl Plan {
             // The start tick is the operator's (the sim moves from that tick on too);
             // a late Arm starts at the next tick.
             Some((Command::Arm, at)) if self.k_arm.is_none() => self.k_arm = Some(at.max(next)),
-            Some((Command::Stop, _)) if self.stopped.is_none() => {
-                let ramp = StopRamp::from(&self.point(next), STOP_DECEL_MPS2);
-                self.stopped = Some((next, ramp));
-            }
+            Some((Command::Stop, _)) => self.stop(next),
             _ => {}
         }
     }
@@ -142,6 +148,7 @@ fn main() -> Result<()> {
     let mut waiter = node.waiter(&ws, &[&pose, &system])?;
     let mut cmds = CommandTracker::default();
     let mut last_sent: Option<u64> = None;
+    let mut tracking = TrackingWatch::new(args.common.rate);
     node.set_state(NodeState::Ready);
     loop {
         if waiter.wait(Duration::from_secs(1))? == Wake::Shutdown {
@@ -154,6 +161,9 @@ fn main() -> Result<()> {
         while let Some(p) = pose.receive()? {
             let k = p.header.tick;
             plan.on_command(cmds.latest, k + 1);
+            if tracking.on_pose(&p) {
+                plan.stop(k + 1); // lost tracking: controlled stop (FAULTS 8)
+            }
             let first = if last_sent.is_none() { k } else { k + 1 };
             for tick in first..=k + 1 {
                 if last_sent.is_some_and(|s| tick <= s) {

@@ -34,10 +34,20 @@ struct Args {
     /// Frame rate while not armed (world frozen), Hz.
     #[arg(long, default_value_t = 10.0)]
     idle_rate: f64,
+    /// Fault injection: the camera loses the platform this many seconds after Arm
+    /// (frames report tracked = 0) ...
+    #[arg(long, value_name = "S")]
+    lose_tracking_at: Option<f64>,
+    /// ... for this long, s (default 0.5).
+    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    lose_tracking_for: f64,
 }
 
 struct World {
     plant: Plant,
+    /// Armed ticks during which the camera reports the platform as lost.
+    blind: Option<(u64, u64)>,
+    k_armed: u64,
     setpoints: Vec<f64>,
     camera: Publisher<CameraFrame>,
     sensors: Publisher<SensorFrame>,
@@ -55,7 +65,11 @@ impl World {
             header,
             position_m: self.plant.camera().into(),
             orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
-            tracked: 1,
+            tracked: u32::from(
+                !self
+                    .blind
+                    .is_some_and(|(a, b)| self.k_armed >= a && self.k_armed < b),
+            ),
             _pad: 0,
         };
         self.camera.publish(cam)?;
@@ -104,9 +118,16 @@ fn main() -> Result<()> {
         .create()
         .context("starting the node")?;
     let plant = Plant::new(&robot, params, robot.home_m);
+    let dt_s = args.common.dt_s();
+    let blind = args.lose_tracking_at.map(|at| {
+        let a = (at / dt_s).round() as u64;
+        (a, a + (args.lose_tracking_for / dt_s).round() as u64)
+    });
     let mut w = World {
         setpoints: plant.measured_tensions_n().to_vec(),
         plant,
+        blind,
+        k_armed: 0,
         camera: node.publisher(&topics::CAMERA)?,
         sensors: node.publisher(&topics::SIM_SENSORS)?,
         truth: node.publisher(&topics::SIM_TRUTH)?,
@@ -115,11 +136,10 @@ fn main() -> Result<()> {
     let system = node.subscriber(&topics::SYSTEM_COMMAND)?;
     let ws = node.waitset()?;
     let mut waiter = node.waiter(&ws, &[&drive, &system])?;
-    let period_ns = (1e9 / args.common.rate) as u64;
-    let dt_s = period_ns as f64 * 1e-9;
+    let period_ns = args.common.period_ns();
     let idle = Duration::from_secs_f64(1.0 / args.idle_rate);
     let mut cmds = CommandTracker::default();
-    let (mut k, mut k_armed) = (0u64, 0u64);
+    let mut k = 0u64;
     let mut timer: Option<PeriodicTimer> = None;
     node.set_state(NodeState::Ready);
     while !node.shutdown_requested() {
@@ -128,8 +148,8 @@ fn main() -> Result<()> {
         let arm_due = cmds.latest.is_some_and(|c| k >= c.at_tick);
         match cmds.command() {
             Some(Command::Shutdown) => break,
-            Some(Command::Arm) if arm_due || k_armed > 0 => {}
-            _ if timer.is_none() && k_armed == 0 => {
+            Some(Command::Arm) if arm_due || w.k_armed > 0 => {}
+            _ if timer.is_none() && w.k_armed == 0 => {
                 // Not armed yet: frozen world, slow frames.
                 w.publish(k)?;
                 k += 1;
@@ -140,7 +160,7 @@ fn main() -> Result<()> {
             }
             _ => {}
         }
-        if k_armed == 0 {
+        if w.k_armed == 0 {
             // First armed tick. The world was frozen, but every idle frame drew camera
             // noise, and how many there were depends on start-up timing: restart the
             // world (same state, noise from its seed) so lockstep runs are reproducible.
@@ -168,8 +188,8 @@ fn main() -> Result<()> {
         w.plant.step(&w.setpoints, dt_s);
         node.add_ticks(1);
         k += 1;
-        k_armed += 1;
-        if args.duration.is_some_and(|d| k_armed as f64 * dt_s >= d) {
+        w.k_armed += 1;
+        if args.duration.is_some_and(|d| w.k_armed as f64 * dt_s >= d) {
             break;
         }
     }

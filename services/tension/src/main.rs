@@ -16,6 +16,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use std::time::Duration;
 use taut::kinematics::fill_structure_matrix;
+use taut::mocap::TrackingWatch;
 use taut::msg::{Command, ControllerMode, Header, NodeState, TensionSetpoint, TensionStatus};
 use taut::node::{now_ns, CommandTracker, NodeBuilder, Wake};
 use taut::service::CommonArgs;
@@ -76,6 +77,7 @@ fn main() -> Result<()> {
     let mut waiter = node.waiter(&ws, &[&wrench[0], &wrench[1], &pose, &system])?;
     let mut cmds = CommandTracker::default();
     let mut gate = hold::HoldGate::new(3, stale_ns);
+    let mut tracking = TrackingWatch::new(args.common.rate);
     // The structure matrix, reused every tick (no allocation on the control path).
     let mut j = nalgebra::Matrix3xX::zeros(robot.n_cables());
     node.set_state(NodeState::Ready);
@@ -84,13 +86,20 @@ fn main() -> Result<()> {
         if waiter.wait(timeout)? == Wake::Shutdown {
             break;
         }
-        if cmds.update(&system)? && cmds.command() == Some(Command::Shutdown) {
-            break;
+        if cmds.update(&system)? {
+            match cmds.command() {
+                Some(Command::Shutdown) => break,
+                // Only the operator clears a latched loss of tracking.
+                Some(Command::Arm) => tracking.rearm(),
+                _ => {}
+            }
         }
         let active = cmds.latest.map_or(0, |c| c.active_slot as usize).min(1);
         let _ = wrench[1 - active].latest()?; // the other slot is not followed
         while let Some(c) = wrench[active].receive()? {
-            if c.mode != ControllerMode::Active as u32 || !gate.accepts(c.header.tick) {
+            // Lost tracking latched: hold (the gate holds every tick without a command).
+            let lost = tracking.latched();
+            if lost || c.mode != ControllerMode::Active as u32 || !gate.accepts(c.header.tick) {
                 continue;
             }
             let w = [c.wrench_n[0], c.wrench_n[1], c.wrench_n[2]].into();
@@ -104,6 +113,7 @@ fn main() -> Result<()> {
         loop {
             let p = pose.receive()?;
             if let Some(p) = p {
+                tracking.on_pose(&p);
                 gate.on_pose(p, now_ns());
             }
             if let Some(at) = gate.due(now_ns()) {
@@ -113,7 +123,6 @@ fn main() -> Result<()> {
                 sol.status = TensionStatus::Hold;
                 out.publish(setpoint(&sol, at.header, 0))?;
                 gate.held(at.header.tick);
-                node.add_deadline_misses(1);
                 node.set_state(NodeState::Holding);
             }
             if p.is_none() {
