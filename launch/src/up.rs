@@ -89,6 +89,9 @@ fn plan(a: &UpArgs) -> Result<Plan> {
     if !(rate.is_finite() && rate > 0.0) {
         bail!("--rate: must be a positive number of Hz, got {rate}");
     }
+    if let Some(d) = a.duration.filter(|d| !(d.is_finite() && *d > 0.0)) {
+        bail!("--duration: must be a positive number of seconds, got {d}");
+    }
     let robot_path = a
         .robot
         .clone()

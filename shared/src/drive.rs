@@ -179,7 +179,8 @@ impl DriveLimiter {
             self.rejected += 1;
             return Err(SetpointReject::NonFinite);
         }
-        if self.arm_at.is_some_and(|at| sp.header.tick >= at) && self.state == DriveState::Safe {
+        // The operator's Arm takes effect at its tick, from Safe or from a latched Fault.
+        if self.arm_at.is_some_and(|at| sp.header.tick >= at) && self.state != DriveState::Armed {
             self.arm_at = None;
             self.state = DriveState::Armed;
             self.last_setpoint_ns = None;
@@ -332,6 +333,28 @@ mod tests {
         d.on_command(&stop);
         let _ = d.on_setpoint(&setpoint(100, 60.0), START);
         assert_eq!(d.state(), DriveState::Safe);
+    }
+
+    #[test]
+    fn a_latched_fault_is_cleared_only_by_a_new_arm_at_its_tick() {
+        let mut d = armed();
+        assert!(
+            !d.check_watchdog(START),
+            "the first look starts the watchdog"
+        );
+        assert!(d.check_watchdog(START + 20 * MS));
+        assert_eq!(d.state(), DriveState::Fault);
+        // Setpoints alone do not re-arm.
+        let _ = d.on_setpoint(&setpoint(500, 60.0), START + 21 * MS);
+        assert_eq!(d.state(), DriveState::Fault);
+        // The launcher's Arm (new epoch, at a tick) does, at that tick.
+        let mut c = arm(2, START + 22 * MS);
+        c.at_tick = 510;
+        d.on_command(&c);
+        let _ = d.on_setpoint(&setpoint(505, 60.0), START + 23 * MS);
+        assert_eq!(d.state(), DriveState::Fault, "not before its tick");
+        let _ = d.on_setpoint(&setpoint(510, 60.0), START + 24 * MS);
+        assert_eq!(d.state(), DriveState::Armed);
     }
 
     #[test]

@@ -225,9 +225,7 @@ fn create_in_a_read_only_directory_fails_naming_the_path() {
 #[test]
 fn a_full_disk_is_reported_as_such_and_latches() {
     let path = PathBuf::from("/dev/full");
-    if !path.exists() {
-        return;
-    }
+    assert!(path.exists(), "this test needs Linux's /dev/full");
     // The header flush at create, or the first chunk flush, hits ENOSPC.
     let err = match McapLog::create(&path, &[]) {
         Err(e) => e,

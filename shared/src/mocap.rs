@@ -102,9 +102,12 @@ impl PoseValidator {
     pub fn step(&mut self, frame: &CameraFrame, _now_ns: u64) -> Result<Pose, Reject> {
         let r = self.check(frame);
         let tick = frame.header.tick;
-        if !matches!(
+        // Only a frame that is in order and finite moves the order marks: a NaN frame
+        // (whose header may be garbage too) must not let a replayed frame pass as new,
+        // nor make every later frame look out of order.
+        if matches!(
             r,
-            Err(Reject::Duplicate { .. }) | Err(Reject::OutOfOrder { .. })
+            Ok(()) | Err(Reject::TrackingLost) | Err(Reject::Jump { .. })
         ) {
             self.last_tick = Some(tick);
             self.last_t_meas_ns = frame.header.t_meas_ns;
@@ -122,9 +125,6 @@ impl PoseValidator {
     }
 
     fn check(&self, f: &CameraFrame) -> Result<(), Reject> {
-        if !all_finite(&f.position_m) || !all_finite(&f.orientation_xyzw) {
-            return Err(Reject::NonFinite);
-        }
         let tick = f.header.tick;
         if let Some(last) = self.last_tick {
             if tick == last {
@@ -133,6 +133,9 @@ impl PoseValidator {
             if tick < last || f.header.t_meas_ns <= self.last_t_meas_ns {
                 return Err(Reject::OutOfOrder { tick, last });
             }
+        }
+        if !all_finite(&f.position_m) || !all_finite(&f.orientation_xyzw) {
+            return Err(Reject::NonFinite);
         }
         if f.tracked == 0 {
             return Err(Reject::TrackingLost);
@@ -389,5 +392,40 @@ mod tests {
         assert!(w.on_pose(&pose(151, true)));
         w.rearm();
         assert!(!w.on_pose(&pose(152, true)));
+    }
+
+    #[test]
+    fn a_nan_frame_moves_no_order_mark() {
+        let mut v = PoseValidator::new(ValidatorSettings::default());
+        let frame = |tick: u64, t_ns: u64, x: f64| {
+            let mut f = CameraFrame {
+                position_m: [x, 0.0, 0.5],
+                orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                tracked: 1,
+                ..CameraFrame::default()
+            };
+            f.header.tick = tick;
+            f.header.t_meas_ns = t_ns;
+            f
+        };
+        assert!(v.step(&frame(10, 10_000_000, 0.0), 0).is_ok());
+        // A NaN frame with a far-future time: rejected, and it must not silence the stream.
+        assert_eq!(
+            v.step(&frame(11, u64::MAX, f64::NAN), 0).err(),
+            Some(Reject::NonFinite)
+        );
+        assert!(
+            v.step(&frame(11, 11_000_000, 0.0), 0).is_ok(),
+            "the next good frame passes"
+        );
+        // A NaN frame with an old tick is out of order, and a replay of tick 11 stays a duplicate.
+        assert!(matches!(
+            v.step(&frame(5, 12_000_000, f64::NAN), 0),
+            Err(Reject::OutOfOrder { .. })
+        ));
+        assert_eq!(
+            v.step(&frame(11, 13_000_000, 0.0), 0).err(),
+            Some(Reject::Duplicate { tick: 11 })
+        );
     }
 }

@@ -40,9 +40,9 @@ impl CommonArgs {
         1.0 / self.rate
     }
 
-    /// The control period, ns.
+    /// The control period, ns (at least 1).
     pub fn period_ns(&self) -> u64 {
-        (1e9 / self.rate) as u64
+        ((1e9 / self.rate) as u64).max(1)
     }
 }
 

@@ -448,10 +448,17 @@ pub fn check_feasible(robot: &Robot, traj: &Trajectory, dt_s: f64) -> Result<(),
     } else {
         1e-3
     };
-    let steps = (traj.duration_s() / dt).ceil() as usize;
+    let dur = traj.duration_s();
+    let tail = StopRamp::from(&traj.sample(dur), STOP_DECEL_MPS2);
+    let end = dur + tail.duration_s();
+    let steps = (end / dt).ceil() as usize;
     for k in 0..=steps {
-        let t = (k as f64 * dt).min(traj.duration_s());
-        let r = traj.sample(t);
+        let t = (k as f64 * dt).min(end);
+        let r = if t <= dur {
+            traj.sample(t)
+        } else {
+            tail.sample(t - dur)
+        };
         let p = r.position;
         if !(p.iter().all(|x| x.is_finite()) && r.acceleration.iter().all(|x| x.is_finite())) {
             return Err(fail(t, &p, "non-finite reference".into()));
@@ -638,6 +645,43 @@ mod tests {
             (peak - STOP_DECEL_MPS2).abs() < 0.01,
             "peak deceleration {peak}"
         );
+    }
+
+    #[test]
+    fn feasibility_covers_the_stop_after_a_path_that_ends_in_motion() {
+        // A straight run along +x at a constant 0.5 m/s (a spiral with ω = 0) that ends
+        // 50 mm short of the first statically infeasible point: the path fits, its
+        // controlled stop (~98 mm) does not, and the refusal must come after the end.
+        let r = robot();
+        let mut solver = TensionSolver::new(r.n_cables(), TensionSettings::from_robot(&r))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let limit_m = (0..700)
+            .map(|mm| f64::from(mm) * 1e-3)
+            .find(|x| {
+                let p = r.home_m + Vector3::new(*x, 0.0, 0.0);
+                let sol = solver.solve(&structure_matrix(&r, &p), &r.gravity_load());
+                !r.inside_frame(&p) || sol.status != TensionStatus::Optimal
+            })
+            .unwrap_or(0.7);
+        let speed = 0.5;
+        let duration_s = (limit_m - 0.05) / speed;
+        let tr = Trajectory {
+            name: "run-out".into(),
+            home: r.home_m,
+            path: Path3::Spiral(Spiral {
+                a_mps: speed,
+                omega_rps: 0.0,
+                c_mps: 0.0,
+                duration_s,
+            }),
+        };
+        assert!(
+            (tr.sample(duration_s).velocity.x - speed).abs() < 1e-12,
+            "ends moving"
+        );
+        let e = check_feasible(&r, &tr, 0.001).err();
+        let e = e.unwrap_or_else(|| panic!("the stop beyond the workspace must be refused"));
+        assert!(e.t_s > duration_s, "{e}");
     }
 
     #[test]

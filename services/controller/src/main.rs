@@ -46,6 +46,9 @@ struct Args {
     standby: bool,
 }
 
+/// Largest tick gap the law integrates over in one step.
+const MAX_GAP_TICKS: u64 = 100;
+
 /// References by tick: keeps one that is ahead of the pose for later.
 struct RefQueue<'a> {
     sub: &'a Subscriber<Reference>,
@@ -108,7 +111,8 @@ fn main() -> Result<()> {
     let mut state = LawState::default();
     let mut pending: Option<Pose> = None;
     let mut started = false;
-    let dt_s = 1.0 / args.common.rate;
+    let dt_s = args.common.dt_s();
+    let mut last_tick: Option<u64> = None;
     node.set_state(NodeState::Ready);
     loop {
         if waiter.wait(Duration::from_secs(1))? == Wake::Shutdown {
@@ -163,10 +167,17 @@ fn main() -> Result<()> {
             velocity: r.velocity_mps.into(),
             acceleration: r.acceleration_mps2.into(),
         };
+        // Time since the last measurement the law saw: ticks can be skipped (a stale pose,
+        // a late process), and the observer and integral must see the real gap. Bounded so
+        // that a long outage does not become one huge step.
+        let gap = last_tick.map_or(1, |t| {
+            p.header.tick.saturating_sub(t).clamp(1, MAX_GAP_TICKS)
+        });
+        last_tick = Some(p.header.tick);
         let input = LawInput {
             measured_m: p.position_m.into(),
             reference,
-            dt_s,
+            dt_s: dt_s * gap as f64,
         };
         let o = law.step(&mut state, &input);
         let mut cmd = WrenchCommand {

@@ -102,6 +102,13 @@ impl Plan {
         }
     }
 
+    /// Holds at the measured pose `p` from tick `k` on, and ignores every later Arm.
+    fn hold_at(&mut self, p: &taut::msg::Pose, k: u64) {
+        self.k_arm = Some(0);
+        let ramp = StopRamp::from(&RefPoint::rest(p.position_m.into()), STOP_DECEL_MPS2);
+        self.stopped = Some((k, ramp));
+    }
+
     /// Brings the reference to rest from tick `next` (once; later calls keep the first).
     fn stop(&mut self, next: u64) {
         if self.stopped.is_none() {
@@ -148,6 +155,7 @@ fn main() -> Result<()> {
     let mut waiter = node.waiter(&ws, &[&pose, &system])?;
     let mut cmds = CommandTracker::default();
     let mut last_sent: Option<u64> = None;
+    let started_ns = taut::node::now_ns();
     let mut tracking = TrackingWatch::new(args.common.rate);
     node.set_state(NodeState::Ready);
     loop {
@@ -160,6 +168,15 @@ fn main() -> Result<()> {
         }
         while let Some(p) = pose.receive()? {
             let k = p.header.tick;
+            let old_arm = cmds.latest.is_some_and(|c| {
+                c.header.t_pub_ns < started_ns && c.command == Command::Arm as u32
+            });
+            if last_sent.is_none() && old_arm {
+                // Restarted while the robot is armed: an Arm from before this process must not
+                // start the path again (from t = 0, far from where the platform is). Hold
+                // where the platform is; only a new run moves it.
+                plan.hold_at(&p, k);
+            }
             plan.on_command(cmds.latest, k + 1);
             if tracking.on_pose(&p) {
                 plan.stop(k + 1); // lost tracking: controlled stop (FAULTS 8)

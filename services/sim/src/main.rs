@@ -106,8 +106,27 @@ impl World {
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    if !(args.common.rate.is_finite() && args.common.rate > 0.0 && args.idle_rate > 0.0) {
-        bail!("--rate and --idle-rate must be finite and > 0 Hz");
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if !positive(args.idle_rate) {
+        bail!(
+            "--idle-rate: must be a finite number > 0 Hz, got {}",
+            args.idle_rate
+        );
+    }
+    if let Some(d) = args.duration.filter(|d| !positive(*d)) {
+        bail!("--duration: must be a finite number > 0 s, got {d}");
+    }
+    if let Some(at) = args
+        .lose_tracking_at
+        .filter(|v| !(v.is_finite() && *v >= 0.0))
+    {
+        bail!("--lose-tracking-at: must be a finite number >= 0 s, got {at}");
+    }
+    if !(args.lose_tracking_for.is_finite() && args.lose_tracking_for >= 0.0) {
+        bail!(
+            "--lose-tracking-for: must be a finite number >= 0 s, got {}",
+            args.lose_tracking_for
+        );
     }
     let robot = args.common.robot()?;
     let params = match &args.plant {

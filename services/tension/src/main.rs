@@ -53,14 +53,14 @@ fn main() -> Result<()> {
     let robot = args.common.robot()?;
     let mut solver = TensionSolver::new(robot.n_cables(), TensionSettings::from_robot(&robot))
         .map_err(|e| anyhow::anyhow!("tension solver: {e}"))?;
-    let period_ns = (1e9 / args.common.rate) as u64;
+    let period_ns = args.common.period_ns();
     // Lockstep: ticks advance only when commands arrive, so only time can tell a dead
     // controller; 1 s (as driveio's lockstep watchdog) so a busy machine never holds a
     // healthy one and lockstep stays deterministic.
     let stale_ns = if args.common.lockstep {
-        (3 * period_ns).max(1_000_000_000)
+        period_ns.saturating_mul(3).max(1_000_000_000)
     } else {
-        3 * period_ns
+        period_ns.saturating_mul(3)
     };
 
     let node = NodeBuilder::new("tension")
