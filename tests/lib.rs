@@ -230,9 +230,10 @@ impl TautChild {
                     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
                     let _ = child.wait();
                     return Err(format!(
-                        "`taut {}` still running after {} s; stopped it",
+                        "`taut {}` still running after {} s; stopped it. Its processes said:\n{}",
                         self.args.join(" "),
-                        HANG_GUARD.as_secs()
+                        HANG_GUARD.as_secs(),
+                        process_log_tails(&self.args)
                     ));
                 }
                 Err(e) => return Err(format!("waiting for taut: {e}")),
@@ -248,6 +249,41 @@ impl TautChild {
             stderr: join(err),
         })
     }
+}
+
+/// The last lines of every `<log stem>.<process>.log` of a `taut up` run (for a hang's
+/// error message: the next reader sees which process stopped where).
+fn process_log_tails(args: &[String]) -> String {
+    let Some(log) = args
+        .iter()
+        .position(|a| a == "--log")
+        .and_then(|i| args.get(i + 1))
+    else {
+        return String::new();
+    };
+    let log = Path::new(log);
+    let (Some(dir), Some(stem)) = (log.parent(), log.file_stem().and_then(|s| s.to_str())) else {
+        return String::new();
+    };
+    let mut out = String::new();
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.path()).collect())
+        .unwrap_or_default();
+    files.sort();
+    for f in files {
+        let name = f
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .to_string();
+        if name.starts_with(&format!("{stem}.")) && name.ends_with(".log") {
+            let text = std::fs::read_to_string(&f).unwrap_or_default();
+            let lines: Vec<&str> = text.lines().collect();
+            let tail = lines[lines.len().saturating_sub(5)..].join("\n    ");
+            out.push_str(&format!("  {name}:\n    {tail}\n"));
+        }
+    }
+    out
 }
 
 fn drain(mut r: impl Read + Send + 'static) -> std::thread::JoinHandle<String> {
