@@ -14,8 +14,7 @@ struct Procs(Vec<Child>);
 impl Drop for Procs {
     fn drop(&mut self) {
         for c in &mut self.0 {
-            // SAFETY: plain kill(2) on a child we started.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+            taut_tests::signal(c.id(), libc::SIGTERM);
         }
         for c in &mut self.0 {
             let _ = c.wait();

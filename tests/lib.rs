@@ -70,6 +70,14 @@ pub fn ensure_built() -> Result<PathBuf, String> {
 // ---------------------------------------------------------------------------
 // Running `taut` from a test: unique prefixes, scratch folders, hang guards.
 
+/// Sends signal `sig` to process `pid` (the tests' one wrapper around kill(2)).
+pub fn signal(pid: u32, sig: i32) {
+    if let Ok(p) = i32::try_from(pid) {
+        // SAFETY: kill(2) on a process id; no memory is involved.
+        unsafe { libc::kill(p, sig) };
+    }
+}
+
 /// A topic prefix no other test (nor another run of this binary) uses:
 /// `<tag><pid>x<n>`, at most 32 characters of `[A-Za-z0-9_-]`.
 pub fn unique_prefix(tag: &str) -> String {
@@ -226,8 +234,7 @@ impl TautChild {
                     std::thread::sleep(Duration::from_millis(20))
                 }
                 Ok(None) => {
-                    // SAFETY: kill(2) on our own child.
-                    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+                    signal(child.id(), libc::SIGTERM);
                     let _ = child.wait();
                     return Err(format!(
                         "`taut {}` still running after {} s; stopped it. Its processes said:\n{}",
@@ -297,8 +304,8 @@ fn drain(mut r: impl Read + Send + 'static) -> std::thread::JoinHandle<String> {
 impl Drop for TautChild {
     fn drop(&mut self) {
         if let Some(mut c) = self.child.take() {
-            // SAFETY: kill(2) on our own child; it stops its process set in order.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+            // SIGTERM: it stops its process set in order.
+            signal(c.id(), libc::SIGTERM);
             let _ = c.wait();
         }
     }

@@ -40,6 +40,19 @@ pub struct Header {
     pub t_pub_ns: u64,
 }
 
+impl Header {
+    /// The header of a sample a downstream stage makes from this one: the same tick and
+    /// measurement time (carried unchanged down the chain); `seq` and `t_pub_ns` are
+    /// stamped when it is published.
+    pub fn downstream(&self) -> Header {
+        Header {
+            tick: self.tick,
+            t_meas_ns: self.t_meas_ns,
+            ..Header::default()
+        }
+    }
+}
+
 /// `camera`: one frame of the camera stream, as the tracking system (or the sim) reports it.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
 #[type_name("taut.CameraFrame.v1")]

@@ -94,11 +94,7 @@ fn main() -> Result<()> {
             if limiter.on_setpoint(&sp, now).is_err() {
                 node.add_rejected(1);
             }
-            last_header = Header {
-                tick: sp.header.tick,
-                t_meas_ns: sp.header.t_meas_ns,
-                ..Header::default()
-            };
+            last_header = sp.header.downstream();
             backend.command(&limiter.command(last_header))?;
             node.add_ticks(1);
         }
@@ -113,11 +109,7 @@ fn main() -> Result<()> {
         });
         if let Some(f) = backend.feedback()? {
             let fb = DriveFeedback {
-                header: Header {
-                    tick: f.header.tick,
-                    t_meas_ns: f.header.t_meas_ns,
-                    ..Header::default()
-                },
+                header: f.header.downstream(),
                 n_cables: f.n_cables,
                 state: limiter.state() as u32,
                 tension_n: f.tension_n,

@@ -134,7 +134,7 @@ fn main() -> Result<()> {
     let args = Args::parse();
     let robot = args.common.robot()?;
     let traj = Trajectory::from_arg(&args.trajectory, &robot).context("loading the trajectory")?;
-    let dt_s = 1.0 / args.common.rate;
+    let dt_s = args.common.dt_s();
     check_feasible(&robot, &traj, dt_s).context("refusing the trajectory before any motion")?;
     let end_ramp = StopRamp::from(&traj.sample(traj.duration_s()), STOP_DECEL_MPS2);
     let mut plan = Plan {

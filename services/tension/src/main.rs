@@ -34,11 +34,7 @@ struct Args {
 
 fn setpoint(sol: &TensionSolution, header: Header, controller_id: u64) -> TensionSetpoint {
     TensionSetpoint {
-        header: Header {
-            tick: header.tick,
-            t_meas_ns: header.t_meas_ns,
-            ..Header::default()
-        },
+        header: header.downstream(),
         controller_id,
         n_cables: sol.n_cables as u32,
         status: sol.status as u32,
