@@ -26,7 +26,7 @@ pub struct SimArgs {
     /// Control rate, Hz. The paper used 40 (simulation) and 25 (hardware).
     #[arg(long, default_value_t = 1000.0)]
     pub rate: f64,
-    /// Robot file (default: the built-in launch/robots/lab-6c3d.toml).
+    /// Robot file (default: the built-in shared/builtin/robots/lab-6c3d.toml).
     #[arg(long)]
     pub robot: Option<PathBuf>,
     /// True-world file: mass and stiffness mismatch, friction, camera noise and delay

@@ -128,17 +128,17 @@ pub struct Gains {
     pub velocity_filter: FilterGains,
 }
 
-/// The paper's section-4 gains, shipped as `launch/gains/sim.toml`.
-pub const GAINS_SIM: &str = include_str!("../../launch/gains/sim.toml");
-/// The paper's section-5.1 gains, shipped as `launch/gains/exp.toml`.
-pub const GAINS_EXP: &str = include_str!("../../launch/gains/exp.toml");
+/// The paper's section-4 gains, shipped as `shared/builtin/gains/sim.toml`.
+pub const GAINS_SIM: &str = include_str!("../builtin/gains/sim.toml");
+/// The paper's section-5.1 gains, shipped as `shared/builtin/gains/exp.toml`.
+pub const GAINS_EXP: &str = include_str!("../builtin/gains/exp.toml");
 
 impl Gains {
     /// `sim`, `exp`, or a path to a gains TOML file.
     pub fn from_arg(arg: &str) -> Result<Self, ConfigError> {
         match arg {
-            "sim" => Self::from_toml("launch/gains/sim.toml", GAINS_SIM),
-            "exp" => Self::from_toml("launch/gains/exp.toml", GAINS_EXP),
+            "sim" => Self::from_toml("shared/builtin/gains/sim.toml", GAINS_SIM),
+            "exp" => Self::from_toml("shared/builtin/gains/exp.toml", GAINS_EXP),
             path => Self::load(Path::new(path)),
         }
     }

@@ -1,7 +1,7 @@
 //! The robot model, loaded from a TOML robot file and validated.
 //!
 //! Geometry is written in millimetres (people write robot files) and held in
-//! metres inside. See `launch/robots/lab-6c3d.toml` for the shipped robot and
+//! metres inside. See `shared/builtin/robots/lab-6c3d.toml` for the shipped robot and
 //! the reasons behind its numbers.
 
 use crate::config::{load_toml, parse_toml, Checker, ConfigError};
@@ -116,9 +116,9 @@ impl Robot {
         Self::from_file(f, file)
     }
 
-    /// The shipped lab robot (`launch/robots/lab-6c3d.toml`), compiled in.
+    /// The shipped lab robot (`shared/builtin/robots/lab-6c3d.toml`), compiled in.
     pub fn lab_default() -> Result<Self, ConfigError> {
-        Self::from_toml("launch/robots/lab-6c3d.toml", LAB_6C3D)
+        Self::from_toml("shared/builtin/robots/lab-6c3d.toml", LAB_6C3D)
     }
 
     /// Validates a parsed file.
@@ -237,7 +237,7 @@ impl Robot {
 }
 
 /// The shipped lab robot, embedded so that tests and `taut sim` need no path.
-pub const LAB_6C3D: &str = include_str!("../../launch/robots/lab-6c3d.toml");
+pub const LAB_6C3D: &str = include_str!("../builtin/robots/lab-6c3d.toml");
 
 #[cfg(test)]
 mod tests {

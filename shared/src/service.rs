@@ -7,7 +7,7 @@ use std::path::PathBuf;
 /// The flags every service takes (flatten into a service's clap `Args`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct CommonArgs {
-    /// Robot file (TOML). Default: the built-in lab robot (launch/robots/lab-6c3d.toml).
+    /// Robot file (TOML). Default: the built-in lab robot (shared/builtin/robots/lab-6c3d.toml).
     #[arg(long)]
     pub robot: Option<PathBuf>,
     /// Control rate, Hz. Default 1000.
