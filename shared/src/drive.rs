@@ -147,7 +147,9 @@ impl DriveLimiter {
                     self.last_setpoint_ns = None;
                 }
             }
-            Some(Command::Arm) => {}
+            // A slot switch or a relayed fault: the drives follow tension as before (tension
+            // holds on a fault).
+            Some(Command::Arm | Command::Select | Command::Fault) => {}
             Some(Command::Stop | Command::Standby | Command::Shutdown) => {
                 self.arm_at = None;
                 if self.state != DriveState::Fault {

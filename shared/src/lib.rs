@@ -11,8 +11,11 @@
 //! - [`node`]: the node runtime every service is built on (iceoryx2);
 //! - [`mocap`], [`drive`]: the pure logic of the mocap and driveio services
 //!   (pose validation; clamp, rate limit, watchdog, arming);
-//! - [`mcaplog`], [`logsink`]: the MCAP run log and the logger's writer thread;
-//! - [`mcaplog`]: the MCAP run log (JSON samples with JSON Schemas), writer and reader;
+//! - [`mcaplog`], [`logsink`]: the MCAP run log (JSON samples with JSON Schemas) and
+//!   the logger's writer thread;
+//! - [`service`]: the command-line flags every service shares;
+//! - [`stats`]: the one percentile implementation (HDR histogram);
+//! - [`timing`]: every timing contract between the processes, named once;
 //! - [`config`]: TOML loading with errors that name file, key and reason.
 
 pub mod closed_loop;
@@ -28,6 +31,8 @@ pub mod node;
 pub mod plant;
 pub mod robot;
 pub mod service;
+pub mod stats;
 pub mod tension;
+pub mod timing;
 pub mod topics;
 pub mod trajectory;

@@ -14,7 +14,7 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 use schemars::JsonSchema;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Most cables a sample can carry. The robot file may declare fewer; the
 /// count travels in each sample (`n_cables`) and unused slots are zero.
@@ -24,7 +24,9 @@ pub const MAX_CABLES: usize = 8;
 pub const NAME_LEN: usize = 24;
 
 /// The common header of every sample.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.Header.v1")]
 #[repr(C)]
 pub struct Header {
@@ -54,7 +56,9 @@ impl Header {
 }
 
 /// `camera`: one frame of the camera stream, as the tracking system (or the sim) reports it.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.CameraFrame.v1")]
 #[repr(C)]
 pub struct CameraFrame {
@@ -76,10 +80,16 @@ pub enum PoseStatus {
     Valid = 0,
     /// Tracking lost or no fresh frame: the position is the last valid one.
     Stale = 1,
+    /// Tracking has been lost for longer than the timing contract allows
+    /// ([`crate::timing::LOST_TRACKING_S`]): latched by mocap until an operator re-arms.
+    /// The position is the last valid one. Planner and tension read the latch from here.
+    Lost = 2,
 }
 
 /// `pose`: the validated platform pose.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.Pose.v1")]
 #[repr(C)]
 pub struct Pose {
@@ -110,7 +120,9 @@ pub enum PlanPhase {
 }
 
 /// `reference`: desired motion x_d, ẋ_d, ẍ_d for one tick.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.Reference.v1")]
 #[repr(C)]
 pub struct Reference {
@@ -151,7 +163,9 @@ pub enum ControllerMode {
 
 /// The internal state of a control law, enough to seed a second instance so
 /// that it takes over without a jump in the commanded wrench.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.LawState.v1")]
 #[repr(C)]
 pub struct LawState {
@@ -171,7 +185,9 @@ pub struct LawState {
 }
 
 /// `wrench/a`, `wrench/b`: a controller's wrench command and its internal state.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.WrenchCommand.v1")]
 #[repr(C)]
 pub struct WrenchCommand {
@@ -212,7 +228,9 @@ pub enum TensionStatus {
 }
 
 /// `tension`: cable tension setpoints.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.TensionSetpoint.v1")]
 #[repr(C)]
 pub struct TensionSetpoint {
@@ -244,7 +262,9 @@ pub enum DriveState {
 }
 
 /// `drive/command`: what driveio sends to the drive backend (the sim, or the lab's drives).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.DriveCommand.v1")]
 #[repr(C)]
 pub struct DriveCommand {
@@ -257,7 +277,9 @@ pub struct DriveCommand {
 }
 
 /// `sim/sensors`: what the drive hardware reports: force sensors and encoders.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.SensorFrame.v1")]
 #[repr(C)]
 pub struct SensorFrame {
@@ -271,7 +293,9 @@ pub struct SensorFrame {
 }
 
 /// `drive/feedback`: driveio's report of the drive side.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.DriveFeedback.v1")]
 #[repr(C)]
 pub struct DriveFeedback {
@@ -290,7 +314,9 @@ pub struct DriveFeedback {
 }
 
 /// `sim/truth`: the simulated platform's true state, for evaluation only.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.Truth.v1")]
 #[repr(C)]
 pub struct Truth {
@@ -318,9 +344,93 @@ pub enum NodeState {
     Stopping = 5,
 }
 
-/// `health`: a heartbeat every node publishes, a few times a second.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("taut.Health.v1")]
+/// What latched a fault. A fault stops motion until an operator re-arms (FAULTS 21).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[repr(u32)]
+pub enum FaultKind {
+    /// No fault latched.
+    None = 0,
+    /// driveio: no setpoint within the watchdog while armed. Value: ms since the last one.
+    DriveWatchdog = 1,
+    /// mocap: the platform was not tracked for too long. Value: ms without a valid pose.
+    LostTracking = 2,
+    /// tension: held gravity for longer than the bound (a stalled or missing controller).
+    /// Value: ticks held.
+    HoldTimeout = 3,
+    /// driveio: a measured tension left [f_min, f_max]. Value: the tension, N.
+    TensionLimit = 4,
+    /// tension: too many ticks infeasible or saturated. Value: their share, %.
+    Saturation = 5,
+    /// driveio: the drive link failed, timed out or answered late. Value: an error code.
+    DriveLink = 6,
+    /// launcher: a process crashed again and again and was given up. Value: restarts.
+    CrashLoop = 7,
+    /// A stage failed (an error it cannot ride through). Value: 0.
+    StageError = 8,
+    /// Another node's fault, relayed by the launcher: stop motion and hold. Value: 0.
+    Relayed = 9,
+}
+
+impl FaultKind {
+    /// A person's words for the fault and its value, e.g. "no setpoint for 52 ms".
+    pub fn describe(&self, value: f64) -> String {
+        match self {
+            Self::None => "no fault".into(),
+            Self::DriveWatchdog => format!("drive watchdog: no setpoint for {value:.0} ms"),
+            Self::LostTracking => format!("lost tracking: no valid pose for {value:.0} ms"),
+            Self::HoldTimeout => {
+                format!("hold timeout: no active controller command for {value:.0} ticks")
+            }
+            Self::TensionLimit => format!("tension limit: a cable measured {value:.1} N"),
+            Self::Saturation => {
+                format!("saturation: {value:.1} % of ticks saturated or infeasible")
+            }
+            Self::DriveLink => format!("drive link failed (code {value:.0})"),
+            Self::CrashLoop => format!("crash loop: given up after {value:.0} restarts"),
+            Self::StageError => "stage error".into(),
+            Self::Relayed => "fault relayed from another node".into(),
+        }
+    }
+}
+
+/// A controller slot: which `wrench/*` topic a controller publishes on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[repr(u32)]
+pub enum Slot {
+    /// `wrench/a`.
+    A = 0,
+    /// `wrench/b`.
+    B = 1,
+}
+
+impl Slot {
+    /// The other slot.
+    pub fn other(self) -> Slot {
+        match self {
+            Slot::A => Slot::B,
+            Slot::B => Slot::A,
+        }
+    }
+    /// `a` or `b`.
+    pub fn letter(self) -> &'static str {
+        match self {
+            Slot::A => "a",
+            Slot::B => "b",
+        }
+    }
+}
+
+/// The wire value of [`Health::slot`] for a node that has no controller slot.
+pub const NO_SLOT: u32 = u32::MAX;
+
+/// `health`: a heartbeat every node publishes a few times a second, and at once when its
+/// state or latched fault changes.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
+#[type_name("taut.Health.v2")]
 #[repr(C)]
 pub struct Health {
     pub header: Header,
@@ -338,6 +448,23 @@ pub struct Health {
     pub deadline_misses: u64,
     /// Samples dropped (logger) since start.
     pub dropped: u64,
+    /// [`FaultKind`] of the latched fault as u32 (0 = none).
+    pub fault: u32,
+    /// Controller [`Slot`] as u32, or [`NO_SLOT`].
+    pub slot: u32,
+    /// Tick at which the fault latched.
+    pub fault_tick: u64,
+    /// Monotonic time (ns) at which the fault latched.
+    pub fault_time_ns: u64,
+    /// The fault's value, in the unit [`FaultKind`] gives.
+    pub fault_value: f64,
+    /// Ticks per second over the last heartbeat period.
+    pub rate_hz: f64,
+    /// 99th percentile of this node's hop (input published → output published) over the
+    /// last second, µs (0 when the node has no hop).
+    pub hop_p99_us: f64,
+    /// Operator commands that arrived after their `at_tick` had passed (applied late).
+    pub late_commands: u64,
 }
 
 /// Operator commands, broadcast by the launcher.
@@ -352,38 +479,62 @@ pub enum Command {
     Stop = 2,
     /// Shut down the process set.
     Shutdown = 3,
+    /// Switch the active controller slot to `active_slot` at `at_tick`; nothing else changes.
+    Select = 4,
+    /// A fault latched somewhere (relayed by the launcher): the planner makes a controlled
+    /// stop, tension holds, until an operator re-arms.
+    Fault = 5,
 }
 
 /// `system/command`: the operator's word, broadcast by the launcher.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
 #[type_name("taut.SystemCommand.v2")]
 #[repr(C)]
 pub struct SystemCommand {
     pub header: Header,
     /// [`Command`] as u32.
     pub command: u32,
-    /// Controller slot that drives: 0 = `wrench/a`, 1 = `wrench/b`.
+    /// Controller [`Slot`] that drives from `at_tick` on, as u32.
     pub active_slot: u32,
     /// Incremented at every deliberate change, so a re-sent command is recognised.
     pub epoch: u64,
-    /// Tick at which the command takes effect, so every process switches at the same
-    /// tick boundary (0 = at once). Arm uses it: the sim's first moving tick and the
-    /// planner's first Running tick are the same tick, whatever the scheduling.
+    /// Tick at which the command takes effect: every process applies it before it handles
+    /// the first sample of this tick, so all switch at the same tick boundary (0 = at once).
     pub at_tick: u64,
 }
 
+/// A wire `u32` that is no known value of the enum it encodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("unknown {what} value {value}")]
+pub struct Unknown {
+    /// The enum's name.
+    pub what: &'static str,
+    /// The value on the wire.
+    pub value: u32,
+}
+
 macro_rules! u32_enum {
-    ($t:ty { $($v:ident),* $(,)? }) => {
+    ($t:ident { $($v:ident),* $(,)? }) => {
         impl $t {
             /// Decodes the wire value; `None` for an unknown value.
             pub fn from_u32(v: u32) -> Option<Self> {
-                $( if v == <$t>::$v as u32 { return Some(<$t>::$v); } )*
+                $( if v == $t::$v as u32 { return Some($t::$v); } )*
                 None
+            }
+            /// Decodes the wire value, or says which value is unknown.
+            pub fn decode(v: u32) -> Result<Self, Unknown> {
+                Self::from_u32(v).ok_or(Unknown { what: stringify!($t), value: v })
+            }
+            /// The wire value.
+            pub fn wire(self) -> u32 {
+                self as u32
             }
         }
     };
 }
-u32_enum!(PoseStatus { Valid, Stale });
+u32_enum!(PoseStatus { Valid, Stale, Lost });
 u32_enum!(PlanPhase {
     Waiting,
     Running,
@@ -412,8 +563,61 @@ u32_enum!(Command {
     Standby,
     Arm,
     Stop,
-    Shutdown
+    Shutdown,
+    Select,
+    Fault
 });
+u32_enum!(FaultKind {
+    None,
+    DriveWatchdog,
+    LostTracking,
+    HoldTimeout,
+    TensionLimit,
+    Saturation,
+    DriveLink,
+    CrashLoop,
+    StageError,
+    Relayed
+});
+u32_enum!(Slot { A, B });
+
+/// Typed getters: logic decodes the wire `u32`s through these, never by comparing numbers.
+macro_rules! getter {
+    ($s:ty, $field:ident, $t:ident) => {
+        impl $s {
+            #[doc = concat!("`", stringify!($field), "` decoded as [`", stringify!($t), "`].")]
+            pub fn $field(&self) -> Result<$t, Unknown> {
+                $t::decode(self.$field)
+            }
+        }
+    };
+}
+getter!(Pose, status, PoseStatus);
+getter!(Reference, phase, PlanPhase);
+getter!(WrenchCommand, law, LawId);
+getter!(WrenchCommand, mode, ControllerMode);
+getter!(TensionSetpoint, status, TensionStatus);
+getter!(DriveCommand, state, DriveState);
+getter!(DriveFeedback, state, DriveState);
+getter!(Health, state, NodeState);
+getter!(Health, fault, FaultKind);
+getter!(SystemCommand, command, Command);
+getter!(SystemCommand, active_slot, Slot);
+
+impl Health {
+    /// The controller slot, `None` for a node without one.
+    pub fn controller_slot(&self) -> Option<Slot> {
+        Slot::from_u32(self.slot)
+    }
+
+    /// The latched fault, `None` when there is none (or its kind is unknown).
+    pub fn latched_fault(&self) -> Option<(FaultKind, u64, f64)> {
+        match self.fault() {
+            Ok(FaultKind::None) | Err(_) => None,
+            Ok(k) => Some((k, self.fault_tick, self.fault_value)),
+        }
+    }
+}
 
 impl Health {
     /// Writes `name` into the fixed name field (truncated to fit, NUL-padded).
@@ -484,6 +688,38 @@ mod tests {
         assert_eq!(TensionStatus::from_u32(1), Some(TensionStatus::Fallback));
         assert_eq!(TensionStatus::from_u32(99), None);
         assert_eq!(Command::from_u32(3), Some(Command::Shutdown));
+        let p = Pose {
+            status: 7,
+            ..Pose::default()
+        };
+        assert_eq!(
+            p.status(),
+            Err(Unknown {
+                what: "PoseStatus",
+                value: 7
+            })
+        );
+        let c = SystemCommand {
+            active_slot: 1,
+            ..SystemCommand::default()
+        };
+        assert_eq!(c.active_slot(), Ok(Slot::B));
+        assert_eq!(Slot::B.other(), Slot::A);
+        let h = Health {
+            slot: NO_SLOT,
+            ..Health::default()
+        };
+        assert_eq!(h.controller_slot(), None);
+        assert_eq!(h.latched_fault(), None);
+    }
+
+    #[test]
+    fn fault_descriptions_say_what_and_how_much() {
+        assert_eq!(
+            FaultKind::DriveWatchdog.describe(52.4),
+            "drive watchdog: no setpoint for 52 ms"
+        );
+        assert_eq!(FaultKind::decode(3), Ok(FaultKind::HoldTimeout));
     }
 
     #[test]

@@ -467,6 +467,7 @@ impl TautNode {
         };
         let s = &self.stats;
         let mut h = Health {
+            slot: crate::msg::NO_SLOT,
             pid: std::process::id(),
             state: s.state.get(),
             ticks: s.ticks.get(),

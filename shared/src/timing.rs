@@ -1,0 +1,134 @@
+//! Every timing contract between taut's processes, named and explained once.
+//!
+//! A contract that two processes must agree on (tension's lockstep stale time and
+//! driveio's lockstep watchdog, say) lives here and nowhere else; each process reads it
+//! from here, or from the launch file where it is a setting. Functions turn a contract
+//! into ticks or nanoseconds for a given control rate.
+
+/// Slowest control rate taut runs at, Hz. The paper ran at 25 and 40 Hz.
+pub const MIN_RATE_HZ: f64 = 10.0;
+/// Fastest control rate taut runs at, Hz: the runtime's hops cost tens of µs on a
+/// general-purpose machine, so beyond this a period cannot hold a whole tick.
+pub const MAX_RATE_HZ: f64 = 10_000.0;
+
+/// Heartbeat period on `health`, ns (5 Hz). A node also beats at once when its state
+/// or its latched fault changes.
+pub const HEARTBEAT_PERIOD_NS: u64 = 200_000_000;
+
+/// Tension holds gravity at the current pose on the `HOLD_TICKS`-th consecutive tick
+/// without an active controller command (FAULTS 1): one or two late commands ride
+/// through, a dead controller is caught within 3 ticks.
+pub const HOLD_TICKS: u64 = 3;
+
+/// A hold that lasts longer than this latches a fault (FAULTS 22): a controlled stop,
+/// and motion waits for an operator's re-arm, s. The bound in ticks is at least
+/// [`HOLD_TICKS`] + 2 (see [`hold_latch_ticks`]).
+pub const HOLD_LATCH_S: f64 = 0.02;
+
+/// Ticks of hold after which the hold latches a fault, at `rate_hz`.
+pub fn hold_latch_ticks(rate_hz: f64) -> u64 {
+    ticks_for(HOLD_LATCH_S, rate_hz).max(HOLD_TICKS + 2)
+}
+
+/// driveio's watchdog in real time: periods without a setpoint while armed before the
+/// safe state and a latched fault (FAULTS 2). 50 periods (50 ms at 1 kHz): long enough
+/// for the scheduling spikes of a shared, non-real-time machine, short enough that the
+/// platform, holding its last tensions meanwhile, barely moves.
+pub const DRIVE_WATCHDOG_PERIODS: u64 = 50;
+
+/// Lockstep: time stands still between ticks, so only a long silence tells a dead
+/// process. Tension's stale time and driveio's watchdog are both this long, so a busy
+/// machine never holds a healthy controller and lockstep stays deterministic, ns.
+pub const LOCKSTEP_STALE_NS: u64 = 1_000_000_000;
+
+/// Lockstep: the sim waits this long for a tick's drive command before it steps on
+/// with the previous setpoints, ns. Longer than [`LOCKSTEP_STALE_NS`], so the drive
+/// side has reacted (held, gone safe) before the world moves on without it.
+pub const LOCKSTEP_SIM_WAIT_NS: u64 = 2 * LOCKSTEP_STALE_NS;
+
+/// Frame rate of the sim while it is not armed (world frozen), Hz: slow, so the idle set
+/// costs almost nothing, fast enough that an Arm takes effect within a few frames.
+pub const IDLE_RATE_HZ: f64 = 10.0;
+
+/// How far ahead of the newest tick the launcher schedules a command (`at_tick`), s:
+/// long enough that every process has the command before that tick's samples reach it,
+/// on a loaded machine too. See [`command_lead_ticks`].
+pub const COMMAND_LEAD_S: f64 = 0.1;
+
+/// Ticks ahead of the newest tick a command is scheduled at, when ticks come at
+/// `tick_rate_hz` (the idle rate before Arm, the control rate after, the measured rate
+/// in lockstep): [`COMMAND_LEAD_S`] worth, and never fewer than 2.
+pub fn command_lead_ticks(tick_rate_hz: f64) -> u64 {
+    ticks_for(COMMAND_LEAD_S, tick_rate_hz).max(2)
+}
+
+/// Lost tracking: how long the pose may stay stale (tracking lost, NaN, jumps) before
+/// mocap latches the loss (FAULTS 8), s. 100 ms: a few dropped frames ride through on
+/// the gravity hold; a real loss stops the motion.
+pub const LOST_TRACKING_S: f64 = 0.1;
+
+/// The largest tick gap a controller integrates over in one step: a longer outage
+/// does not become one huge step.
+pub const MAX_GAP_TICKS: u64 = 100;
+
+/// Whole ticks that `seconds` last at `rate_hz` (rounded up, at least 1).
+pub fn ticks_for(seconds: f64, rate_hz: f64) -> u64 {
+    let t = (seconds * rate_hz).ceil();
+    if t.is_finite() && t >= 1.0 {
+        t as u64
+    } else {
+        1
+    }
+}
+
+/// The control period at `rate_hz`, ns (at least 1).
+pub fn period_ns(rate_hz: f64) -> u64 {
+    ((1e9 / rate_hz) as u64).max(1)
+}
+
+/// driveio's watchdog at `rate_hz`, ns: [`DRIVE_WATCHDOG_PERIODS`] in real time,
+/// [`LOCKSTEP_STALE_NS`] in lockstep.
+pub fn drive_watchdog_ns(rate_hz: f64, lockstep: bool) -> u64 {
+    if lockstep {
+        LOCKSTEP_STALE_NS
+    } else {
+        DRIVE_WATCHDOG_PERIODS * period_ns(rate_hz)
+    }
+}
+
+/// How long tension waits after a pose for its command before it holds, ns:
+/// [`HOLD_TICKS`] periods in real time, [`LOCKSTEP_STALE_NS`] in lockstep.
+pub fn hold_stale_ns(rate_hz: f64, lockstep: bool) -> u64 {
+    if lockstep {
+        LOCKSTEP_STALE_NS
+    } else {
+        HOLD_TICKS * period_ns(rate_hz)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lockstep_contracts_nest_so_the_drive_side_reacts_before_the_world_moves_on() {
+        assert!(LOCKSTEP_SIM_WAIT_NS > LOCKSTEP_STALE_NS);
+        assert_eq!(drive_watchdog_ns(1000.0, true), hold_stale_ns(1000.0, true));
+    }
+
+    #[test]
+    fn hold_latches_after_the_hold_itself_at_every_rate() {
+        for rate in [MIN_RATE_HZ, 40.0, 1000.0, MAX_RATE_HZ] {
+            assert!(hold_latch_ticks(rate) > HOLD_TICKS, "{rate}");
+        }
+        assert_eq!(hold_latch_ticks(1000.0), 20);
+        assert_eq!(drive_watchdog_ns(1000.0, false), 50_000_000);
+    }
+
+    #[test]
+    fn commands_lead_by_at_least_two_ticks() {
+        assert_eq!(command_lead_ticks(IDLE_RATE_HZ), 2);
+        assert_eq!(command_lead_ticks(1000.0), 100);
+        assert_eq!(ticks_for(f64::NAN, 1000.0), 1);
+    }
+}
