@@ -3,18 +3,18 @@
 //! [`DriveLimiter`] clamps every setpoint to [f_min, f_max] and rate-limits it
 //! without trusting upstream (FAULTS 12), rejects non-finite setpoints (FAULTS 10),
 //! and runs a watchdog: no setpoint within the timeout while armed → safe state
-//! (hold the last output) and a latched fault (FAULTS 2). Only an operator `Arm`
-//! with a new epoch arms or re-arms. Time is passed in; nothing here sleeps.
+//! (hold the last output) and a latched fault (FAULTS 2). Only [`DriveLimiter::arm`]
+//! (the operator's Arm, applied by the driveio stage at the Arm's tick) arms or
+//! re-arms. Time is passed in; nothing here sleeps.
 //!
-//! The drives sit behind [`DriveBackend`]; [`SimBackend`] (the sim's topics) is
-//! the first, a TwinCAT ADS backend comes later.
+//! The drives sit behind [`DriveBackend`]; the simulator's drives are the
+//! `drive/command` and `sim/sensors` topics themselves (the driveio stage's ports).
 
 use crate::config::{Checker, ConfigError};
 use crate::msg::{
-    all_finite, Command, DriveCommand, DriveState, Header, SensorFrame, SystemCommand,
-    TensionSetpoint, MAX_CABLES,
+    all_finite, DriveCommand, DriveState, Header, SensorFrame, TensionSetpoint, MAX_CABLES,
 };
-use crate::node::{NodeError, Publisher, Subscriber};
+use crate::node::NodeError;
 
 /// Settings of the limiter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,19 +81,14 @@ pub struct DriveLimiter {
     out_n: [f64; MAX_CABLES],
     last_tick: Option<u64>,
     last_setpoint_ns: Option<u64>,
-    started_ns: u64,
-    consumed_epoch: Option<u64>,
-    /// An accepted Arm waiting for its tick (`SystemCommand::at_tick`).
-    arm_at: Option<u64>,
     clamped: u64,
     rejected: u64,
 }
 
 impl DriveLimiter {
     /// A limiter for `n` cables holding `safe_n` (e.g. gravity hold at home) until
-    /// armed. `started_ns` is the process start: commands published before it are
-    /// history and never arm (a restarted driveio does not re-arm by itself).
-    pub fn new(s: DriveSettings, safe_n: &[f64], started_ns: u64) -> Self {
+    /// armed.
+    pub fn new(s: DriveSettings, safe_n: &[f64]) -> Self {
         let n = safe_n.len().min(MAX_CABLES);
         let mut out_n = [0.0; MAX_CABLES];
         for (o, v) in out_n.iter_mut().zip(safe_n) {
@@ -106,9 +101,6 @@ impl DriveLimiter {
             out_n,
             last_tick: None,
             last_setpoint_ns: None,
-            started_ns,
-            consumed_epoch: None,
-            arm_at: None,
             clamped: 0,
             rejected: 0,
         }
@@ -130,36 +122,39 @@ impl DriveLimiter {
         self.rejected
     }
 
-    /// Applies an operator command. `Arm` with an epoch newer than the last one used
-    /// arms (and clears a latched fault); a command published before this process
-    /// started only records its epoch. `Stop`, `Standby`, `Shutdown` → safe state,
-    /// holding the current output. Returns the state after.
-    pub fn on_command(&mut self, c: &SystemCommand) -> DriveState {
-        let history = c.header.t_pub_ns < self.started_ns;
-        let fresh = self.consumed_epoch.is_none_or(|e| c.epoch > e);
-        match Command::from_u32(c.command) {
-            Some(Command::Arm) if fresh && !history => {
-                if c.at_tick > 0 {
-                    // Arms with the first setpoint of that tick, with every other process.
-                    self.arm_at = Some(c.at_tick);
-                } else {
-                    self.state = DriveState::Armed;
-                    self.last_setpoint_ns = None;
-                }
-            }
-            // A slot switch or a relayed fault: the drives follow tension as before (tension
-            // holds on a fault).
-            Some(Command::Arm | Command::Select | Command::Fault) => {}
-            Some(Command::Stop | Command::Standby | Command::Shutdown) => {
-                self.arm_at = None;
-                if self.state != DriveState::Fault {
-                    self.state = DriveState::Safe;
-                }
-            }
-            None => {}
+    /// Arms (the operator's Arm, at its tick): from Safe, or from a latched Fault. The
+    /// watchdog counts from the first setpoint (or the first look) after this.
+    pub fn arm(&mut self) {
+        self.state = DriveState::Armed;
+        self.last_setpoint_ns = None;
+    }
+
+    /// Latches a fault (safe state, holding the current output) for a reason found
+    /// outside the limiter, e.g. a measured tension out of its limits.
+    pub fn trip(&mut self) {
+        self.state = DriveState::Fault;
+    }
+
+    /// Goes safe, holding the current output (Stop, Standby, shutdown); a latched fault
+    /// stays latched.
+    pub fn disarm(&mut self) {
+        if self.state != DriveState::Fault {
+            self.state = DriveState::Safe;
         }
-        self.consumed_epoch = Some(self.consumed_epoch.map_or(c.epoch, |e| e.max(c.epoch)));
-        self.state
+    }
+
+    /// The monotonic time at which the watchdog trips if no setpoint comes, while armed.
+    pub fn watchdog_due_ns(&self) -> Option<u64> {
+        match (self.state, self.last_setpoint_ns) {
+            (DriveState::Armed, Some(t)) => Some(t + self.s.watchdog_ns),
+            _ => None,
+        }
+    }
+
+    /// How long ago the last setpoint came, ns (0 before any).
+    pub fn since_setpoint_ns(&self, now_ns: u64) -> u64 {
+        self.last_setpoint_ns
+            .map_or(0, |t| now_ns.saturating_sub(t))
     }
 
     /// Takes a tension setpoint at `now_ns`. While armed the output moves towards the
@@ -180,12 +175,6 @@ impl DriveLimiter {
         if !all_finite(&sp.tension_n[..self.n]) {
             self.rejected += 1;
             return Err(SetpointReject::NonFinite);
-        }
-        // The operator's Arm takes effect at its tick, from Safe or from a latched Fault.
-        if self.arm_at.is_some_and(|at| sp.header.tick >= at) && self.state != DriveState::Armed {
-            self.arm_at = None;
-            self.state = DriveState::Armed;
-            self.last_setpoint_ns = None;
         }
         let ticks = match self.last_tick {
             Some(t) if sp.header.tick > t => (sp.header.tick - t).min(1000),
@@ -225,14 +214,6 @@ impl DriveLimiter {
         false
     }
 
-    /// Nanoseconds until the watchdog would trip (for the wait timeout).
-    pub fn watchdog_remaining_ns(&self, now_ns: u64) -> u64 {
-        match (self.state, self.last_setpoint_ns) {
-            (DriveState::Armed, Some(t)) => (t + self.s.watchdog_ns).saturating_sub(now_ns).max(1),
-            _ => self.s.watchdog_ns,
-        }
-    }
-
     /// The command for the backend, carrying `header`'s tick and t_meas.
     pub fn command(&self, header: Header) -> DriveCommand {
         DriveCommand {
@@ -252,22 +233,6 @@ pub trait DriveBackend {
     fn feedback(&mut self) -> Result<Option<SensorFrame>, NodeError>;
 }
 
-/// The simulated drives: `drive/command` out, `sim/sensors` in.
-#[derive(Debug)]
-pub struct SimBackend {
-    pub command: Publisher<DriveCommand>,
-    pub sensors: Subscriber<SensorFrame>,
-}
-
-impl DriveBackend for SimBackend {
-    fn command(&mut self, cmd: &DriveCommand) -> Result<(), NodeError> {
-        self.command.publish(*cmd)
-    }
-    fn feedback(&mut self) -> Result<Option<SensorFrame>, NodeError> {
-        self.sensors.latest()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -285,16 +250,6 @@ mod tests {
         }
     }
 
-    fn arm(epoch: u64, t_pub_ns: u64) -> SystemCommand {
-        let mut c = SystemCommand {
-            command: Command::Arm as u32,
-            epoch,
-            ..SystemCommand::default()
-        };
-        c.header.t_pub_ns = t_pub_ns;
-        c
-    }
-
     fn setpoint(tick: u64, t: f64) -> TensionSetpoint {
         let mut sp = TensionSetpoint {
             n_cables: 2,
@@ -307,38 +262,14 @@ mod tests {
     }
 
     fn armed() -> DriveLimiter {
-        let mut d = DriveLimiter::new(settings(), &[50.0, 50.0], START);
-        assert_eq!(d.on_command(&arm(1, START + 1)), DriveState::Armed);
+        let mut d = DriveLimiter::new(settings(), &[50.0, 50.0]);
+        d.arm();
+        assert_eq!(d.state(), DriveState::Armed);
         d
     }
 
     #[test]
-    fn arm_at_a_tick_arms_with_that_ticks_setpoint_and_the_watchdog_waits_for_it() {
-        let mut d = DriveLimiter::new(settings(), &[50.0, 50.0], START);
-        let mut c = arm(1, START + 1);
-        c.at_tick = 100;
-        assert_eq!(d.on_command(&c), DriveState::Safe);
-        // Idle frames before the arm tick: still safe, and no watchdog however long.
-        let _ = d.on_setpoint(&setpoint(98, 60.0), START);
-        assert_eq!(d.state(), DriveState::Safe);
-        assert!(!d.check_watchdog(START + 1_000 * MS));
-        let _ = d.on_setpoint(&setpoint(100, 60.0), START + 1_000 * MS);
-        assert_eq!(d.state(), DriveState::Armed);
-        // A stop before the arm tick cancels it.
-        let mut d = DriveLimiter::new(settings(), &[50.0, 50.0], START);
-        assert_eq!(d.on_command(&c), DriveState::Safe);
-        let stop = SystemCommand {
-            command: Command::Stop as u32,
-            epoch: 2,
-            ..SystemCommand::default()
-        };
-        d.on_command(&stop);
-        let _ = d.on_setpoint(&setpoint(100, 60.0), START);
-        assert_eq!(d.state(), DriveState::Safe);
-    }
-
-    #[test]
-    fn a_latched_fault_is_cleared_only_by_a_new_arm_at_its_tick() {
+    fn a_latched_fault_is_cleared_only_by_an_arm() {
         let mut d = armed();
         assert!(
             !d.check_watchdog(START),
@@ -346,16 +277,11 @@ mod tests {
         );
         assert!(d.check_watchdog(START + 20 * MS));
         assert_eq!(d.state(), DriveState::Fault);
-        // Setpoints alone do not re-arm.
+        // Setpoints alone do not re-arm, nor does a stop clear the fault.
         let _ = d.on_setpoint(&setpoint(500, 60.0), START + 21 * MS);
+        d.disarm();
         assert_eq!(d.state(), DriveState::Fault);
-        // The launcher's Arm (new epoch, at a tick) does, at that tick.
-        let mut c = arm(2, START + 22 * MS);
-        c.at_tick = 510;
-        d.on_command(&c);
-        let _ = d.on_setpoint(&setpoint(505, 60.0), START + 23 * MS);
-        assert_eq!(d.state(), DriveState::Fault, "not before its tick");
-        let _ = d.on_setpoint(&setpoint(510, 60.0), START + 24 * MS);
+        d.arm();
         assert_eq!(d.state(), DriveState::Armed);
     }
 
@@ -395,45 +321,35 @@ mod tests {
 
     #[test]
     fn not_armed_holds_safe_tensions_whatever_the_setpoint() {
-        let mut d = DriveLimiter::new(settings(), &[40.0, 60.0], START);
+        let mut d = DriveLimiter::new(settings(), &[40.0, 60.0]);
         assert_eq!(d.on_setpoint(&setpoint(1, 90.0), START), Ok(false));
         assert_eq!(d.output(), &[40.0, 60.0]);
-        assert_eq!(d.command(Header::default()).state, DriveState::Safe as u32);
+        assert_eq!(d.command(Header::default()).state(), Ok(DriveState::Safe));
+        assert!(
+            !d.check_watchdog(START + 1_000 * MS),
+            "no watchdog while safe"
+        );
     }
 
     #[test]
-    fn watchdog_latches_fault_and_only_a_new_epoch_rearms() {
+    fn watchdog_latches_fault_and_fresh_setpoints_do_not_resume_motion() {
         let mut d = armed();
         assert_eq!(d.on_setpoint(&setpoint(1, 52.0), START), Ok(false));
+        assert_eq!(d.watchdog_due_ns(), Some(START + 10 * MS));
         assert!(!d.check_watchdog(START + 5 * MS));
         assert!(d.check_watchdog(START + 11 * MS));
         assert_eq!(d.state(), DriveState::Fault);
-        // Fresh setpoints do not resume motion; the output holds.
+        assert_eq!(d.since_setpoint_ns(START + 11 * MS), 11 * MS);
         let _ = d.on_setpoint(&setpoint(2, 90.0), START + 12 * MS);
         assert_eq!(d.output(), &[52.0, 52.0]);
-        // A re-sent Arm with the same epoch does not re-arm; a new epoch does.
-        assert_eq!(d.on_command(&arm(1, START + 13 * MS)), DriveState::Fault);
-        assert_eq!(d.on_command(&arm(2, START + 14 * MS)), DriveState::Armed);
-    }
-
-    #[test]
-    fn arm_published_before_start_does_not_arm_a_restarted_driveio() {
-        let mut d = DriveLimiter::new(settings(), &[50.0, 50.0], START);
-        assert_eq!(d.on_command(&arm(3, START - 1)), DriveState::Safe);
-        assert_eq!(d.on_command(&arm(3, START + 1)), DriveState::Safe);
-        assert_eq!(d.on_command(&arm(4, START + 2)), DriveState::Armed);
     }
 
     #[test]
     fn stop_goes_safe_and_holds_the_current_output() {
         let mut d = armed();
         let _ = d.on_setpoint(&setpoint(1, 51.0), START);
-        let stop = SystemCommand {
-            command: Command::Stop as u32,
-            epoch: 2,
-            ..SystemCommand::default()
-        };
-        assert_eq!(d.on_command(&stop), DriveState::Safe);
+        d.disarm();
+        assert_eq!(d.state(), DriveState::Safe);
         let _ = d.on_setpoint(&setpoint(2, 80.0), START);
         assert_eq!(d.output(), &[51.0, 51.0]);
     }

@@ -8,7 +8,11 @@
 //! - [`tension`]: tension distribution (QP with pseudoinverse fallback);
 //! - [`plant`]: the simulated robot (cables, drives, friction, camera);
 //! - [`closed_loop`]: the single-process closed loop behind `taut sim`;
-//! - [`node`]: the node runtime every service is built on (iceoryx2);
+//! - [`stage`]: what a process is: a stage with a small life cycle, pure logic;
+//! - [`stages`]: the stage of each process (sim, mocap, planner, controller, tension,
+//!   driveio);
+//! - [`node`]: the node runtime every service is built on (iceoryx2), with the
+//!   [`node::driver`] that runs a stage;
 //! - [`mocap`], [`drive`]: the pure logic of the mocap and driveio services
 //!   (pose validation; clamp, rate limit, watchdog, arming);
 //! - [`mcaplog`], [`logsink`]: the MCAP run log (JSON samples with JSON Schemas) and
@@ -31,6 +35,8 @@ pub mod node;
 pub mod plant;
 pub mod robot;
 pub mod service;
+pub mod stage;
+pub mod stages;
 pub mod stats;
 pub mod tension;
 pub mod timing;

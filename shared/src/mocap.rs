@@ -178,14 +178,12 @@ impl PoseValidator {
     }
 }
 
-/// How long the pose may stay stale (tracking lost, NaN, jumps) before the loss is
-/// latched as a fault, s (FAULTS 8). 100 ms: a few dropped frames ride through on the
-/// gravity hold; a real loss stops the motion.
-pub const LOST_TRACKING_S: f64 = 0.1;
+pub use crate::timing::LOST_TRACKING_S;
 
 /// Watches the pose stream for lost tracking (FAULTS 8): counts consecutive stale
 /// ticks and latches once they last [`LOST_TRACKING_S`]. Fresh poses do not clear
-/// the latch; only an operator's new Arm epoch does ([`TrackingWatch::rearm`]).
+/// the latch; only an operator's re-arm does ([`TrackingWatch::rearm`]). The latch
+/// lives in mocap, which publishes it as [`PoseStatus::Lost`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackingWatch {
     limit_ticks: u64,
@@ -196,9 +194,8 @@ pub struct TrackingWatch {
 impl TrackingWatch {
     /// A watch for a loop running at `rate_hz`.
     pub fn new(rate_hz: f64) -> Self {
-        let limit_ticks = (LOST_TRACKING_S * rate_hz).ceil().max(1.0) as u64;
         Self {
-            limit_ticks,
+            limit_ticks: crate::timing::ticks_for(LOST_TRACKING_S, rate_hz),
             first_stale: None,
             latched: false,
         }
@@ -206,15 +203,22 @@ impl TrackingWatch {
 
     /// Takes one pose; returns true while the loss is latched.
     pub fn on_pose(&mut self, p: &Pose) -> bool {
-        if p.status == PoseStatus::Valid as u32 {
-            self.first_stale = None;
-        } else {
-            let first = *self.first_stale.get_or_insert(p.header.tick);
-            if p.header.tick.saturating_sub(first) + 1 >= self.limit_ticks {
-                self.latched = true;
+        match p.status() {
+            Ok(PoseStatus::Valid) => self.first_stale = None,
+            Ok(PoseStatus::Lost) => self.latched = true,
+            Ok(PoseStatus::Stale) | Err(_) => {
+                let first = *self.first_stale.get_or_insert(p.header.tick);
+                if p.header.tick.saturating_sub(first) + 1 >= self.limit_ticks {
+                    self.latched = true;
+                }
             }
         }
         self.latched
+    }
+
+    /// Ticks since the first stale one of the current stretch (0 when none).
+    pub fn stale_ticks(&self, tick: u64) -> u64 {
+        self.first_stale.map_or(0, |f| tick.saturating_sub(f) + 1)
     }
 
     /// True once tracking was lost for too long.

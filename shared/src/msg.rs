@@ -422,6 +422,23 @@ impl Slot {
     }
 }
 
+impl core::str::FromStr for Slot {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "a" | "A" => Ok(Slot::A),
+            "b" | "B" => Ok(Slot::B),
+            other => Err(format!("unknown controller slot `{other}` (expected `a` or `b`)")),
+        }
+    }
+}
+
+impl core::fmt::Display for Slot {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.letter())
+    }
+}
+
 /// The wire value of [`Health::slot`] for a node that has no controller slot.
 pub const NO_SLOT: u32 = u32::MAX;
 

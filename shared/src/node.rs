@@ -11,8 +11,7 @@
 //! - The wake-up strategy lives in one place: [`Waiter::wait`], chosen by
 //!   [`WakeStrategy`] (env `TAUT_WAKE`). It returns which inputs fired, a timeout or a
 //!   shutdown request, and sends the heartbeat on `health` while it waits.
-//! - Time: [`now_ns`] (CLOCK_MONOTONIC, never the wall clock: FAULTS 20) and the
-//!   absolute-deadline [`PeriodicTimer`] for the one process that keeps time.
+//! - Time: [`now_ns`] (CLOCK_MONOTONIC, never the wall clock: FAULTS 20).
 //!
 //! **Signals.** SIGINT/SIGTERM are handled by iceoryx2's own handler
 //! (`SignalHandlingMode::HandleTerminationRequests`), not by the `ctrlc` crate: the
@@ -37,8 +36,7 @@ pub const PREFIX_ENV: &str = "TAUT_PREFIX";
 pub const DEFAULT_PREFIX: &str = "taut";
 /// Env var choosing the [`WakeStrategy`] (`event` | `low-latency`; default `event`).
 pub const WAKE_ENV: &str = "TAUT_WAKE";
-/// Heartbeat period on `health`: 5 Hz.
-pub const HEARTBEAT_PERIOD_NS: u64 = 200_000_000;
+pub use crate::timing::HEARTBEAT_PERIOD_NS;
 
 /// What went wrong in the runtime. Every variant names the topic or step.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -74,14 +72,9 @@ pub enum NodeError {
     Unsupported(&'static str),
 }
 
-/// Monotonic time in ns (CLOCK_MONOTONIC). Never the wall clock.
+/// Monotonic time in ns (CLOCK_MONOTONIC). Never the wall clock (FAULTS 20).
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    let ts = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
     (ts.tv_sec as u64).wrapping_mul(1_000_000_000) + ts.tv_nsec as u64
 }
 
@@ -483,6 +476,20 @@ impl TautNode {
         p.publish(h)
     }
 
+    /// Publishes `h` on `health` as this node's beat (name and time stamped here).
+    pub fn beat(&self, h: &Health) -> Result<(), NodeError> {
+        let Some(p) = &self.health else {
+            return Ok(());
+        };
+        let mut h = *h;
+        h.set_name(&self.name);
+        h.header.t_meas_ns = now_ns();
+        self.stats
+            .next_beat_ns
+            .set(h.header.t_meas_ns + HEARTBEAT_PERIOD_NS);
+        p.publish(h)
+    }
+
     /// Publishes a heartbeat if one is due at `now`; returns the time the next one is due.
     pub fn heartbeat_if_due(&self, now: u64) -> Result<u64, NodeError> {
         if now >= self.stats.next_beat_ns.get() {
@@ -623,6 +630,25 @@ impl<T: Sample> Subscriber<T> {
     /// Samples received so far.
     pub fn received(&self) -> u64 {
         self.received.get()
+    }
+
+    /// The topic name.
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+
+    /// The listener of the topic's event service (what a WaitSet waits on).
+    pub fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+
+    /// Consumes the pending wake-up events (never blocks), so a level-triggered wait does
+    /// not fire again for samples already read.
+    pub fn clear_events(&self) -> Result<(), NodeError> {
+        self.listener
+            .try_wait(|_| {})
+            .map(|_| ())
+            .map_err(|e| NodeError::Wait(format!("`{}`: drain listener: {e:?}", self.topic)))
     }
 }
 
@@ -778,8 +804,8 @@ impl CommandTracker {
     }
 }
 
-mod timer;
-pub use timer::{PeriodicTimer, TimerTick};
+pub mod driver;
+pub use driver::{run, Ended, FdHandle, InPort, OutPort, Ports, Received, RunError, Waitable};
 
 #[cfg(test)]
 mod tests;

@@ -35,6 +35,15 @@ impl CommonArgs {
         }
     }
 
+    /// The run's clock: this rate, lockstep or not, started now.
+    pub fn clock(&self) -> crate::stage::Clock {
+        crate::stage::Clock {
+            rate_hz: self.rate,
+            lockstep: self.lockstep,
+            started_ns: crate::node::now_ns(),
+        }
+    }
+
     /// The control period, s.
     pub fn dt_s(&self) -> f64 {
         1.0 / self.rate

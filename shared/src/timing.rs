@@ -67,6 +67,21 @@ pub fn command_lead_ticks(tick_rate_hz: f64) -> u64 {
 /// the gravity hold; a real loss stops the motion.
 pub const LOST_TRACKING_S: f64 = 0.1;
 
+/// Saturation watch (tension): the window over which saturated or infeasible setpoints
+/// are counted, s.
+pub const SATURATION_WINDOW_S: f64 = 1.0;
+
+/// Saturation watch: the share of a window's ticks that may be saturated or infeasible
+/// before tension latches a `Saturation` fault. A healthy run has none; a gain or a
+/// path the robot cannot follow has them every tick.
+pub const SATURATION_LATCH_SHARE: f64 = 0.05;
+
+/// Saturated or infeasible ticks in a [`SATURATION_WINDOW_S`] window that latch the
+/// fault at `rate_hz` (at least 5, so a single bad tick at a low rate never does).
+pub fn saturation_latch_ticks(rate_hz: f64) -> u64 {
+    ((SATURATION_LATCH_SHARE * SATURATION_WINDOW_S * rate_hz).ceil() as u64).max(5)
+}
+
 /// The largest tick gap a controller integrates over in one step: a longer outage
 /// does not become one huge step.
 pub const MAX_GAP_TICKS: u64 = 100;

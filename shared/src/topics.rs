@@ -17,7 +17,7 @@
 //!   [`Qos::subscriber_buffer`] only (newest-wins, a stale backlog is useless).
 
 use crate::msg::{
-    CameraFrame, DriveCommand, DriveFeedback, Health, Pose, Reference, Sample, SensorFrame,
+    CameraFrame, DriveCommand, DriveFeedback, Health, Pose, Reference, Sample, SensorFrame, Slot,
     SystemCommand, TensionSetpoint, Truth, WrenchCommand,
 };
 use core::marker::PhantomData;
@@ -132,12 +132,11 @@ pub const SYSTEM_COMMAND: Topic<SystemCommand> = Topic::new(
     },
 );
 
-/// The wrench topic of a controller slot: 0 = `wrench/a`, 1 = `wrench/b`.
-pub fn wrench(slot: u32) -> Option<Topic<WrenchCommand>> {
+/// The wrench topic of a controller slot: `wrench/a` or `wrench/b`.
+pub fn wrench(slot: Slot) -> Topic<WrenchCommand> {
     match slot {
-        0 => Some(WRENCH_A),
-        1 => Some(WRENCH_B),
-        _ => None,
+        Slot::A => WRENCH_A,
+        Slot::B => WRENCH_B,
     }
 }
 
@@ -220,7 +219,7 @@ mod tests {
         assert_eq!(HEALTH.qos.history, 1);
         assert_eq!(SYSTEM_COMMAND.qos.history, 1);
         assert_eq!(POSE.qos.history, 0);
-        assert_eq!(wrench(1).map(|t| t.name), Some("wrench/b"));
-        assert!(wrench(2).is_none());
+        assert_eq!(wrench(Slot::B).name, "wrench/b");
+        assert_eq!(wrench(Slot::A).name, "wrench/a");
     }
 }

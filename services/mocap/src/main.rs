@@ -1,19 +1,14 @@
-//! taut-mocap: validates camera frames and publishes the platform pose.
+//! taut-mocap: validates camera frames (NaN, jumps, order, tracking) into poses.
 //!
-//! Woken by `camera`. Every frame goes through [`PoseValidator`]: a valid one becomes a
-//! `pose` with the camera's tick and t_meas unchanged; a rejected one is counted, and
-//! for a bad measurement of a new tick (non-finite, jump, lost tracking) a Stale pose at
-//! the last valid position is published so the chain still gets that tick. Duplicate and
-//! out-of-order frames publish nothing. The frames come from a [`PoseSource`] (the
-//! `camera` topic today).
+//! Its logic is [`taut::stages::mocap`]; the frames come from the sim's `camera` topic.
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use std::time::Duration;
-use taut::mocap::{PoseSource, PoseValidator, ValidatorSettings};
-use taut::msg::{Command, NodeState};
-use taut::node::{now_ns, CommandTracker, NodeBuilder, Wake};
+use taut::mocap::ValidatorSettings;
+use taut::msg::Pose;
+use taut::node::{NodeBuilder, Ports};
 use taut::service::CommonArgs;
+use taut::stages::mocap::{MocapIn, MocapStage};
 use taut::topics;
 
 #[derive(Parser, Debug)]
@@ -41,47 +36,14 @@ fn main() -> Result<()> {
     settings
         .validate("mocap command line")
         .context("mocap settings")?;
-    let mut validator = PoseValidator::new(settings);
+    let mut stage = MocapStage::new(settings, args.common.rate);
 
     let node = NodeBuilder::new("mocap")
         .create()
         .context("starting the node")?;
-    let camera = node.subscriber(&topics::CAMERA)?;
-    let system = node.subscriber(&topics::SYSTEM_COMMAND)?;
-    let pose = node.publisher(&topics::POSE)?;
-    let ws = node.waitset()?;
-    let mut waiter = node.waiter(&ws, &[&camera, &system])?;
-    let mut source = &camera;
-    let mut cmds = CommandTracker::default();
-    // Silence longer than this (e.g. between idle frames) reports Holding.
-    let silence = Duration::from_secs(1);
-    node.set_state(NodeState::Ready);
-    loop {
-        match waiter.wait(silence)? {
-            Wake::Shutdown => break,
-            Wake::Timeout => node.set_state(NodeState::Holding),
-            Wake::Inputs(_) => {}
-        }
-        if cmds.update(&system)? && cmds.command() == Some(Command::Shutdown) {
-            break;
-        }
-        while let Some(frame) = source.next_frame()? {
-            node.set_state(NodeState::Running);
-            node.add_ticks(1);
-            match validator.step(&frame, now_ns()) {
-                Ok(p) => pose.publish(p)?,
-                Err(reject) => {
-                    node.add_rejected(1);
-                    if reject.publishes_stale() {
-                        if let Some(p) = validator.stale_pose(&frame) {
-                            pose.publish(p)?;
-                        }
-                    }
-                }
-            }
-        }
-    }
-    node.set_state(NodeState::Stopping);
-    node.heartbeat()?;
+    let ports = Ports::new()
+        .input(&node, &topics::CAMERA, MocapIn::Frame)?
+        .output(&node, &topics::POSE, |p: &Pose| Some(*p))?;
+    taut::node::run(&node, args.common.clock(), &mut stage, ports)?;
     Ok(())
 }

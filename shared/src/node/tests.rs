@@ -145,20 +145,6 @@ fn bad_prefix_and_unknown_wake_strategy_are_refused() {
     assert_eq!(ll, Err(NodeError::Unsupported("low-latency")));
 }
 
-#[test]
-fn timer_deadlines_do_not_drift_and_skip_missed_periods() -> Result<(), NodeError> {
-    let mut t = PeriodicTimer::new(1_000, 100)?;
-    // On time: k advances by one, deadlines are start + k·period.
-    assert_eq!(t.advance(1_050), TimerTick { k: 1, missed: 0 });
-    assert_eq!(t.deadline_ns(1), 1_100);
-    assert_eq!(t.advance(1_150), TimerTick { k: 2, missed: 0 });
-    // Body overran to t = 1 560 (past deadlines 3, 4, 5): skip them, no burst.
-    assert_eq!(t.advance(1_560), TimerTick { k: 6, missed: 3 });
-    assert_eq!(t.deadline_ns(6), 1_600);
-    assert!(PeriodicTimer::new(0, 0).is_err());
-    Ok(())
-}
-
 /// FAULTS 15: a process built from another layout of a topic's sample (same type
 /// name, different fields) is refused by the service instead of reading garbage;
 /// it cannot open its ports, so it never reports ready and the set never arms.
@@ -206,4 +192,57 @@ fn a_different_layout_of_a_topic_refuses_to_connect() {
     assert!(matches!(err, Some(NodeError::Service { .. })), "{err:?}");
     let err = old.publisher(&OLD_POSE).err();
     assert!(matches!(err, Some(NodeError::Service { .. })), "{err:?}");
+}
+
+/// Counts its deadlines; asks for one every 5 ms, ends after `until` of them.
+struct Ticker {
+    deadlines: u64,
+    until: u64,
+}
+
+impl crate::stage::Stage for Ticker {
+    type In = Pose;
+    type Out = Pose;
+    fn start(&mut self, cx: &mut crate::stage::Context<Pose>) -> Result<(), crate::stage::StageError> {
+        cx.wake_at(cx.now_ns() + 5_000_000);
+        Ok(())
+    }
+    fn step(&mut self, _: Pose, _: &mut crate::stage::Context<Pose>) -> Result<(), crate::stage::StageError> {
+        Ok(())
+    }
+    fn on_deadline(&mut self, cx: &mut crate::stage::Context<Pose>) -> Result<(), crate::stage::StageError> {
+        self.deadlines += 1;
+        if self.deadlines >= self.until {
+            cx.request_shutdown();
+        }
+        cx.wake_at(cx.now_ns() + 5_000_000);
+        Ok(())
+    }
+}
+
+#[test]
+fn the_driver_calls_a_stage_at_the_deadlines_it_asks_for() -> Result<(), String> {
+    let node = NodeBuilder::new("ticker")
+        .prefix(&unique_prefix("ticker"))
+        .create()
+        .map_err(|e| e.to_string())?;
+    let ports = driver::Ports::new()
+        .input(&node, &topics::POSE, |p| p)
+        .map_err(|e| e.to_string())?;
+    let mut stage = Ticker {
+        deadlines: 0,
+        until: 20,
+    };
+    let clock = crate::stage::Clock {
+        rate_hz: 1000.0,
+        lockstep: false,
+        started_ns: now_ns(),
+    };
+    let t0 = now_ns();
+    let ended = run(&node, clock, &mut stage, ports).map_err(|e| e.to_string())?;
+    assert_eq!(ended, Ended::Stage);
+    assert_eq!(stage.deadlines, 20);
+    // 20 deadlines 5 ms apart cannot come sooner than 100 ms.
+    assert!(now_ns() - t0 >= 100_000_000);
+    Ok(())
 }

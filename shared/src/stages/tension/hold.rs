@@ -7,7 +7,7 @@
 //! after the first unserved pose covers a pose stream that stops. Once holding, every
 //! new pose is held at once until an active command is followed again.
 
-use taut::msg::Pose;
+use crate::msg::Pose;
 
 /// The newest pose that has no setpoint yet.
 #[derive(Debug, Clone, Copy)]
@@ -97,12 +97,13 @@ impl HoldGate {
         self.pending = None;
     }
 
-    /// How long to wait for input before [`HoldGate::due`] must be asked again, ns.
-    pub fn timeout_ns(&self, now_ns: u64, idle_ns: u64) -> u64 {
+    /// When [`HoldGate::due`] must be asked again without input (the pending pose's
+    /// time limit), monotonic ns; `None` when nothing is pending.
+    pub fn due_at(&self) -> Option<u64> {
         match self.pending {
-            Some(_) if self.holding => 1,
-            Some(p) => (p.since_ns + self.stale_ns).saturating_sub(now_ns).max(1),
-            None => idle_ns,
+            Some(p) if self.holding => Some(p.since_ns),
+            Some(p) => Some(p.since_ns + self.stale_ns),
+            None => None,
         }
     }
 
@@ -172,7 +173,7 @@ mod tests {
         g.followed(10);
         g.on_pose(pose(11), 50 * MS);
         assert!(g.due(52 * MS).is_none());
-        assert_eq!(g.timeout_ns(52 * MS, 1_000 * MS), MS);
+        assert_eq!(g.due_at(), Some(53 * MS));
         assert_eq!(g.due(53 * MS).map(|p| p.header.tick), Some(11));
     }
 

@@ -1,0 +1,297 @@
+//! The driveio stage: the last, independent check before the drives.
+//!
+//! Every setpoint is clamped to [f_min, f_max], rate-limited and checked for NaN by
+//! [`DriveLimiter`] without trusting upstream (FAULTS 10, 12); a setpoint published
+//! more than one period after its measurement counts as a deadline miss. What goes to
+//! the drives is published on `drive/command` (for the simulator that topic *is* the
+//! drives; for real drives it is the record of what was handed to them).
+//!
+//! - **Arming** happens at the operator's Arm tick, with the first setpoint of that
+//!   tick. A driveio that starts while the set is armed (a restart: the Arm is history)
+//!   stays safe until an operator re-arms (FAULTS 2).
+//! - **Watchdog**: no setpoint within the watchdog while armed → the safe state (hold
+//!   the last output) and a latched `DriveWatchdog` fault, at the deadline itself, not
+//!   at the next setpoint (FAULTS 2, 5).
+//! - **Measured tensions** outside [f_min, f_max] for [`LIMIT_TICKS`] sensor frames in a
+//!   row while armed latch a `TensionLimit` fault and the safe state.
+//! - Stop, Standby and shutdown go safe, holding the current output.
+
+use crate::drive::DriveLimiter;
+use crate::msg::{
+    Command, DriveCommand, DriveFeedback, DriveState, FaultKind, Header, NodeState, SensorFrame,
+    TensionSetpoint,
+};
+use crate::stage::{Context, Order, Stage, StageError};
+use crate::timing::HOLD_TICKS;
+
+/// Sensor frames in a row with a measured tension out of its limits that latch a fault.
+pub const LIMIT_TICKS: u64 = HOLD_TICKS;
+
+/// What the driveio stage takes.
+#[derive(Debug, Clone, Copy)]
+pub enum DriveIn {
+    /// A tension setpoint.
+    Setpoint(TensionSetpoint),
+    /// What the drives measured.
+    Sensors(SensorFrame),
+}
+
+/// What the driveio stage publishes.
+#[derive(Debug, Clone, Copy)]
+pub enum DriveOut {
+    /// To the drives (`drive/command`).
+    Command(DriveCommand),
+    /// Its report of the drive side (`drive/feedback`).
+    Feedback(DriveFeedback),
+}
+
+/// The driveio stage.
+#[derive(Debug)]
+pub struct DriveioStage {
+    limiter: DriveLimiter,
+    f_min_n: f64,
+    f_max_n: f64,
+    last_header: Header,
+    out_of_limits: u64,
+}
+
+impl DriveioStage {
+    /// A stage around `limiter`, checking measured tensions against [f_min, f_max].
+    pub fn new(limiter: DriveLimiter, f_min_n: f64, f_max_n: f64) -> Self {
+        Self {
+            limiter,
+            f_min_n,
+            f_max_n,
+            last_header: Header::default(),
+            out_of_limits: 0,
+        }
+    }
+
+    fn command(&self, cx: &mut Context<DriveOut>) {
+        cx.publish(DriveOut::Command(self.limiter.command(self.last_header)));
+    }
+
+    fn settle(&self, cx: &mut Context<DriveOut>) {
+        cx.set_state(match self.limiter.state() {
+            DriveState::Armed => NodeState::Running,
+            DriveState::Safe => NodeState::Ready,
+            DriveState::Fault => NodeState::Fault,
+        });
+        if let Some(t) = self.limiter.watchdog_due_ns() {
+            cx.wake_at(t + 1);
+        } else if self.limiter.state() == DriveState::Armed {
+            // Armed with no setpoint yet: the first look starts the watchdog.
+            cx.wake_at(cx.now_ns());
+        } else {
+            cx.clear_wake();
+        }
+    }
+
+    fn check_limits(&mut self, f: &SensorFrame, cx: &mut Context<DriveOut>) {
+        let n = (f.n_cables as usize).min(f.tension_n.len());
+        let worst = f.tension_n[..n]
+            .iter()
+            .copied()
+            .find(|t| !(self.f_min_n..=self.f_max_n).contains(t));
+        match worst {
+            Some(t) if self.limiter.state() == DriveState::Armed => {
+                self.out_of_limits += 1;
+                if self.out_of_limits >= LIMIT_TICKS {
+                    self.limiter.trip();
+                    cx.latch_fault(FaultKind::TensionLimit, t);
+                    self.command(cx);
+                }
+            }
+            _ => self.out_of_limits = 0,
+        }
+    }
+}
+
+impl Stage for DriveioStage {
+    type In = DriveIn;
+    type Out = DriveOut;
+
+    fn start(&mut self, cx: &mut Context<DriveOut>) -> Result<(), StageError> {
+        // The drives hold the safe tensions from the start.
+        self.command(cx);
+        Ok(())
+    }
+
+    fn step(&mut self, input: DriveIn, cx: &mut Context<DriveOut>) -> Result<(), StageError> {
+        let now = cx.now_ns();
+        match input {
+            DriveIn::Setpoint(sp) => {
+                if !cx.lockstep()
+                    && now.saturating_sub(sp.header.t_meas_ns) > cx.clock().period_ns()
+                {
+                    cx.count_deadline_misses(1);
+                }
+                if self.limiter.on_setpoint(&sp, now).is_err() {
+                    cx.count_rejected(1);
+                }
+                self.last_header = sp.header.downstream();
+                self.command(cx);
+                cx.count_tick();
+            }
+            DriveIn::Sensors(f) => {
+                self.check_limits(&f, cx);
+                cx.publish(DriveOut::Feedback(DriveFeedback {
+                    header: f.header.downstream(),
+                    n_cables: f.n_cables,
+                    state: self.limiter.state().wire(),
+                    tension_n: f.tension_n,
+                    cable_length_m: f.cable_length_m,
+                    clamped_total: self.limiter.clamped(),
+                    deadline_misses: cx.health().deadline_misses,
+                }));
+            }
+        }
+        self.settle(cx);
+        Ok(())
+    }
+
+    /// The watchdog: the safe state at once, not at the next setpoint.
+    fn on_deadline(&mut self, cx: &mut Context<DriveOut>) -> Result<(), StageError> {
+        let now = cx.now_ns();
+        let since_ms = self.limiter.since_setpoint_ns(now) as f64 * 1e-6;
+        if self.limiter.check_watchdog(now) {
+            cx.latch_fault(FaultKind::DriveWatchdog, since_ms);
+            self.command(cx);
+        }
+        self.settle(cx);
+        Ok(())
+    }
+
+    fn on_command(&mut self, o: &Order, cx: &mut Context<DriveOut>) -> Result<(), StageError> {
+        match o.command {
+            Command::Arm if !o.history => {
+                self.limiter.arm();
+                self.out_of_limits = 0;
+                cx.clear_fault();
+            }
+            Command::Stop | Command::Standby => {
+                self.limiter.disarm();
+                self.command(cx);
+            }
+            // A relayed fault: the drives follow tension, which holds.
+            _ => {}
+        }
+        self.settle(cx);
+        Ok(())
+    }
+
+    fn stop(&mut self, cx: &mut Context<DriveOut>) {
+        self.limiter.disarm();
+        self.command(cx);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::drive::DriveSettings;
+    use crate::msg::Slot;
+    use crate::stage::testing::Harness;
+
+    const MS: u64 = 1_000_000;
+
+    fn stage() -> Result<Harness<DriveioStage>, StageError> {
+        let s = DriveSettings {
+            f_min_n: 1.0,
+            f_max_n: 100.0,
+            rate_limit_n_per_s: 2000.0,
+            period_s: 0.001,
+            watchdog_ns: 50 * MS,
+        };
+        Harness::new(DriveioStage::new(
+            DriveLimiter::new(s, &[10.0, 10.0]),
+            1.0,
+            100.0,
+        ))
+    }
+
+    fn setpoint(k: u64) -> DriveIn {
+        let mut sp = TensionSetpoint {
+            n_cables: 2,
+            ..TensionSetpoint::default()
+        };
+        sp.tension_n[..2].copy_from_slice(&[11.0, 11.0]);
+        sp.header.tick = k;
+        sp.header.t_meas_ns = k * MS;
+        DriveIn::Setpoint(sp)
+    }
+
+    fn states(out: &[DriveOut]) -> Vec<DriveState> {
+        out.iter()
+            .filter_map(|o| match o {
+                DriveOut::Command(c) => c.state().ok(),
+                DriveOut::Feedback(_) => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn arms_with_the_setpoint_of_the_arm_tick_and_the_watchdog_latches_at_its_deadline(
+    ) -> Result<(), StageError> {
+        let mut h = stage()?;
+        h.command(Command::Arm, Slot::A, 5);
+        let mut seen = Vec::new();
+        for k in 3..7 {
+            seen.extend(states(&h.step(setpoint(k), k, k * MS)?));
+        }
+        use DriveState::{Armed, Fault, Safe};
+        assert_eq!(seen, [Safe, Safe, Armed, Armed]);
+        let wake = h.wake().ok_or(StageError::Failed("no watchdog".into()))?;
+        assert_eq!(wake, 6 * MS + 50 * MS + 1);
+        assert_eq!(states(&h.deadline(wake)?), [Fault]);
+        let f = h.cx.fault().map(|f| (f.kind, f.value.round()));
+        assert_eq!(f, Some((FaultKind::DriveWatchdog, 50.0)));
+        // Fresh setpoints do not re-arm; an operator's Arm does.
+        assert_eq!(states(&h.step(setpoint(80,), 80, 80 * MS)?), [Fault]);
+        h.command(Command::Arm, Slot::A, 81);
+        assert_eq!(states(&h.step(setpoint(81), 81, 81 * MS)?), [Armed]);
+        assert_eq!(h.cx.fault(), None);
+        Ok(())
+    }
+
+    #[test]
+    fn a_restarted_driveio_stays_safe_whatever_the_history_says() -> Result<(), StageError> {
+        let mut h = stage()?;
+        h.history(Command::Arm, Slot::A);
+        assert_eq!(states(&h.step(setpoint(9), 9, 9 * MS)?), [DriveState::Safe]);
+        assert_eq!(h.wake(), None, "no watchdog while safe");
+        Ok(())
+    }
+
+    #[test]
+    fn a_measured_tension_out_of_its_limits_latches_a_fault() -> Result<(), StageError> {
+        let mut h = stage()?;
+        h.command(Command::Arm, Slot::A, 1);
+        h.step(setpoint(1), 1, MS)?;
+        let mut f = SensorFrame {
+            n_cables: 2,
+            ..SensorFrame::default()
+        };
+        f.tension_n[..2].copy_from_slice(&[10.0, 0.2]);
+        for k in 0..LIMIT_TICKS {
+            h.step(DriveIn::Sensors(f), 2 + k, (2 + k) * MS)?;
+        }
+        assert_eq!(h.cx.fault().map(|f| f.kind), Some(FaultKind::TensionLimit));
+        assert_eq!(h.stage.limiter.state(), DriveState::Fault);
+        Ok(())
+    }
+
+    #[test]
+    fn stop_and_shutdown_go_safe() -> Result<(), StageError> {
+        let mut h = stage()?;
+        h.command(Command::Arm, Slot::A, 1);
+        h.step(setpoint(1), 1, MS)?;
+        h.command(Command::Stop, Slot::A, 0);
+        assert_eq!(
+            states(&h.step(setpoint(2), 2, 2 * MS)?).last(),
+            Some(&DriveState::Safe)
+        );
+        assert_eq!(states(&h.stop()), [DriveState::Safe]);
+        Ok(())
+    }
+}

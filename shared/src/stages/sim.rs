@@ -1,0 +1,347 @@
+//! The sim stage: the simulated robot, and the clock of the whole set.
+//!
+//! Before the operator's Arm takes effect the world is frozen (the plant is not
+//! stepped) and frames go out at [`IDLE_RATE_HZ`], so every stage can come up and
+//! report ready; ticks keep counting, so the chain runs on them. At the first armed
+//! tick the world restarts (noise from its seed), so the idle period leaves no trace.
+//! Then, per tick k:
+//! - **real time**: at the absolute deadline start + k·period the sim takes the drive
+//!   command of tick k − 1 (a missing or late one counts as a deadline miss and the
+//!   previous setpoints hold), steps the plant by one period and publishes frame k;
+//!   deadlines skipped by a stall are counted, never caught up in a burst;
+//! - **lockstep**: the sim steps as soon as the command of tick k − 1 arrives, or after
+//!   [`LOCKSTEP_SIM_WAIT_NS`] without it (counted as a miss).
+//!
+//! Each frame is the camera (`camera`), the force sensors and encoders
+//! (`sim/sensors`) and the true state (`sim/truth`).
+
+use crate::msg::{
+    all_finite, CameraFrame, Command, DriveCommand, Header, NodeState, SensorFrame, Truth,
+    MAX_CABLES,
+};
+use crate::plant::{Plant, PlantParams};
+use crate::robot::Robot;
+use crate::stage::{Context, Order, Stage, StageError};
+use crate::timing::{period_ns, IDLE_RATE_HZ, LOCKSTEP_SIM_WAIT_NS};
+
+/// What the sim publishes.
+#[derive(Debug, Clone, Copy)]
+pub enum SimOut {
+    /// `camera`.
+    Camera(CameraFrame),
+    /// `sim/sensors`.
+    Sensors(SensorFrame),
+    /// `sim/truth`.
+    Truth(Truth),
+}
+
+/// Options of a simulated run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Stop after this much simulated time once armed, s.
+    pub duration_s: Option<f64>,
+    /// Fault injection: armed ticks [from, to) during which the camera reports the
+    /// platform as not tracked.
+    pub blind_ticks: Option<(u64, u64)>,
+}
+
+/// The real-time clock of an armed run: absolute deadlines start + k·period, no drift
+/// whatever a tick costs; deadlines a stall skipped are counted, not caught up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SimClock {
+    start_ns: u64,
+    period_ns: u64,
+    /// The deadline reached last.
+    k: u64,
+}
+
+impl SimClock {
+    /// The deadline after the last one reached, ns.
+    fn next_ns(&self) -> u64 {
+        self.start_ns + (self.k + 1) * self.period_ns
+    }
+
+    /// A wake at `now_ns`, at or after the next deadline: returns the deadlines it
+    /// skipped (a stall) and makes the newest one passed the last reached.
+    fn reach(&mut self, now_ns: u64) -> u64 {
+        let passed = (now_ns.saturating_sub(self.start_ns) / self.period_ns).max(self.k + 1);
+        let skipped = passed - (self.k + 1);
+        self.k = passed;
+        skipped
+    }
+}
+
+/// The sim stage.
+#[derive(Debug)]
+pub struct SimStage {
+    robot: Robot,
+    params: PlantParams,
+    plant: Plant,
+    opts: SimOptions,
+    setpoints: Vec<f64>,
+    /// The tick of the next frame.
+    k: u64,
+    /// Armed ticks stepped so far; `None` while idle.
+    armed: Option<u64>,
+    /// The tick of the first armed frame, once an Arm has taken effect.
+    armed_at: Option<u64>,
+    /// The newest drive command received.
+    latest: Option<DriveCommand>,
+    timer: Option<SimClock>,
+}
+
+impl SimStage {
+    /// A world of `robot` with the true-world `params`, at rest at home.
+    pub fn new(robot: Robot, params: PlantParams, opts: SimOptions) -> Self {
+        let plant = Plant::new(&robot, params, robot.home_m);
+        Self {
+            setpoints: plant.measured_tensions_n().to_vec(),
+            plant,
+            robot,
+            params,
+            opts,
+            k: 0,
+            armed: None,
+            armed_at: None,
+            latest: None,
+            timer: None,
+        }
+    }
+
+    /// Publishes frame `self.k` and moves to the next tick.
+    fn publish(&mut self, cx: &mut Context<SimOut>) {
+        let header = Header {
+            tick: self.k,
+            t_meas_ns: cx.now_ns(),
+            ..Header::default()
+        };
+        let blind = match (self.armed, self.opts.blind_ticks) {
+            (Some(a), Some((from, to))) => a >= from && a < to,
+            _ => false,
+        };
+        cx.publish(SimOut::Camera(CameraFrame {
+            header,
+            position_m: self.plant.camera().into(),
+            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            tracked: u32::from(!blind),
+            _pad: 0,
+        }));
+        let mut s = SensorFrame {
+            header,
+            ..SensorFrame::default()
+        };
+        let n = self.setpoints.len().min(MAX_CABLES);
+        s.n_cables = n as u32;
+        s.tension_n[..n].copy_from_slice(&self.plant.measured_tensions_n()[..n]);
+        s.cable_length_m[..n].copy_from_slice(&self.plant.cable_lengths_m()[..n]);
+        cx.publish(SimOut::Sensors(s));
+        let (p, v) = self.plant.truth();
+        cx.publish(SimOut::Truth(Truth {
+            header,
+            position_m: p.into(),
+            velocity_mps: v.into(),
+        }));
+        self.k += 1;
+    }
+
+    /// Steps the world from the last frame to the next: takes the command of the last
+    /// published tick if it came (else the setpoints hold and it counts as a miss).
+    fn advance(&mut self, cx: &mut Context<SimOut>) {
+        let want = self.k.saturating_sub(1);
+        match self.latest.take() {
+            Some(c) if c.header.tick == want && all_finite(&c.tension_n) => {
+                let n = self.setpoints.len();
+                self.setpoints.copy_from_slice(&c.tension_n[..n]);
+            }
+            _ => cx.count_deadline_misses(1),
+        }
+        self.plant.step(&self.setpoints, cx.clock().dt_s());
+        cx.count_tick();
+        let a = self.armed.map_or(1, |a| a + 1);
+        self.armed = Some(a);
+        self.publish(cx);
+        if self
+            .opts
+            .duration_s
+            .is_some_and(|d| a as f64 * cx.clock().dt_s() >= d)
+        {
+            cx.request_shutdown();
+        }
+    }
+
+    /// The first armed tick: a fresh world, frame k, and the clock starts.
+    fn start_armed(&mut self, cx: &mut Context<SimOut>) -> Result<(), StageError> {
+        self.plant = Plant::new(&self.robot, self.params, self.robot.home_m);
+        self.setpoints = self.plant.measured_tensions_n().to_vec();
+        self.armed = Some(0);
+        self.latest = None;
+        cx.set_state(NodeState::Running);
+        self.publish(cx);
+        if !cx.lockstep() {
+            self.timer = Some(SimClock {
+                start_ns: cx.now_ns(),
+                period_ns: cx.clock().period_ns(),
+                k: 0,
+            });
+        }
+        Ok(())
+    }
+
+    fn schedule(&mut self, cx: &mut Context<SimOut>) {
+        let now = cx.now_ns();
+        match (self.armed, self.timer.as_ref()) {
+            (None, _) => cx.wake_at(now + period_ns(IDLE_RATE_HZ)),
+            (Some(_), Some(t)) => cx.wake_at(t.next_ns()),
+            (Some(_), None) => cx.wake_at(now + LOCKSTEP_SIM_WAIT_NS),
+        }
+    }
+}
+
+impl Stage for SimStage {
+    type In = DriveCommand;
+    type Out = SimOut;
+
+    fn start(&mut self, cx: &mut Context<SimOut>) -> Result<(), StageError> {
+        self.publish(cx);
+        self.schedule(cx);
+        Ok(())
+    }
+
+    fn step(&mut self, c: DriveCommand, cx: &mut Context<SimOut>) -> Result<(), StageError> {
+        if self.armed.is_none() {
+            return Ok(()); // frozen world: commands are read and dropped
+        }
+        if self.latest.is_none_or(|l| c.header.tick >= l.header.tick) {
+            self.latest = Some(c);
+        }
+        if cx.lockstep() && c.header.tick + 1 == self.k {
+            self.advance(cx);
+            self.schedule(cx);
+        }
+        Ok(())
+    }
+
+    fn on_deadline(&mut self, cx: &mut Context<SimOut>) -> Result<(), StageError> {
+        match self.armed {
+            None if self.armed_at.is_some_and(|at| self.k >= at) => self.start_armed(cx)?,
+            None => self.publish(cx),
+            Some(_) => {
+                if let Some(t) = self.timer.as_mut() {
+                    let skipped = t.reach(cx.now_ns());
+                    cx.count_deadline_misses(skipped);
+                }
+                self.advance(cx);
+            }
+        }
+        self.schedule(cx);
+        Ok(())
+    }
+
+    fn on_command(&mut self, o: &Order, _cx: &mut Context<SimOut>) -> Result<(), StageError> {
+        if o.command == Command::Arm && self.armed.is_none() {
+            self.armed_at = Some(o.at_tick.max(self.k));
+        }
+        Ok(())
+    }
+
+    fn next_tick(&self) -> Option<u64> {
+        Some(self.k)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::Slot;
+    use crate::stage::testing::Harness;
+    use crate::stage::Clock;
+
+    const MS: u64 = 1_000_000;
+
+    fn sim(lockstep: bool) -> Result<Harness<SimStage>, StageError> {
+        let robot = Robot::lab_default().map_err(|e| StageError::Failed(e.to_string()))?;
+        let opts = SimOptions {
+            duration_s: Some(0.005),
+            blind_ticks: None,
+        };
+        Harness::with_clock(
+            SimStage::new(robot, PlantParams::lab_default(), opts),
+            Clock {
+                rate_hz: 1000.0,
+                lockstep,
+                started_ns: 0,
+            },
+        )
+    }
+
+    fn frames(out: &[SimOut]) -> Vec<u64> {
+        out.iter()
+            .filter_map(|o| match o {
+                SimOut::Camera(c) => Some(c.header.tick),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn command(k: u64) -> DriveCommand {
+        let mut c = DriveCommand {
+            n_cables: 6,
+            ..DriveCommand::default()
+        };
+        c.tension_n[..6].copy_from_slice(&[5.0; 6]);
+        c.header.tick = k;
+        c
+    }
+
+    #[test]
+    fn the_clock_keeps_absolute_deadlines_and_counts_skipped_ones() {
+        let mut c = SimClock {
+            start_ns: 1_000,
+            period_ns: 100,
+            k: 0,
+        };
+        assert_eq!(c.next_ns(), 1_100);
+        assert_eq!(c.reach(1_103), 0);
+        assert_eq!(c.next_ns(), 1_200);
+        // A stall until t = 1 560: deadlines 2..=4 are skipped, no burst.
+        assert_eq!(c.reach(1_560), 3);
+        assert_eq!(c.next_ns(), 1_600);
+    }
+
+    #[test]
+    fn idle_frames_until_the_arm_tick_then_lockstep_steps_on_each_command() -> Result<(), StageError>
+    {
+        let mut h = sim(true)?;
+        h.command(Command::Arm, Slot::A, 3);
+        let mut seen = frames(&h.started);
+        let mut t = 0;
+        while seen.len() < 4 {
+            t += 100 * MS;
+            seen.extend(frames(&h.deadline(t)?));
+        }
+        assert_eq!(seen, [0, 1, 2, 3]);
+        // Frame 3 is the first armed one; the command of tick 3 moves the world to 4.
+        let out = h.step(command(3), 3, t)?;
+        assert_eq!(frames(&out), [4]);
+        assert_eq!(h.cx.health().deadline_misses, 0);
+        // A command for an old tick does not step the world.
+        assert!(frames(&h.step(command(2), 2, t)?).is_empty());
+        Ok(())
+    }
+
+    #[test]
+    fn a_missing_command_counts_as_a_miss_and_the_duration_ends_the_run() -> Result<(), StageError>
+    {
+        let mut h = sim(false)?;
+        h.command(Command::Arm, Slot::A, 1);
+        let mut t = 100 * MS;
+        h.deadline(t)?; // frame 1, armed: the clock starts
+        for _ in 0..5 {
+            t = h.wake().ok_or(StageError::Failed("no deadline".into()))?;
+            h.deadline(t)?;
+        }
+        assert_eq!(h.cx.health().deadline_misses, 5);
+        assert!(h.cx.shutdown_requested());
+        Ok(())
+    }
+}
