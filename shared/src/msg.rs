@@ -428,7 +428,9 @@ impl core::str::FromStr for Slot {
         match s {
             "a" | "A" => Ok(Slot::A),
             "b" | "B" => Ok(Slot::B),
-            other => Err(format!("unknown controller slot `{other}` (expected `a` or `b`)")),
+            other => Err(format!(
+                "unknown controller slot `{other}` (expected `a` or `b`)"
+            )),
         }
     }
 }

@@ -45,6 +45,7 @@ pub const LOCKSTEP_STALE_NS: u64 = 1_000_000_000;
 /// with the previous setpoints, ns. Longer than [`LOCKSTEP_STALE_NS`], so the drive
 /// side has reacted (held, gone safe) before the world moves on without it.
 pub const LOCKSTEP_SIM_WAIT_NS: u64 = 2 * LOCKSTEP_STALE_NS;
+const _: () = assert!(LOCKSTEP_SIM_WAIT_NS > LOCKSTEP_STALE_NS);
 
 /// Frame rate of the sim while it is not armed (world frozen), Hz: slow, so the idle set
 /// costs almost nothing, fast enough that an Arm takes effect within a few frames.
@@ -127,7 +128,6 @@ mod tests {
 
     #[test]
     fn lockstep_contracts_nest_so_the_drive_side_reacts_before_the_world_moves_on() {
-        assert!(LOCKSTEP_SIM_WAIT_NS > LOCKSTEP_STALE_NS);
         assert_eq!(drive_watchdog_ns(1000.0, true), hold_stale_ns(1000.0, true));
     }
 

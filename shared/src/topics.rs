@@ -211,7 +211,7 @@ mod tests {
         assert_eq!(WRENCH_B.qos.max_publishers, 1);
         assert_eq!(REFERENCE.qos.max_publishers, 1);
         assert_eq!(SYSTEM_COMMAND.qos.max_publishers, 1);
-        assert!(HEALTH.qos.max_publishers > 8);
+        const { assert!(HEALTH.qos.max_publishers > 8) };
     }
 
     #[test]

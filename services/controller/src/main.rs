@@ -32,7 +32,10 @@ struct Args {
 fn main() -> Result<()> {
     let args = Args::parse();
     let robot = args.common.robot()?;
-    let kind: LawKind = args.law.parse().map_err(|e: String| anyhow::anyhow!("--law: {e}"))?;
+    let kind: LawKind = args
+        .law
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!("--law: {e}"))?;
     let gains = Gains::from_arg(&args.gains).context("loading the gains")?;
     // Unique per process start: the pid and the low bits of the start time.
     let id = (u64::from(std::process::id()) << 32) ^ (now_ns() & 0xffff_ffff);
@@ -44,7 +47,9 @@ fn main() -> Result<()> {
     let ports = Ports::new()
         .input(&node, &topics::REFERENCE, ControllerIn::Reference)?
         .input(&node, &topics::POSE, ControllerIn::Pose)?
-        .output(&node, &topics::wrench(args.slot), |c: &WrenchCommand| Some(*c))?;
+        .output(&node, &topics::wrench(args.slot), |c: &WrenchCommand| {
+            Some(*c)
+        })?;
     taut::node::run(&node, args.common.clock(), &mut stage, ports)?;
     Ok(())
 }

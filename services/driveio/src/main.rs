@@ -39,14 +39,19 @@ fn main() -> Result<()> {
     s.watchdog_ns = if c.lockstep {
         timing::drive_watchdog_ns(c.rate, true)
     } else {
-        args.watchdog_periods.saturating_mul(timing::period_ns(c.rate))
+        args.watchdog_periods
+            .saturating_mul(timing::period_ns(c.rate))
     };
-    s.validate("driveio command line").context("driveio settings")?;
+    s.validate("driveio command line")
+        .context("driveio settings")?;
     // Until armed, the drives hold gravity at home.
     let n = robot.n_cables();
     let mut solver = TensionSolver::new(n, TensionSettings::from_robot(&robot))
         .map_err(|e| anyhow::anyhow!("tension solver: {e}"))?;
-    let hold = solver.solve(&structure_matrix(&robot, &robot.home_m), &robot.gravity_load());
+    let hold = solver.solve(
+        &structure_matrix(&robot, &robot.home_m),
+        &robot.gravity_load(),
+    );
     let limiter = DriveLimiter::new(s, &hold.tension_n[..n]);
     let mut stage = DriveioStage::new(limiter, robot.f_min_n, robot.f_max_n);
 

@@ -36,9 +36,11 @@ fn main() -> Result<()> {
     let node = NodeBuilder::new("planner")
         .create()
         .context("starting the node")?;
-    let ports = Ports::new()
-        .input(&node, &topics::POSE, |p| p)?
-        .output(&node, &topics::REFERENCE, |r: &Reference| Some(*r))?;
+    let ports = Ports::new().input(&node, &topics::POSE, |p| p)?.output(
+        &node,
+        &topics::REFERENCE,
+        |r: &Reference| Some(*r),
+    )?;
     taut::node::run(&node, args.common.clock(), &mut stage, ports)?;
     Ok(())
 }

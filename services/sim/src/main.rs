@@ -5,7 +5,7 @@
 //! effect, then one tick per period (real time) or per drive command (lockstep). Stops
 //! on Shutdown, SIGINT/SIGTERM or `--duration`.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Parser;
 use std::path::PathBuf;
 use taut::node::{NodeBuilder, Ports};
@@ -36,36 +36,18 @@ struct Args {
 
 fn main() -> Result<()> {
     let a = Args::parse();
-    let seconds = |flag: &str, v: f64, min: f64| -> Result<f64> {
-        if !(v.is_finite() && v >= min) {
-            bail!("{flag}: must be a finite number >= {min} s, got {v}");
-        }
-        Ok(v)
-    };
-    if let Some(d) = a.duration {
-        seconds("--duration", d, 1e-9)?;
-    }
     let dt = a.common.dt_s();
-    let blind_for = (seconds("--lose-tracking-for", a.lose_tracking_for, 0.0)? / dt).round() as u64;
-    let blind = match a.lose_tracking_at {
-        Some(at) => {
-            let from = (seconds("--lose-tracking-at", at, 0.0)? / dt).round() as u64;
-            Some((from, from + blind_for))
-        }
-        None => None,
-    };
+    let opts = SimOptions::from_flags(a.duration, a.lose_tracking_at, a.lose_tracking_for, dt)?;
     let robot = a.common.robot()?;
     let params = match &a.plant {
         Some(p) => PlantParams::load(p).context("loading the plant")?,
         None => PlantParams::lab_default(),
     };
-    let opts = SimOptions {
-        duration_s: a.duration,
-        blind_ticks: blind,
-    };
     let mut stage = SimStage::new(robot, params, opts);
 
-    let node = NodeBuilder::new("sim").create().context("starting the node")?;
+    let node = NodeBuilder::new("sim")
+        .create()
+        .context("starting the node")?;
     let ports = Ports::new()
         .input(&node, &topics::DRIVE_COMMAND, |c| c)?
         .output(&node, &topics::CAMERA, |o| match o {

@@ -203,14 +203,24 @@ struct Ticker {
 impl crate::stage::Stage for Ticker {
     type In = Pose;
     type Out = Pose;
-    fn start(&mut self, cx: &mut crate::stage::Context<Pose>) -> Result<(), crate::stage::StageError> {
+    fn start(
+        &mut self,
+        cx: &mut crate::stage::Context<Pose>,
+    ) -> Result<(), crate::stage::StageError> {
         cx.wake_at(cx.now_ns() + 5_000_000);
         Ok(())
     }
-    fn step(&mut self, _: Pose, _: &mut crate::stage::Context<Pose>) -> Result<(), crate::stage::StageError> {
+    fn step(
+        &mut self,
+        _: Pose,
+        _: &mut crate::stage::Context<Pose>,
+    ) -> Result<(), crate::stage::StageError> {
         Ok(())
     }
-    fn on_deadline(&mut self, cx: &mut crate::stage::Context<Pose>) -> Result<(), crate::stage::StageError> {
+    fn on_deadline(
+        &mut self,
+        cx: &mut crate::stage::Context<Pose>,
+    ) -> Result<(), crate::stage::StageError> {
         self.deadlines += 1;
         if self.deadlines >= self.until {
             cx.request_shutdown();

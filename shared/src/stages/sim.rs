@@ -71,6 +71,46 @@ impl SimClock {
     }
 }
 
+impl SimOptions {
+    /// Options from the sim's flags at period `dt_s`: stop after `duration_s` once armed;
+    /// the camera loses the platform `lose_at_s` after Arm for `lose_for_s`. Errors name
+    /// the flag.
+    pub fn from_flags(
+        duration_s: Option<f64>,
+        lose_at_s: Option<f64>,
+        lose_for_s: f64,
+        dt_s: f64,
+    ) -> Result<Self, crate::config::ConfigError> {
+        let seconds = |flag: &str, v: f64, min: f64| {
+            if v.is_finite() && v >= min {
+                Ok(v)
+            } else {
+                Err(crate::config::ConfigError::new(
+                    "command line",
+                    flag,
+                    format!("must be a finite number >= {min} s, got {v}"),
+                ))
+            }
+        };
+        if let Some(d) = duration_s {
+            seconds("--duration", d, 1e-9)?;
+        }
+        let ticks = |s: f64| (s / dt_s).round() as u64;
+        let lose_for = ticks(seconds("--lose-tracking-for", lose_for_s, 0.0)?);
+        let blind_ticks = match lose_at_s {
+            Some(at) => {
+                let from = ticks(seconds("--lose-tracking-at", at, 0.0)?);
+                Some((from, from + lose_for))
+            }
+            None => None,
+        };
+        Ok(Self {
+            duration_s,
+            blind_ticks,
+        })
+    }
+}
+
 /// The sim stage.
 #[derive(Debug)]
 pub struct SimStage {

@@ -61,6 +61,16 @@ impl HoldGate {
         }
     }
 
+    /// A controller is to take over at `tick` (an operator's Arm or slot switch takes
+    /// effect then): the hold in progress ends, so the pose of that tick waits for its
+    /// command like any other tick instead of being held at once (a held pose would race
+    /// the new controller's first command).
+    pub fn expect_command_from(&mut self, tick: u64) {
+        self.holding = false;
+        self.last_out = Some(tick.saturating_sub(1));
+        self.pending = None;
+    }
+
     /// A pose arrived at `now_ns`. Poses not newer than the last setpoint are ignored.
     pub fn on_pose(&mut self, pose: Pose, now_ns: u64) {
         let tick = pose.header.tick;

@@ -232,7 +232,11 @@ impl Stage for TensionStage {
                     self.latched = false;
                     self.held_run = 0;
                     cx.clear_fault();
+                    self.gate.expect_command_from(o.at_tick.max(cx.tick()));
                 }
+            }
+            Command::Select if !o.history => {
+                self.gate.expect_command_from(o.at_tick.max(cx.tick()))
             }
             Command::Stop | Command::Standby => self.armed = false,
             Command::Fault => self.latched = true,
