@@ -59,6 +59,25 @@ pub struct CableFile {
     pub anchor_mm: [f64; 3],
     /// Attachment point a_i on the platform, in platform coordinates, mm.
     pub attach_mm: [f64; 3],
+    /// Calibration of this cable's load cell on an EL3064 input, needed only when the
+    /// PLC hands taut raw counts (symbol map `read.tension_unit = "el3064_counts"`).
+    /// Default: none.
+    #[serde(default)]
+    pub load_cell: Option<LoadCellFile>,
+}
+
+/// A load cell's calibration, as written: `load_cell = { n_per_volt = 15.2,
+/// offset_n = -0.4, calibrated = 2025-03-14 }`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadCellFile {
+    /// Gain: tension per volt at the EL3064 input, N/V (≠ 0; negative for a cell wired
+    /// the other way round).
+    pub n_per_volt: f64,
+    /// Tension at 0 V, N.
+    pub offset_n: f64,
+    /// Date of the calibration (a TOML date, `2025-03-14`).
+    pub calibrated: toml::value::Datetime,
 }
 
 /// Drive and cable parameters (for the simulator; the controllers never read them).
@@ -94,9 +113,61 @@ pub struct Robot {
     /// Attachments a_i in platform coordinates, m.
     pub attach_m: Vec<Vector3<f64>>,
     pub cable_names: Vec<String>,
+    /// Load-cell calibration per cable, in drive order (`None` where the file gives none).
+    pub load_cells: Vec<Option<LoadCell>>,
     pub drive: DriveParams,
     /// The file this robot came from.
     pub source: String,
+}
+
+/// EL3064 (0–10 V analog input, 12 bit): the INT16 process value for 10 V.
+pub const EL3064_FULL_SCALE_COUNTS: f64 = 32767.0;
+/// EL3064: the input voltage at [`EL3064_FULL_SCALE_COUNTS`], V.
+pub const EL3064_FULL_SCALE_V: f64 = 10.0;
+
+/// A validated load-cell calibration: tension = n_per_volt · U + offset_n, with
+/// U = counts · 10 V / 32767.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadCell {
+    /// N/V, finite and ≠ 0.
+    pub n_per_volt: f64,
+    /// N at 0 V, finite.
+    pub offset_n: f64,
+    /// Date of the calibration, `YYYY-MM-DD`.
+    pub calibrated: String,
+}
+
+impl LoadCell {
+    /// Converts one EL3064 process value to a tension, N.
+    pub fn tension_n(&self, counts: i16) -> f64 {
+        let volts = f64::from(counts) * EL3064_FULL_SCALE_V / EL3064_FULL_SCALE_COUNTS;
+        self.n_per_volt * volts + self.offset_n
+    }
+
+    fn from_file(c: &Checker, key: &str, f: &LoadCellFile) -> Result<Self, ConfigError> {
+        c.finite(&format!("{key}.n_per_volt"), f.n_per_volt)?;
+        if f.n_per_volt == 0.0 {
+            return c.fail(
+                &format!("{key}.n_per_volt"),
+                "must not be 0: a zero gain reads every tension as the offset",
+            );
+        }
+        c.finite(&format!("{key}.offset_n"), f.offset_n)?;
+        let date = match (f.calibrated.date, f.calibrated.time) {
+            (Some(d), None) => d,
+            _ => {
+                return c.fail(
+                    &format!("{key}.calibrated"),
+                    format!("must be a date like 2025-03-14, got {}", f.calibrated),
+                )
+            }
+        };
+        Ok(LoadCell {
+            n_per_volt: f.n_per_volt,
+            offset_n: f.offset_n,
+            calibrated: date.to_string(),
+        })
+    }
 }
 
 fn v3_mm(a: [f64; 3]) -> Vector3<f64> {
@@ -182,9 +253,14 @@ impl Robot {
                 format!("{n} cables; samples carry at most {MAX_CABLES}"),
             );
         }
+        let mut load_cells = Vec::with_capacity(n);
         for (i, cab) in f.cable.iter().enumerate() {
             c.finite_all(&format!("cable[{i}].anchor_mm"), &cab.anchor_mm)?;
             c.finite_all(&format!("cable[{i}].attach_mm"), &cab.attach_mm)?;
+            load_cells.push(match &cab.load_cell {
+                Some(l) => Some(LoadCell::from_file(&c, &format!("cable[{i}].load_cell"), l)?),
+                None => None,
+            });
         }
         for i in 0..n {
             for j in 0..i {
@@ -215,6 +291,7 @@ impl Robot {
             anchors_m: f.cable.iter().map(|c| v3_mm(c.anchor_mm)).collect(),
             attach_m: f.cable.iter().map(|c| v3_mm(c.attach_mm)).collect(),
             cable_names: f.cable.iter().map(|c| c.name.clone()).collect(),
+            load_cells,
             drive: f.drive,
             source: file.to_string(),
         })
@@ -326,6 +403,44 @@ mod tests {
     fn missing_key_is_refused() {
         let e = with(|t| t.replace("f_ref_n = 10.0", "")).err();
         assert_eq!(e.map(|e| e.key), Some("f_ref_n".to_string()));
+    }
+
+    fn with_cell(cell: &str) -> Result<Robot, ConfigError> {
+        with(|t| {
+            t.replacen(
+                "attach_mm = [51.96, 30.0, -30.0]",
+                &format!("attach_mm = [51.96, 30.0, -30.0]\nload_cell = {cell}"),
+                1,
+            )
+        })
+    }
+
+    #[test]
+    fn a_load_cell_calibration_converts_el3064_counts_to_newtons() {
+        let r = with_cell("{ n_per_volt = 20.0, offset_n = -1.5, calibrated = 2025-03-14 }");
+        let cell = r.as_ref().ok().and_then(|r| r.load_cells[0].clone());
+        let cell = cell.unwrap_or_else(|| panic!("{r:?}"));
+        assert_eq!(cell.calibrated, "2025-03-14");
+        // 32767 counts = 10 V → 200 N - 1.5 N; 0 counts → the offset.
+        assert!((cell.tension_n(32767) - 198.5).abs() < 1e-9);
+        assert!((cell.tension_n(16384) - (20.0 * 16384.0 * 10.0 / 32767.0 - 1.5)).abs() < 1e-9);
+        assert_eq!(cell.tension_n(0), -1.5);
+        assert!(r.map(|r| r.load_cells[1].is_none()).unwrap_or(false));
+    }
+
+    #[test]
+    fn a_nan_or_zero_load_cell_gain_or_a_bad_date_is_refused_naming_the_key() {
+        for (cell, key) in [
+            ("{ n_per_volt = nan, offset_n = 0.0, calibrated = 2025-03-14 }", "cable[0].load_cell.n_per_volt"),
+            ("{ n_per_volt = 0.0, offset_n = 0.0, calibrated = 2025-03-14 }", "cable[0].load_cell.n_per_volt"),
+            ("{ n_per_volt = 1.0, offset_n = inf, calibrated = 2025-03-14 }", "cable[0].load_cell.offset_n"),
+            ("{ n_per_volt = 1.0, offset_n = 0.0, calibrated = 2025-03-14T10:00:00 }", "cable[0].load_cell.calibrated"),
+            ("{ n_per_volt = 1.0, offset_n = 0.0 }", "calibrated"),
+        ] {
+            let e = with_cell(cell).err();
+            assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some(key), "{cell}: {e:?}");
+            assert_eq!(e.map(|e| e.file.starts_with("bad.toml")), Some(true));
+        }
     }
 
     #[test]

@@ -6,8 +6,16 @@
 //! (hold the last output) and a latched fault (FAULTS 2). Only an operator `Arm`
 //! with a new epoch arms or re-arms. Time is passed in; nothing here sleeps.
 //!
-//! The drives sit behind [`DriveBackend`]; [`SimBackend`] (the sim's topics) is
-//! the first, a TwinCAT ADS backend comes later.
+//! The drives sit behind [`DriveBackend`], chosen by a [`spec::DriveSpec`] string:
+//! [`SimBackend`] (the sim's topics, the default) or [`ads::AdsBackend`] (a TwinCAT
+//! PLC over ADS, with its [`symbols::SymbolMap`]; never run against a real TwinCAT
+//! yet, only against [`ads_server`], the project's own fake PLC).
+
+pub mod ads;
+pub mod ads_server;
+pub mod plc_type;
+pub mod spec;
+pub mod symbols;
 
 use crate::config::{Checker, ConfigError};
 use crate::msg::{
@@ -223,6 +231,14 @@ impl DriveLimiter {
         false
     }
 
+    /// Latches a fault found outside the limiter (the drive link, FAULTS 24): safe
+    /// state, output held, a pending Arm cancelled; cleared, like the watchdog's, only
+    /// by a new Arm.
+    pub fn latch_fault(&mut self) {
+        self.arm_at = None;
+        self.state = DriveState::Fault;
+    }
+
     /// Nanoseconds until the watchdog would trip (for the wait timeout).
     pub fn watchdog_remaining_ns(&self, now_ns: u64) -> u64 {
         match (self.state, self.last_setpoint_ns) {
@@ -242,12 +258,96 @@ impl DriveLimiter {
     }
 }
 
-/// The hardware side of driveio.
+/// Why a drive backend call failed. Every variant from the ADS link is a drive fault
+/// (the backend latches it and writes `enable := FALSE`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BackendError {
+    /// The simulator's topics failed.
+    #[error(transparent)]
+    Topic(#[from] NodeError),
+    /// The symbol map or the robot file cannot be used.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The target cannot be reached at all (name, address, TCP connect).
+    #[error("{target}: unreachable: {reason}")]
+    Unreachable { target: String, reason: String },
+    /// The target is reached but does not serve us: no route, wrong Net ID or port.
+    #[error("{target}: no route: {reason}")]
+    NoRoute { target: String, reason: String },
+    /// The PLC runtime is not in RUN.
+    #[error("{target}: the PLC is in {state}, not RUN")]
+    NotRunning { target: String, state: String },
+    /// Symbols of the map are missing or of the wrong type or size.
+    #[error("{map}: {} symbol(s) do not fit the robot {robot}: {}", problems.len(), problems.join("; "))]
+    Symbols {
+        map: String,
+        robot: String,
+        problems: Vec<String>,
+    },
+    /// An ADS call failed: the connection broke, or the answer made no sense.
+    #[error("ADS {call} failed: {reason}")]
+    Link { call: &'static str, reason: String },
+    /// An ADS call was not answered within the link's timeout (or answered later).
+    #[error("ADS {call} timed out: no answer within {timeout_ms} ms")]
+    TimedOut { call: &'static str, timeout_ms: u64 },
+    /// The target answered with an ADS error code.
+    #[error("ADS {call}{}: error {code:#x} ({text})", if symbol.is_empty() { String::new() } else { format!(" of `{symbol}`") })]
+    AdsCode {
+        call: &'static str,
+        symbol: String,
+        code: u32,
+        text: String,
+    },
+    /// The PLC reports trouble, or its values cannot be used.
+    #[error("PLC: {0}")]
+    Plc(String),
+    /// The command itself cannot be sent.
+    #[error("drive command refused: {0}")]
+    BadCommand(String),
+    /// A fault is latched; nothing is sent until [`DriveBackend::recover`].
+    #[error("drive link fault latched ({0}); waiting for a re-arm")]
+    Latched(String),
+}
+
+/// The ADS link's figures, per tick and in total.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// ADS calls that succeeded.
+    pub calls: u64,
+    /// Round trip of the last sum-write, ns.
+    pub last_write_rtt_ns: u64,
+    /// Round trip of the last sum-read, ns.
+    pub last_read_rtt_ns: u64,
+    /// Calls slower than the overrun budget (but within the timeout).
+    pub overruns: u64,
+    /// Drive faults latched.
+    pub faults: u64,
+    /// `enable := FALSE` writes tried, and those the PLC confirmed.
+    pub disable_attempts: u64,
+    pub disable_confirmed: u64,
+    /// The PLC's heartbeat and status word, as read last.
+    pub plc_heartbeat: u32,
+    pub plc_status: u32,
+}
+
+/// The hardware side of driveio. Each tick: [`Self::command`] then [`Self::feedback`]
+/// (an ADS backend: one round trip each). Every stop path calls [`Self::disable`].
 pub trait DriveBackend {
-    /// Sends one command to the drives; never blocks.
-    fn command(&mut self, cmd: &DriveCommand) -> Result<(), NodeError>;
-    /// The newest sensor frame since the last call, if any; never blocks.
-    fn feedback(&mut self) -> Result<Option<SensorFrame>, NodeError>;
+    /// Sends one command to the drives. Never blocks past the backend's timeout.
+    fn command(&mut self, cmd: &DriveCommand) -> Result<(), BackendError>;
+    /// The newest sensor frame, if any. Never blocks past the backend's timeout.
+    fn feedback(&mut self) -> Result<Option<SensorFrame>, BackendError>;
+    /// Disables the drives (ADS: `enable := FALSE`); on every stop path. Best effort:
+    /// `Err` says the write could not be confirmed.
+    fn disable(&mut self) -> Result<(), BackendError>;
+    /// After a latched fault and an operator's re-arm: reconnects and checks again.
+    fn recover(&mut self) -> Result<(), BackendError> {
+        Ok(())
+    }
+    /// The link's figures (ADS round trips, overruns); `None` for the simulator.
+    fn link_stats(&self) -> Option<LinkStats> {
+        None
+    }
 }
 
 /// The simulated drives: `drive/command` out, `sim/sensors` in.
@@ -258,11 +358,15 @@ pub struct SimBackend {
 }
 
 impl DriveBackend for SimBackend {
-    fn command(&mut self, cmd: &DriveCommand) -> Result<(), NodeError> {
-        self.command.publish(*cmd)
+    fn command(&mut self, cmd: &DriveCommand) -> Result<(), BackendError> {
+        Ok(self.command.publish(*cmd)?)
     }
-    fn feedback(&mut self) -> Result<Option<SensorFrame>, NodeError> {
-        self.sensors.latest()
+    fn feedback(&mut self) -> Result<Option<SensorFrame>, BackendError> {
+        Ok(self.sensors.latest()?)
+    }
+    /// The simulated drives hold their last tensions; there is nothing to disable.
+    fn disable(&mut self) -> Result<(), BackendError> {
+        Ok(())
     }
 }
 
@@ -434,6 +538,18 @@ mod tests {
         assert_eq!(d.on_command(&stop), DriveState::Safe);
         let _ = d.on_setpoint(&setpoint(2, 80.0), START);
         assert_eq!(d.output(), &[51.0, 51.0]);
+    }
+
+    #[test]
+    fn a_link_fault_latches_like_the_watchdog_and_only_a_new_arm_clears_it() {
+        let mut d = armed();
+        let _ = d.on_setpoint(&setpoint(1, 52.0), START);
+        d.latch_fault();
+        assert_eq!(d.state(), DriveState::Fault);
+        let _ = d.on_setpoint(&setpoint(2, 90.0), START + MS);
+        assert_eq!(d.output(), &[52.0, 52.0], "the output holds");
+        assert_eq!(d.on_command(&arm(1, START + 2 * MS)), DriveState::Fault);
+        assert_eq!(d.on_command(&arm(2, START + 3 * MS)), DriveState::Armed);
     }
 
     #[test]
