@@ -3,6 +3,7 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod drives;
 mod launchfile;
 mod plot;
 mod report;
@@ -14,7 +15,8 @@ mod up;
 ///
 /// `taut up` launches the process set (on the built-in simulated robot by default);
 /// `taut sim` runs the closed loop in one process, faster than real time;
-/// `taut report` recomputes a run's summary from its MCAP log.
+/// `taut report` recomputes a run's summary from its MCAP log;
+/// `taut drives probe` checks the link to real drives without moving anything.
 #[derive(Debug, Parser)]
 #[command(name = "taut", version, about, long_about = None)]
 struct Cli {
@@ -30,6 +32,8 @@ enum Cmd {
     Sim(sim::SimArgs),
     /// Summarise a run from its MCAP log: tracking error, tensions, latency, drops.
     Report(report::ReportArgs),
+    /// Drive backends: `taut drives probe SPEC` checks an ADS target, writing nothing.
+    Drives(drives::DrivesArgs),
 }
 
 fn main() {
@@ -38,6 +42,7 @@ fn main() {
         Cmd::Up(a) => up::run_up(a),
         Cmd::Sim(a) => sim::run_sim(a),
         Cmd::Report(a) => report::run_report(a),
+        Cmd::Drives(a) => drives::run_drives(a),
     };
     if let Err(e) = res {
         eprintln!("taut: error: {e:#}");
