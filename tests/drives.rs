@@ -69,7 +69,10 @@ fn probe_reports_every_symbol_the_feedback_and_the_round_trip_and_writes_nothing
 fn probe_fails_naming_a_mistyped_symbol_with_both_types() {
     let scratch = Scratch::new("drives-probe-type").unwrap_or_else(|e| panic!("{e}"));
     let plc = fake_plc();
-    plc.set_type("GVL_Taut.cable_length_m", PlcType::array_1_based(6, Elem::Real));
+    plc.set_type(
+        "GVL_Taut.cable_length_m",
+        PlcType::array_1_based(6, Elem::Real),
+    );
     let r = probe(&plc.spec(), &["--json"], &scratch);
     assert!(!r.status.success(), "{r}");
     let v = json(&r);
@@ -100,5 +103,8 @@ fn probe_fails_with_the_reason_when_unreachable_without_route_or_not_running() {
     assert!(!r.status.success() && r.stderr.contains("not RUN"), "{r}");
     assert_eq!(json(&r)["plc_state"], "Config");
     let r = probe("ads:127.0.0.1/1.2.3:851", &[], &scratch);
-    assert!(!r.status.success() && r.stderr.contains("six numbers"), "{r}");
+    assert!(
+        !r.status.success() && r.stderr.contains("six numbers"),
+        "{r}"
+    );
 }

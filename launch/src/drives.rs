@@ -70,7 +70,12 @@ fn run_probe(a: ProbeArgs) -> Result<()> {
         print_table(&r);
     }
     if !r.ok() {
-        bail!("{}", r.failure.clone().unwrap_or_else(|| "a symbol is not usable".into()));
+        bail!(
+            "{}",
+            r.failure
+                .clone()
+                .unwrap_or_else(|| "a symbol is not usable".into())
+        );
     }
     Ok(())
 }
@@ -117,7 +122,10 @@ fn print_table(r: &ProbeReport) {
     }
     if !r.symbols.is_empty() {
         println!();
-        println!("{:<30} {:<20} {:<24} {:>5}  check", "symbol", "role", "PLC type", "size");
+        println!(
+            "{:<30} {:<20} {:<24} {:>5}  check",
+            "symbol", "role", "PLC type", "size"
+        );
         for c in &r.symbols {
             let size = c.size.map_or("-".to_string(), |s| s.to_string());
             let check = match &c.problem {

@@ -258,7 +258,11 @@ impl Robot {
             c.finite_all(&format!("cable[{i}].anchor_mm"), &cab.anchor_mm)?;
             c.finite_all(&format!("cable[{i}].attach_mm"), &cab.attach_mm)?;
             load_cells.push(match &cab.load_cell {
-                Some(l) => Some(LoadCell::from_file(&c, &format!("cable[{i}].load_cell"), l)?),
+                Some(l) => Some(LoadCell::from_file(
+                    &c,
+                    &format!("cable[{i}].load_cell"),
+                    l,
+                )?),
                 None => None,
             });
         }
@@ -431,14 +435,30 @@ mod tests {
     #[test]
     fn a_nan_or_zero_load_cell_gain_or_a_bad_date_is_refused_naming_the_key() {
         for (cell, key) in [
-            ("{ n_per_volt = nan, offset_n = 0.0, calibrated = 2025-03-14 }", "cable[0].load_cell.n_per_volt"),
-            ("{ n_per_volt = 0.0, offset_n = 0.0, calibrated = 2025-03-14 }", "cable[0].load_cell.n_per_volt"),
-            ("{ n_per_volt = 1.0, offset_n = inf, calibrated = 2025-03-14 }", "cable[0].load_cell.offset_n"),
-            ("{ n_per_volt = 1.0, offset_n = 0.0, calibrated = 2025-03-14T10:00:00 }", "cable[0].load_cell.calibrated"),
+            (
+                "{ n_per_volt = nan, offset_n = 0.0, calibrated = 2025-03-14 }",
+                "cable[0].load_cell.n_per_volt",
+            ),
+            (
+                "{ n_per_volt = 0.0, offset_n = 0.0, calibrated = 2025-03-14 }",
+                "cable[0].load_cell.n_per_volt",
+            ),
+            (
+                "{ n_per_volt = 1.0, offset_n = inf, calibrated = 2025-03-14 }",
+                "cable[0].load_cell.offset_n",
+            ),
+            (
+                "{ n_per_volt = 1.0, offset_n = 0.0, calibrated = 2025-03-14T10:00:00 }",
+                "cable[0].load_cell.calibrated",
+            ),
             ("{ n_per_volt = 1.0, offset_n = 0.0 }", "calibrated"),
         ] {
             let e = with_cell(cell).err();
-            assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some(key), "{cell}: {e:?}");
+            assert_eq!(
+                e.as_ref().map(|e| e.key.as_str()),
+                Some(key),
+                "{cell}: {e:?}"
+            );
             assert_eq!(e.map(|e| e.file.starts_with("bad.toml")), Some(true));
         }
     }

@@ -74,7 +74,11 @@ impl Elem {
 pub enum PlcType {
     Scalar(Elem),
     /// `ARRAY [lo..hi] OF elem`, bounds inclusive.
-    Array { lo: i32, hi: i32, elem: Elem },
+    Array {
+        lo: i32,
+        hi: i32,
+        elem: Elem,
+    },
 }
 
 impl PlcType {
@@ -141,7 +145,11 @@ impl PlcType {
     /// array's lower bound is free (`ARRAY [0..5]` serves for `ARRAY [1..6]`).
     pub fn serves_as(&self, want: &PlcType) -> bool {
         let same_elem = |a: Elem, b: Elem| {
-            a == b || matches!((a, b), (Elem::Udint, Elem::Dword) | (Elem::Dword, Elem::Udint))
+            a == b
+                || matches!(
+                    (a, b),
+                    (Elem::Udint, Elem::Dword) | (Elem::Dword, Elem::Udint)
+                )
         };
         match (self, want) {
             (PlcType::Scalar(a), PlcType::Scalar(b)) => same_elem(*a, *b),
@@ -176,7 +184,10 @@ mod tests {
         assert_eq!(PlcType::parse("UDINT"), Some(PlcType::Scalar(Elem::Udint)));
         assert_eq!(PlcType::parse(" bool "), Some(PlcType::Scalar(Elem::Bool)));
         assert_eq!(PlcType::array_1_based(6, Elem::Int).size(), 12);
-        assert_eq!(PlcType::array_1_based(6, Elem::Lreal).name(), "ARRAY [1..6] OF LREAL");
+        assert_eq!(
+            PlcType::array_1_based(6, Elem::Lreal).name(),
+            "ARRAY [1..6] OF LREAL"
+        );
     }
 
     #[test]
@@ -196,7 +207,11 @@ mod tests {
     #[test]
     fn an_array_serves_whatever_its_lower_bound_but_not_with_another_length_or_element() {
         let want = PlcType::array_1_based(6, Elem::Lreal);
-        let zero_based = PlcType::Array { lo: 0, hi: 5, elem: Elem::Lreal };
+        let zero_based = PlcType::Array {
+            lo: 0,
+            hi: 5,
+            elem: Elem::Lreal,
+        };
         assert!(zero_based.serves_as(&want));
         assert!(!PlcType::array_1_based(5, Elem::Lreal).serves_as(&want));
         assert!(!PlcType::array_1_based(6, Elem::Real).serves_as(&want));

@@ -66,7 +66,13 @@ impl AdsTarget {
 
 impl fmt::Display for AdsTarget {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "ads:{}/{}:{}", self.socket(), self.net_id_str(), self.ams_port)
+        write!(
+            f,
+            "ads:{}/{}:{}",
+            self.socket(),
+            self.net_id_str(),
+            self.ams_port
+        )
     }
 }
 
@@ -99,13 +105,17 @@ impl FromStr for DriveSpec {
             .split_once('/')
             .ok_or_else(|| fail("missing `/` between the host and the AMS Net ID"))?;
         let (host, tcp_port) = parse_host(host_part).map_err(|r| fail(&r))?;
-        let (net, port) = ams_part
-            .rsplit_once(':')
-            .ok_or_else(|| fail("missing `:AMS_PORT` after the AMS Net ID (851 for the first PLC)"))?;
+        let (net, port) = ams_part.rsplit_once(':').ok_or_else(|| {
+            fail("missing `:AMS_PORT` after the AMS Net ID (851 for the first PLC)")
+        })?;
         let net_id = parse_net_id(net).map_err(|r| fail(&r))?;
         let ams_port = match port.parse::<u16>() {
             Ok(p) if p > 0 => p,
-            _ => return Err(fail(&format!("AMS port `{port}` is not a number in 1..=65535"))),
+            _ => {
+                return Err(fail(&format!(
+                    "AMS port `{port}` is not a number in 1..=65535"
+                )))
+            }
         };
         Ok(DriveSpec::Ads(AdsTarget {
             host,

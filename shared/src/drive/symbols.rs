@@ -156,7 +156,12 @@ impl Role {
     /// Written each tick, in this order.
     pub const WRITTEN: [Role; 3] = [Role::Setpoint, Role::Heartbeat, Role::Enable];
     /// Read each tick, in this order.
-    pub const READ: [Role; 4] = [Role::Tension, Role::CableLength, Role::Status, Role::PlcHeartbeat];
+    pub const READ: [Role; 4] = [
+        Role::Tension,
+        Role::CableLength,
+        Role::Status,
+        Role::PlcHeartbeat,
+    ];
     /// Every role, written first.
     pub const ALL: [Role; 7] = [
         Role::Setpoint,
@@ -212,9 +217,9 @@ impl PlcStatus {
     }
     /// Encodes the wire word.
     pub fn to_u32(self) -> u32 {
-        u32::from(self.enabled) * Self::ENABLED
-            | u32::from(self.watchdog_tripped) * Self::WATCHDOG_TRIPPED
-            | u32::from(self.drive_error) * Self::DRIVE_ERROR
+        (u32::from(self.enabled) * Self::ENABLED)
+            | (u32::from(self.watchdog_tripped) * Self::WATCHDOG_TRIPPED)
+            | (u32::from(self.drive_error) * Self::DRIVE_ERROR)
             | self.unknown_bits
     }
 }
@@ -269,7 +274,9 @@ impl SymbolMap {
         };
         let parts: Vec<Option<u8>> = s.split('.').map(|p| p.parse().ok()).collect();
         match parts.as_slice() {
-            [Some(a), Some(b), Some(c), Some(d), Some(e), Some(f)] => Ok(Some([*a, *b, *c, *d, *e, *f])),
+            [Some(a), Some(b), Some(c), Some(d), Some(e), Some(f)] => {
+                Ok(Some([*a, *b, *c, *d, *e, *f]))
+            }
             _ => Err(ConfigError::new(
                 &self.source,
                 "link.source_net_id",
@@ -296,7 +303,10 @@ impl SymbolMap {
             {
                 return c.fail(
                     r.key(),
-                    format!("`{name}` is already {}: each variable has one role", other.key()),
+                    format!(
+                        "`{name}` is already {}: each variable has one role",
+                        other.key()
+                    ),
                 );
             }
         }
@@ -304,7 +314,10 @@ impl SymbolMap {
             ("link.timeout_ms", self.link.timeout_ms),
             ("link.overrun_us", self.link.overrun_us),
             ("link.connect_timeout_ms", self.link.connect_timeout_ms),
-            ("link.plc_heartbeat_timeout_ms", self.link.plc_heartbeat_timeout_ms),
+            (
+                "link.plc_heartbeat_timeout_ms",
+                self.link.plc_heartbeat_timeout_ms,
+            ),
         ] {
             if v == 0 {
                 return c.fail(key, "must be > 0");
@@ -331,7 +344,10 @@ mod tests {
     #[test]
     fn an_empty_file_gives_the_documented_defaults() {
         let m = SymbolMap::from_toml("m.toml", "");
-        assert_eq!(m.as_ref().map(|m| m.name(Role::Setpoint)), Ok("GVL_Taut.setpoint_n"));
+        assert_eq!(
+            m.as_ref().map(|m| m.name(Role::Setpoint)),
+            Ok("GVL_Taut.setpoint_n")
+        );
         assert_eq!(m.as_ref().map(|m| m.link.timeout_ms), Ok(10));
         let m = m.unwrap_or_default();
         assert_eq!(m.expected(Role::Tension, 6).name(), "ARRAY [1..6] OF LREAL");
@@ -343,7 +359,10 @@ mod tests {
         let text = include_str!("../../../launch/twincat/symbols.toml");
         let m = SymbolMap::from_toml("launch/twincat/symbols.toml", text);
         assert_eq!(
-            m.map(|m| SymbolMap { source: BUILTIN_MAP.into(), ..m }),
+            m.map(|m| SymbolMap {
+                source: BUILTIN_MAP.into(),
+                ..m
+            }),
             Ok(SymbolMap::default())
         );
     }
@@ -364,15 +383,35 @@ mod tests {
     fn bad_maps_are_refused_naming_file_key_and_reason() {
         for (text, key, why) in [
             ("[write]\nenable = \"\"\n", "write.enable", "empty"),
-            ("[read]\nstatus = \"GVL_Taut.enable\"\n", "read.status", "already write.enable"),
+            (
+                "[read]\nstatus = \"GVL_Taut.enable\"\n",
+                "read.status",
+                "already write.enable",
+            ),
             ("[link]\ntimeout_ms = 0\n", "link.timeout_ms", "> 0"),
-            ("[link]\noverrun_us = 20000\n", "link.overrun_us", "below link.timeout_ms"),
-            ("[link]\nsource_net_id = \"1.2.3\"\n", "link.source_net_id", "six numbers"),
-            ("[read]\ntension_unit = \"volt\"\n", "volt", "unknown variant"),
+            (
+                "[link]\noverrun_us = 20000\n",
+                "link.overrun_us",
+                "below link.timeout_ms",
+            ),
+            (
+                "[link]\nsource_net_id = \"1.2.3\"\n",
+                "link.source_net_id",
+                "six numbers",
+            ),
+            (
+                "[read]\ntension_unit = \"volt\"\n",
+                "volt",
+                "unknown variant",
+            ),
             ("[write]\nsetpoints = \"x\"\n", "setpoints", "unknown field"),
         ] {
             let e = SymbolMap::from_toml("m.toml", text).err();
-            assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some(key), "{text}: {e:?}");
+            assert_eq!(
+                e.as_ref().map(|e| e.key.as_str()),
+                Some(key),
+                "{text}: {e:?}"
+            );
             let e = e.unwrap_or_else(|| ConfigError::new("", "", ""));
             assert!(e.file.starts_with("m.toml"), "{e}");
             assert!(e.reason.contains(why), "{text}: {e}");

@@ -51,7 +51,12 @@ impl SymbolCheck {
 /// Maps an `ads` crate error of `call` to a backend error. The crate reports a
 /// connection the target closed as a time-out too, so a "time-out" that came early
 /// (before 90 % of the timeout) is named a closed connection.
-pub fn classify(call: &'static str, e: ads::Error, elapsed: Duration, timeout: Duration) -> BackendError {
+pub fn classify(
+    call: &'static str,
+    e: ads::Error,
+    elapsed: Duration,
+    timeout: Duration,
+) -> BackendError {
     match e {
         ads::Error::Io(ctx, io) if io.kind() == std::io::ErrorKind::TimedOut => {
             if elapsed.as_secs_f64() >= 0.9 * timeout.as_secs_f64() {
@@ -90,7 +95,9 @@ pub fn classify(call: &'static str, e: ads::Error, elapsed: Duration, timeout: D
 /// Adds the symbol name to an ADS error code.
 fn on_symbol(e: BackendError, name: &str) -> BackendError {
     match e {
-        BackendError::AdsCode { call, code, text, .. } => BackendError::AdsCode {
+        BackendError::AdsCode {
+            call, code, text, ..
+        } => BackendError::AdsCode {
             call,
             symbol: name.to_string(),
             code,
@@ -166,11 +173,15 @@ impl Link {
                  the PLC for taut's AMS Net ID {}?",
                 self.source()
             ))),
-            Err(BackendError::AdsCode { code: 0x6, text, .. }) => Err(no_route(format!(
+            Err(BackendError::AdsCode {
+                code: 0x6, text, ..
+            }) => Err(no_route(format!(
                 "AMS port {} not found ({text}): is the PLC runtime there?",
                 self.target.ams_port
             ))),
-            Err(BackendError::AdsCode { code: 0x7, text, .. }) => Err(no_route(format!(
+            Err(BackendError::AdsCode {
+                code: 0x7, text, ..
+            }) => Err(no_route(format!(
                 "AMS Net ID {} not found ({text}): a wrong Net ID, or no route",
                 self.target.net_id_str()
             ))),
@@ -180,7 +191,12 @@ impl Link {
 
     /// Looks up one symbol: its type and size (symbol info), checked against what `role`
     /// needs for `n` cables, then its handle.
-    pub fn check_symbol(&self, map: &SymbolMap, role: Role, n: usize) -> Result<SymbolCheck, BackendError> {
+    pub fn check_symbol(
+        &self,
+        map: &SymbolMap,
+        role: Role,
+        n: usize,
+    ) -> Result<SymbolCheck, BackendError> {
         let name = map.name(role).to_string();
         let expected = map.expected(role, n);
         let mut chk = SymbolCheck {
@@ -228,7 +244,9 @@ impl Link {
     /// Releases handles (best effort; a closed link releases them anyway).
     pub fn release(&self, handles: impl IntoIterator<Item = u32>) {
         for h in handles {
-            let _ = self.device().write(index::RELEASE_SYMHANDLE, 0, &h.to_le_bytes());
+            let _ = self
+                .device()
+                .write(index::RELEASE_SYMHANDLE, 0, &h.to_le_bytes());
         }
     }
 }
@@ -237,9 +255,15 @@ impl Link {
 pub fn type_problem(typ: &str, size: usize, want: &PlcType) -> Option<String> {
     let wanted = format!("expected {want} ({} bytes)", want.size());
     match PlcType::parse(typ) {
-        None => Some(format!("{wanted}, the PLC has {typ}, a type taut cannot use")),
-        Some(t) if !t.serves_as(want) => Some(format!("{wanted}, the PLC has {typ} ({size} bytes)")),
-        Some(_) if size != want.size() => Some(format!("{wanted}, the PLC reports {typ} of {size} bytes")),
+        None => Some(format!(
+            "{wanted}, the PLC has {typ}, a type taut cannot use"
+        )),
+        Some(t) if !t.serves_as(want) => {
+            Some(format!("{wanted}, the PLC has {typ} ({size} bytes)"))
+        }
+        Some(_) if size != want.size() => {
+            Some(format!("{wanted}, the PLC reports {typ} of {size} bytes"))
+        }
         Some(_) => None,
     }
 }
@@ -247,7 +271,10 @@ pub fn type_problem(typ: &str, size: usize, want: &PlcType) -> Option<String> {
 /// Reads a symbol entry (`GET_SYMINFO_BYNAME_EX`) with the crate's decoder, after
 /// checking the lengths that decoder trusts.
 fn decode_entry(b: &[u8]) -> Result<(String, usize), String> {
-    let u16_at = |at: usize| b.get(at..at + 2).map(|x| usize::from(u16::from_le_bytes([x[0], x[1]])));
+    let u16_at = |at: usize| {
+        b.get(at..at + 2)
+            .map(|x| usize::from(u16::from_le_bytes([x[0], x[1]])))
+    };
     let entry = b
         .get(..4)
         .map(|x| u32::from_le_bytes([x[0], x[1], x[2], x[3]]) as usize)
@@ -296,7 +323,11 @@ fn f64s(b: &[u8]) -> Vec<f64> {
 
 impl ReadSet {
     /// One sum-read of the four variables; returns the values and the round trip.
-    pub fn read(&self, link: &Link, names: &[String; 4]) -> Result<(RawFeedback, Duration), BackendError> {
+    pub fn read(
+        &self,
+        link: &Link,
+        names: &[String; 4],
+    ) -> Result<(RawFeedback, Duration), BackendError> {
         let mut t = vec![0u8; self.n * self.tension_elem];
         let mut l = vec![0u8; self.n * 8];
         let mut s = [0u8; 4];
@@ -312,13 +343,18 @@ impl ReadSet {
         let want = [self.n * self.tension_elem, self.n * 8, 4, 4];
         let mut out: [Vec<u8>; 4] = Default::default();
         for (k, r) in reqs.iter().enumerate() {
-            let data = r.data().map_err(|e| {
-                on_symbol(classify("sum-read", e, rtt, link.timeout), &names[k])
-            })?;
+            let data = r
+                .data()
+                .map_err(|e| on_symbol(classify("sum-read", e, rtt, link.timeout), &names[k]))?;
             if data.len() != want[k] {
                 return Err(BackendError::Link {
                     call: "sum-read",
-                    reason: format!("`{}`: {} bytes back, {} expected", names[k], data.len(), want[k]),
+                    reason: format!(
+                        "`{}`: {} bytes back, {} expected",
+                        names[k],
+                        data.len(),
+                        want[k]
+                    ),
                 });
             }
             out[k] = data.to_vec();

@@ -59,7 +59,13 @@ impl PlcWatch {
     }
 
     /// Takes one feedback read at `now_ns`; `Err` names what is wrong.
-    pub fn observe(&mut self, heartbeat: u32, status: u32, enabling: bool, now_ns: u64) -> Result<(), String> {
+    pub fn observe(
+        &mut self,
+        heartbeat: u32,
+        status: u32,
+        enabling: bool,
+        now_ns: u64,
+    ) -> Result<(), String> {
         match self.last {
             Some((hb, since)) if hb == heartbeat => {
                 let frozen = now_ns.saturating_sub(since);
@@ -74,7 +80,9 @@ impl PlcWatch {
         }
         let s = PlcStatus::from_u32(status);
         if enabling && s.drive_error {
-            return Err(format!("the PLC reports a drive error (status {status:#x})"));
+            return Err(format!(
+                "the PLC reports a drive error (status {status:#x})"
+            ));
         }
         if enabling && s.watchdog_tripped {
             return Err(format!(
@@ -135,10 +143,10 @@ fn tension_scale(map: &SymbolMap, robot: &Robot) -> Result<TensionScale, Backend
                     &robot.source,
                     format!("cable[{i}].load_cell"),
                     format!(
-                        "missing: {} reads raw EL3064 counts (read.tension_unit = \"el3064_counts\"), \
+                    "missing: {} reads raw EL3064 counts (read.tension_unit = \"el3064_counts\"), \
                          so every cable needs a calibration",
-                        map.source
-                    ),
+                    map.source
+                ),
                 )))
             }
         }
@@ -168,7 +176,12 @@ pub(crate) fn open_checked(
 }
 
 /// The refusal for symbols that failed their check.
-pub(crate) fn mismatch(map: &SymbolMap, robot_file: &str, n: usize, checks: &[SymbolCheck]) -> Option<BackendError> {
+pub(crate) fn mismatch(
+    map: &SymbolMap,
+    robot_file: &str,
+    n: usize,
+    checks: &[SymbolCheck],
+) -> Option<BackendError> {
     let problems: Vec<String> = checks
         .iter()
         .filter_map(|c| {
@@ -187,7 +200,11 @@ pub(crate) fn mismatch(map: &SymbolMap, robot_file: &str, n: usize, checks: &[Sy
 impl AdsBackend {
     /// Connects to `target`, checks the PLC and every symbol of `map` against `robot`,
     /// and takes the handles. Nothing is written.
-    pub fn connect(target: &AdsTarget, map: &SymbolMap, robot: &Robot) -> Result<Self, BackendError> {
+    pub fn connect(
+        target: &AdsTarget,
+        map: &SymbolMap,
+        robot: &Robot,
+    ) -> Result<Self, BackendError> {
         map.validate()?;
         let n = robot.n_cables().min(MAX_CABLES);
         let scale = tension_scale(map, robot)?;
@@ -262,16 +279,23 @@ impl AdsBackend {
 
     /// `enable := FALSE` by handle on `link`.
     fn write_disable(link: &Link, handle: u32) -> Result<(), BackendError> {
-        link.call("write enable", |d| d.write(index::RW_SYMVAL_BYHANDLE, handle, &[0u8]))
-            .map(|_| ())
+        link.call("write enable", |d| {
+            d.write(index::RW_SYMVAL_BYHANDLE, handle, &[0u8])
+        })
+        .map(|_| ())
     }
 
     fn sum_write(&mut self, cmd: &DriveCommand, enable: bool) -> Result<(), BackendError> {
         let n = self.n;
         if !all_finite(&cmd.tension_n[..n]) {
-            return Err(BackendError::BadCommand("a non-finite tension setpoint".into()));
+            return Err(BackendError::BadCommand(
+                "a non-finite tension setpoint".into(),
+            ));
         }
-        let sp: Vec<u8> = cmd.tension_n[..n].iter().flat_map(|x| x.to_le_bytes()).collect();
+        let sp: Vec<u8> = cmd.tension_n[..n]
+            .iter()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
         let hb = self.heartbeat.wrapping_add(1);
         let hb_bytes = hb.to_le_bytes();
         let en = [u8::from(enable)];
@@ -331,7 +355,9 @@ impl AdsBackend {
 /// Names the symbol in an ADS error code.
 fn with_symbol(e: BackendError, name: &str) -> BackendError {
     match e {
-        BackendError::AdsCode { call, code, text, .. } => BackendError::AdsCode {
+        BackendError::AdsCode {
+            call, code, text, ..
+        } => BackendError::AdsCode {
             call,
             symbol: name.to_string(),
             code,
@@ -400,7 +426,12 @@ impl DriveBackend for AdsBackend {
         for (h, c) in self.handles.iter_mut().zip(&checks) {
             *h = c.handle.unwrap_or_default();
         }
-        self.read_set.handles = [self.handles[3], self.handles[4], self.handles[5], self.handles[6]];
+        self.read_set.handles = [
+            self.handles[3],
+            self.handles[4],
+            self.handles[5],
+            self.handles[6],
+        ];
         self.link = link;
         self.watch = PlcWatch::new(self.map.link.plc_heartbeat_timeout_ms * 1_000_000);
         self.fault = None;

@@ -24,7 +24,9 @@ impl RttUs {
             return None;
         }
         ns.sort_unstable();
-        let at = |q: f64| ns[((q * (ns.len() - 1) as f64).ceil() as usize).min(ns.len() - 1)] as f64 / 1e3;
+        let at = |q: f64| {
+            ns[((q * (ns.len() - 1) as f64).ceil() as usize).min(ns.len() - 1)] as f64 / 1e3
+        };
         Some(Self {
             p50: at(0.5),
             p99: at(0.99),
@@ -62,7 +64,9 @@ pub struct ProbeReport {
 impl ProbeReport {
     /// The target is usable: reached, in RUN, every symbol fine, every read answered.
     pub fn ok(&self) -> bool {
-        self.failure.is_none() && !self.symbols.is_empty() && self.symbols.iter().all(SymbolCheck::ok)
+        self.failure.is_none()
+            && !self.symbols.is_empty()
+            && self.symbols.iter().all(SymbolCheck::ok)
     }
 }
 
@@ -83,7 +87,11 @@ pub fn probe(target: &AdsTarget, map: &SymbolMap, robot: &Robot, reads: usize) -
         failure: None,
     };
     let n = robot.n_cables();
-    let scale = match map.validate().map_err(Into::into).and_then(|()| tension_scale(map, robot)) {
+    let scale = match map
+        .validate()
+        .map_err(Into::into)
+        .and_then(|()| tension_scale(map, robot))
+    {
         Ok(s) => s,
         Err(e) => {
             r.failure = Some(e.to_string());
@@ -127,8 +135,18 @@ pub fn probe(target: &AdsTarget, map: &SymbolMap, robot: &Robot, reads: usize) -
     r
 }
 
-fn read_loop(link: &Link, map: &SymbolMap, scale: &TensionScale, reads: usize, r: &mut ProbeReport) {
-    let read: Vec<&SymbolCheck> = r.symbols.iter().filter(|c| Role::READ.contains(&c.role)).collect();
+fn read_loop(
+    link: &Link,
+    map: &SymbolMap,
+    scale: &TensionScale,
+    reads: usize,
+    r: &mut ProbeReport,
+) {
+    let read: Vec<&SymbolCheck> = r
+        .symbols
+        .iter()
+        .filter(|c| Role::READ.contains(&c.role))
+        .collect();
     if read.len() != Role::READ.len() || !read.iter().all(|c| c.ok()) {
         return;
     }
@@ -148,7 +166,8 @@ fn read_loop(link: &Link, map: &SymbolMap, scale: &TensionScale, reads: usize, r
                 last = Some(v);
             }
             Err(e) => {
-                r.failure.get_or_insert(format!("after {} reads: {e}", rtt.len()));
+                r.failure
+                    .get_or_insert(format!("after {} reads: {e}", rtt.len()));
                 break;
             }
         }
@@ -157,7 +176,11 @@ fn read_loop(link: &Link, map: &SymbolMap, scale: &TensionScale, reads: usize, r
     r.rtt_us = RttUs::of(&mut rtt);
     if let Some(v) = last {
         r.tension_n = match (scale, &v.counts) {
-            (TensionScale::Counts(cells), Some(c)) => cells.iter().zip(c).map(|(cell, &x)| cell.tension_n(x)).collect(),
+            (TensionScale::Counts(cells), Some(c)) => cells
+                .iter()
+                .zip(c)
+                .map(|(cell, &x)| cell.tension_n(x))
+                .collect(),
             _ => v.tension,
         };
         r.counts = v.counts;

@@ -75,8 +75,12 @@ fn symbols_resolve_and_each_tick_is_one_sum_write_and_one_sum_read() {
     let mut b = connect(&s, &m);
     assert_eq!(s.stats().var_writes, 0, "connecting writes nothing");
     for k in 1..=3u64 {
-        b.command(&cmd(k, DriveState::Armed, 20.0)).unwrap_or_else(|e| panic!("{e}"));
-        let f = b.feedback().unwrap_or_else(|e| panic!("{e}")).unwrap_or_default();
+        b.command(&cmd(k, DriveState::Armed, 20.0))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let f = b
+            .feedback()
+            .unwrap_or_else(|e| panic!("{e}"))
+            .unwrap_or_default();
         assert_eq!(f.n_cables, 6);
         assert_eq!(f.header.tick, k);
         assert_eq!(&f.tension_n[..6], &[10.0, 11.0, 12.0, 13.0, 14.0, 15.0]);
@@ -86,7 +90,11 @@ fn symbols_resolve_and_each_tick_is_one_sum_write_and_one_sum_read() {
     assert_eq!(s.u32(HB), Some(3), "the heartbeat counts every tick");
     assert_eq!(s.bool(EN), Some(true));
     let st = s.stats();
-    assert_eq!((st.sum_writes, st.sum_reads), (3, 3), "one sum-write and one sum-read a tick");
+    assert_eq!(
+        (st.sum_writes, st.sum_reads),
+        (3, 3),
+        "one sum-write and one sum-read a tick"
+    );
     assert_eq!(st.var_writes, 9);
     let ls = b.link_stats().unwrap_or_default();
     assert_eq!(ls.calls, 6);
@@ -98,13 +106,17 @@ fn enable_is_true_only_while_armed_and_false_after_an_ordered_stop_and_on_drop()
     let m = map();
     let s = plc(&m, 6);
     let mut b = connect(&s, &m);
-    b.command(&cmd(1, DriveState::Safe, 20.0)).unwrap_or_else(|e| panic!("{e}"));
+    b.command(&cmd(1, DriveState::Safe, 20.0))
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.bool(EN), Some(false));
-    b.command(&cmd(2, DriveState::Armed, 20.0)).unwrap_or_else(|e| panic!("{e}"));
+    b.command(&cmd(2, DriveState::Armed, 20.0))
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.bool(EN), Some(true));
-    b.command(&cmd(3, DriveState::Safe, 20.0)).unwrap_or_else(|e| panic!("{e}"));
+    b.command(&cmd(3, DriveState::Safe, 20.0))
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.bool(EN), Some(false), "an ordered stop disables");
-    b.command(&cmd(4, DriveState::Armed, 20.0)).unwrap_or_else(|e| panic!("{e}"));
+    b.command(&cmd(4, DriveState::Armed, 20.0))
+        .unwrap_or_else(|e| panic!("{e}"));
     let before = s.writes_of(EN);
     drop(b);
     assert_eq!(s.bool(EN), Some(false), "Drop disables");
@@ -143,15 +155,22 @@ fn a_missing_symbol_or_an_unusable_type_is_refused_at_start() {
         .err()
         .map(|e| e.to_string())
         .unwrap_or_default();
-    assert!(msg.contains("`GVL_Taut.no_such` (read.plc_heartbeat): no such symbol"), "{msg}");
-    assert!(msg.contains("`GVL_Taut.status` (read.status): expected UDINT (4 bytes), the PLC has DINT"), "{msg}");
+    assert!(
+        msg.contains("`GVL_Taut.no_such` (read.plc_heartbeat): no such symbol"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("`GVL_Taut.status` (read.status): expected UDINT (4 bytes), the PLC has DINT"),
+        "{msg}"
+    );
 }
 
 /// Connects, arms one tick, injects `fault`, runs one more tick; returns the error.
 fn fault_after_arming(m: &SymbolMap, fault: Fault) -> (AdsServer, AdsBackend, BackendError) {
     let s = plc(m, 6);
     let mut b = connect(&s, m);
-    b.command(&cmd(1, DriveState::Armed, 20.0)).unwrap_or_else(|e| panic!("{e}"));
+    b.command(&cmd(1, DriveState::Armed, 20.0))
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.bool(EN), Some(true));
     let writes = s.writes_of(EN);
     s.inject(fault);
@@ -160,17 +179,28 @@ fn fault_after_arming(m: &SymbolMap, fault: Fault) -> (AdsServer, AdsBackend, Ba
         .and_then(|()| b.feedback().map(|_| ()))
         .err()
         .unwrap_or_else(|| panic!("the fault did not surface"));
-    assert!(s.writes_of(EN) > writes, "a final enable write was attempted");
+    assert!(
+        s.writes_of(EN) > writes,
+        "a final enable write was attempted"
+    );
     (s, b, e)
 }
 
 fn assert_latched_and_disabled(s: &AdsServer, b: &mut AdsBackend, e: &BackendError) {
     let reason = b.fault().map(str::to_string).unwrap_or_default();
-    assert_eq!(reason, e.to_string(), "the fault is latched with its reason");
+    assert_eq!(
+        reason,
+        e.to_string(),
+        "the fault is latched with its reason"
+    );
     assert_eq!(s.bool(EN), Some(false), "enable went FALSE");
     let again = b.command(&cmd(3, DriveState::Armed, 20.0)).err();
     assert!(matches!(again, Some(BackendError::Latched(_))), "{again:?}");
-    assert_eq!(s.bool(EN), Some(false), "a latched backend never re-enables");
+    assert_eq!(
+        s.bool(EN),
+        Some(false),
+        "a latched backend never re-enables"
+    );
     let ls = b.link_stats().unwrap_or_default();
     assert_eq!(ls.faults, 1);
     assert!(ls.disable_confirmed >= 1);
@@ -196,7 +226,16 @@ fn an_answer_later_than_the_timeout_is_a_latched_fault_and_enable_goes_false() {
             count: 1,
         },
     );
-    assert!(matches!(e, BackendError::TimedOut { timeout_ms: 100, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            BackendError::TimedOut {
+                timeout_ms: 100,
+                ..
+            }
+        ),
+        "{e}"
+    );
     assert!(e.to_string().contains("timed out"), "{e}");
     assert_latched_and_disabled(&s, &mut b, &e);
 }
@@ -211,7 +250,8 @@ fn an_answer_slower_than_the_budget_but_within_the_timeout_counts_an_overrun() {
         by: Duration::from_millis(40),
         count: 1,
     });
-    b.command(&cmd(1, DriveState::Armed, 20.0)).unwrap_or_else(|e| panic!("{e}"));
+    b.command(&cmd(1, DriveState::Armed, 20.0))
+        .unwrap_or_else(|e| panic!("{e}"));
     let ls = b.link_stats().unwrap_or_default();
     assert_eq!((ls.overruns, ls.faults), (1, 0));
     assert!(b.fault().is_none());
@@ -227,7 +267,10 @@ fn an_ads_error_code_is_a_latched_fault_naming_the_code() {
             symbol: None,
         },
     );
-    assert!(matches!(e, BackendError::AdsCode { code: 0x707, .. }), "{e}");
+    assert!(
+        matches!(e, BackendError::AdsCode { code: 0x707, .. }),
+        "{e}"
+    );
     assert!(e.to_string().contains("0x707"), "{e}");
     assert_latched_and_disabled(&s, &mut b, &e);
 }
@@ -253,10 +296,16 @@ fn a_drive_error_reported_by_the_plc_while_enabled_is_a_latched_fault() {
     let s = plc(&m, 6);
     let mut b = connect(&s, &m);
     s.set_u32(ST, PlcStatus::DRIVE_ERROR);
-    b.command(&cmd(1, DriveState::Safe, 20.0)).unwrap_or_else(|e| panic!("{e}"));
+    b.command(&cmd(1, DriveState::Safe, 20.0))
+        .unwrap_or_else(|e| panic!("{e}"));
     assert!(b.feedback().is_ok(), "not enabled: reported, not a fault");
-    b.command(&cmd(2, DriveState::Armed, 20.0)).unwrap_or_else(|e| panic!("{e}"));
-    let e = b.feedback().err().map(|e| e.to_string()).unwrap_or_default();
+    b.command(&cmd(2, DriveState::Armed, 20.0))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let e = b
+        .feedback()
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
     assert!(e.contains("drive error"), "{e}");
     assert_eq!(s.bool(EN), Some(false));
 }
@@ -267,7 +316,10 @@ fn a_frozen_plc_heartbeat_is_a_fault_after_its_timeout() {
     assert!(w.observe(7, 0, true, 0).is_ok());
     assert!(w.observe(7, 0, true, 90_000_000).is_ok());
     assert!(w.observe(8, 0, true, 150_000_000).is_ok(), "it moved");
-    let e = w.observe(8, 0, false, 260_000_000).err().unwrap_or_default();
+    let e = w
+        .observe(8, 0, false, 260_000_000)
+        .err()
+        .unwrap_or_default();
     assert!(e.contains("stuck at 8 for 110 ms"), "{e}");
     let mut w = PlcWatch::new(100_000_000);
     assert!(w.observe(1, PlcStatus::WATCHDOG_TRIPPED, false, 0).is_ok());
@@ -279,7 +331,11 @@ fn a_frozen_plc_heartbeat_is_a_fault_after_its_timeout() {
     let mut b = connect(&s, &m);
     assert!(b.feedback().is_ok());
     std::thread::sleep(Duration::from_millis(60));
-    let e = b.feedback().err().map(|e| e.to_string()).unwrap_or_default();
+    let e = b
+        .feedback()
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
     assert!(e.contains("PLC task is not running"), "{e}");
 }
 
@@ -288,7 +344,8 @@ fn after_a_fault_recover_reconnects_and_the_ticks_go_on() {
     let (s, mut b, _) = fault_after_arming(&map(), Fault::DropConnection);
     b.recover().unwrap_or_else(|e| panic!("{e}"));
     assert!(b.fault().is_none());
-    b.command(&cmd(5, DriveState::Armed, 30.0)).unwrap_or_else(|e| panic!("{e}"));
+    b.command(&cmd(5, DriveState::Armed, 30.0))
+        .unwrap_or_else(|e| panic!("{e}"));
     assert!(b.feedback().is_ok());
     assert_eq!(s.f64s(SP).map(|v| v[0]), Some(30.0));
 }
@@ -299,7 +356,9 @@ fn calibrated_robot() -> Robot {
         text.push_str(line);
         text.push('\n');
         if line.starts_with("attach_mm") {
-            text.push_str("load_cell = { n_per_volt = 20.0, offset_n = -1.0, calibrated = 2025-03-14 }\n");
+            text.push_str(
+                "load_cell = { n_per_volt = 20.0, offset_n = -1.0, calibrated = 2025-03-14 }\n",
+            );
         }
     }
     Robot::from_toml("calibrated.toml", &text).unwrap_or_else(|e| panic!("{e}"))
@@ -316,10 +375,16 @@ fn counts_map() -> SymbolMap {
 fn raw_el3064_counts_are_converted_with_the_robot_files_calibration() {
     let m = counts_map();
     let s = plc(&m, 6);
-    s.set_i16s("GVL_Taut.tension_counts", &[0, 3277, 16384, 32767, 1638, 8192]);
+    s.set_i16s(
+        "GVL_Taut.tension_counts",
+        &[0, 3277, 16384, 32767, 1638, 8192],
+    );
     let r = calibrated_robot();
     let mut b = AdsBackend::connect(&target(&s), &m, &r).unwrap_or_else(|e| panic!("{e}"));
-    let f = b.feedback().unwrap_or_else(|e| panic!("{e}")).unwrap_or_default();
+    let f = b
+        .feedback()
+        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap_or_default();
     let cell = r.load_cells[0].clone().unwrap_or_else(|| panic!("no cell"));
     for (i, c) in [0i16, 3277, 16384, 32767, 1638, 8192].iter().enumerate() {
         assert_eq!(f.tension_n[i], cell.tension_n(*c));
@@ -338,12 +403,18 @@ fn raw_counts_without_a_calibration_are_refused_naming_the_robot_file_and_key() 
     assert!(msg.contains("cable[0].load_cell"), "{msg}");
     // And an LREAL tension symbol where counts are expected is a type mismatch.
     let s = plc(&map(), 6);
-    s.set_type("GVL_Taut.tension_counts", PlcType::array_1_based(6, Elem::Lreal));
+    s.set_type(
+        "GVL_Taut.tension_counts",
+        PlcType::array_1_based(6, Elem::Lreal),
+    );
     let msg = AdsBackend::connect(&target(&s), &m, &calibrated_robot())
         .err()
         .map(|e| e.to_string())
         .unwrap_or_default();
-    assert!(msg.contains("expected ARRAY [1..6] OF INT (12 bytes)"), "{msg}");
+    assert!(
+        msg.contains("expected ARRAY [1..6] OF INT (12 bytes)"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -362,7 +433,10 @@ fn the_probe_checks_every_symbol_and_reads_a_thousand_times_without_writing() {
     let st = s.stats();
     assert_eq!(st.var_writes, 0, "the probe writes no PLC variable");
     assert_eq!(st.sum_writes, 0);
-    assert_eq!(st.write_commands, st.handles_released, "its only writes release handles");
+    assert_eq!(
+        st.write_commands, st.handles_released,
+        "its only writes release handles"
+    );
     assert_eq!(st.handles_released, 7);
     assert_eq!(st.sum_reads, 1000);
 }
@@ -374,23 +448,42 @@ fn the_probe_names_an_unreachable_target_a_missing_route_a_stopped_plc_and_a_bad
     let gone = target(&plc(&m, 6));
     let r = probe(&gone, &m, &robot(), 10);
     assert!(!r.ok());
-    assert!(r.failure.as_deref().unwrap_or("").contains("unreachable"), "{:?}", r.failure);
+    assert!(
+        r.failure.as_deref().unwrap_or("").contains("unreachable"),
+        "{:?}",
+        r.failure
+    );
     // No route: the router closes the connection.
     let s = plc(&m, 6);
     s.inject(Fault::RefuseRoute);
     let r = probe(&target(&s), &m, &robot(), 10);
-    assert!(r.failure.as_deref().unwrap_or("").contains("no route"), "{:?}", r.failure);
+    assert!(
+        r.failure.as_deref().unwrap_or("").contains("no route"),
+        "{:?}",
+        r.failure
+    );
     // A wrong AMS Net ID is a missing route too.
     let s = plc(&m, 6);
     let mut t = target(&s);
     t.net_id = [1, 2, 3, 4, 1, 1];
     let r = probe(&t, &m, &robot(), 10);
-    assert!(r.failure.as_deref().unwrap_or("").contains("Net ID 1.2.3.4.1.1 not found"), "{:?}", r.failure);
+    assert!(
+        r.failure
+            .as_deref()
+            .unwrap_or("")
+            .contains("Net ID 1.2.3.4.1.1 not found"),
+        "{:?}",
+        r.failure
+    );
     // Not in RUN.
     let s = plc(&m, 6);
     s.set_state(::ads::AdsState::Stop);
     let r = probe(&target(&s), &m, &robot(), 10);
-    assert!(r.failure.as_deref().unwrap_or("").contains("not RUN"), "{:?}", r.failure);
+    assert!(
+        r.failure.as_deref().unwrap_or("").contains("not RUN"),
+        "{:?}",
+        r.failure
+    );
     assert_eq!(r.plc_state.as_deref(), Some("Stop"));
     // A mistyped symbol: the report says which, and why.
     let s = plc(&m, 6);
@@ -398,8 +491,17 @@ fn the_probe_names_an_unreachable_target_a_missing_route_a_stopped_plc_and_a_bad
     let r = probe(&target(&s), &m, &robot(), 10);
     assert!(!r.ok());
     let en = r.symbols.iter().find(|c| c.role == Role::Enable);
-    assert_eq!(en.and_then(|c| c.plc_type.clone()).as_deref(), Some("USINT"));
-    assert!(en.and_then(|c| c.problem.clone()).unwrap_or_default().contains("expected BOOL"));
-    assert_eq!(r.reads, 10, "the read symbols are fine, so it still measures");
+    assert_eq!(
+        en.and_then(|c| c.plc_type.clone()).as_deref(),
+        Some("USINT")
+    );
+    assert!(en
+        .and_then(|c| c.problem.clone())
+        .unwrap_or_default()
+        .contains("expected BOOL"));
+    assert_eq!(
+        r.reads, 10,
+        "the read symbols are fine, so it still measures"
+    );
     assert_eq!(s.stats().var_writes, 0);
 }

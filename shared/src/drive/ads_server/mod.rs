@@ -15,10 +15,12 @@
 //! to wait for a client's write, with a timeout.
 
 pub mod service;
+#[cfg(test)]
+mod tests;
 
 use super::plc_type::PlcType;
-pub use service::{Fault, ServerStats};
 use service::{Answer, State, AMS_HEADER_LEN};
+pub use service::{Fault, ServerStats};
 use std::io::{self, Read, Write};
 use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -61,7 +63,9 @@ pub struct AdsServer {
 
 impl std::fmt::Debug for AdsServer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("AdsServer").field("addr", &self.addr).finish()
+        f.debug_struct("AdsServer")
+            .field("addr", &self.addr)
+            .finish()
     }
 }
 
@@ -249,7 +253,10 @@ fn accept_loop(listener: &TcpListener, sh: &Arc<Shared>) {
         let (refuse, id) = {
             let mut st = sh.lock();
             st.stats.connections += 1;
-            (st.faults.contains(&Fault::RefuseRoute), st.stats.connections)
+            (
+                st.faults.contains(&Fault::RefuseRoute),
+                st.stats.connections,
+            )
         };
         if refuse {
             let _ = stream.shutdown(Shutdown::Both);

@@ -64,7 +64,11 @@ pub enum Fault {
     Delay { by: Duration, count: u32 },
     /// Answer the next `count` requests with ADS error `code`: the whole request, or,
     /// with `symbol`, only the sub-requests (and plain requests) that touch it.
-    AdsError { code: u32, count: u32, symbol: Option<String> },
+    AdsError {
+        code: u32,
+        count: u32,
+        symbol: Option<String>,
+    },
     /// Close every connection right after it is accepted, as a TwinCAT router does for
     /// a host without a route (until cleared).
     RefuseRoute,
@@ -160,7 +164,9 @@ impl State {
 
     fn index_of(&self, name: &str) -> Option<usize> {
         let name = name.trim_end_matches('\0');
-        self.vars.iter().position(|v| v.name.eq_ignore_ascii_case(name))
+        self.vars
+            .iter()
+            .position(|v| v.name.eq_ignore_ascii_case(name))
     }
 
     pub fn var(&self, name: &str) -> Option<&Var> {
@@ -215,7 +221,9 @@ impl State {
 
     fn write_at(&mut self, group: u32, offset: u32, data: &[u8]) -> Result<(), u32> {
         if group == index::RELEASE_SYMHANDLE {
-            let h = u32_at(data, 0).filter(|_| data.len() == 4).ok_or(ERR_SIZE)?;
+            let h = u32_at(data, 0)
+                .filter(|_| data.len() == 4)
+                .ok_or(ERR_SIZE)?;
             self.handles.remove(&h).ok_or(ERR_SYMBOL)?;
             self.stats.handles_released += 1;
             return Ok(());
@@ -238,9 +246,9 @@ impl State {
     fn read_write_at(&mut self, group: u32, rlen: usize, wdata: &[u8]) -> Result<Vec<u8>, u32> {
         let name = std::str::from_utf8(wdata).map_err(|_| ERR_PARAM)?;
         let i = match group {
-            index::GET_SYMHANDLE_BYNAME | index::GET_SYMINFO_BYNAME | index::GET_SYMINFO_BYNAME_EX => {
-                self.index_of(name).ok_or(ERR_SYMBOL)?
-            }
+            index::GET_SYMHANDLE_BYNAME
+            | index::GET_SYMINFO_BYNAME
+            | index::GET_SYMINFO_BYNAME_EX => self.index_of(name).ok_or(ERR_SYMBOL)?,
             _ => return Err(ERR_GROUP),
         };
         let v = &self.vars[i];
@@ -420,7 +428,11 @@ impl State {
             if group != index::SUMUP_READ {
                 push_u32(&mut heads, data.len() as u32);
             }
-            let pad = if group == index::SUMUP_READ_EX_2 { data.len() } else { len };
+            let pad = if group == index::SUMUP_READ_EX_2 {
+                data.len()
+            } else {
+                len
+            };
             let start = body.len();
             body.extend_from_slice(&data);
             body.resize(start + pad, 0);
@@ -466,7 +478,12 @@ impl State {
         let mut out = Vec::new();
         let mut body = Vec::new();
         for k in 0..n {
-            let (g, o, rlen, wlen) = (field(k, 0), field(k, 1), field(k, 2) as usize, field(k, 3) as usize);
+            let (g, o, rlen, wlen) = (
+                field(k, 0),
+                field(k, 1),
+                field(k, 2) as usize,
+                field(k, 3) as usize,
+            );
             let wdata = &w[at..at + wlen];
             at += wlen;
             let res = match (rlen, wlen) {
@@ -503,7 +520,12 @@ fn symbol_entry(v: &Var) -> Vec<u8> {
     let comment = "taut fake PLC variable";
     let mut o = Vec::new();
     push_u32(&mut o, 0); // entry length, filled below
-    for x in [VAR_GROUP, v.offset, v.data.len() as u32, v.ty.elem().ads_type_id()] {
+    for x in [
+        VAR_GROUP,
+        v.offset,
+        v.data.len() as u32,
+        v.ty.elem().ads_type_id(),
+    ] {
         push_u32(&mut o, x);
     }
     o.extend_from_slice(&0u16.to_le_bytes()); // flags
