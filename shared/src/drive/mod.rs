@@ -311,6 +311,30 @@ pub enum BackendError {
     Latched(String),
 }
 
+impl BackendError {
+    /// The value a latched `FaultKind::DriveLink` carries: the ADS error code when the
+    /// target sent one, else taut's own: 1 the connection broke or the answer made no
+    /// sense, 2 timed out, 3 the PLC reported trouble, 4 a command could not be sent,
+    /// 5 the start-up checks failed (unreachable, no route, not in RUN, symbols, config),
+    /// 6 the simulator's topics failed, 7 a fault was already latched.
+    pub fn code(&self) -> u32 {
+        match self {
+            BackendError::AdsCode { code, .. } => *code,
+            BackendError::Link { .. } => 1,
+            BackendError::TimedOut { .. } => 2,
+            BackendError::Plc(_) => 3,
+            BackendError::BadCommand(_) => 4,
+            BackendError::Config(_)
+            | BackendError::Unreachable { .. }
+            | BackendError::NoRoute { .. }
+            | BackendError::NotRunning { .. }
+            | BackendError::Symbols { .. } => 5,
+            BackendError::Topic(_) => 6,
+            BackendError::Latched(_) => 7,
+        }
+    }
+}
+
 /// The ADS link's figures, per tick and in total.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct LinkStats {

@@ -8,32 +8,7 @@ use super::{mismatch, tension_scale, TensionScale};
 use crate::drive::spec::AdsTarget;
 use crate::drive::symbols::{Role, SymbolMap};
 use crate::robot::Robot;
-
-/// Round-trip percentiles, µs.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RttUs {
-    pub p50: f64,
-    pub p99: f64,
-    pub max: f64,
-}
-
-impl RttUs {
-    /// Percentiles of `ns` (nearest rank); `None` when empty.
-    pub fn of(ns: &mut [u64]) -> Option<Self> {
-        if ns.is_empty() {
-            return None;
-        }
-        ns.sort_unstable();
-        let at = |q: f64| {
-            ns[((q * (ns.len() - 1) as f64).ceil() as usize).min(ns.len() - 1)] as f64 / 1e3
-        };
-        Some(Self {
-            p50: at(0.5),
-            p99: at(0.99),
-            max: at(1.0),
-        })
-    }
-}
+use crate::stats::{Histogram, Percentiles};
 
 /// What the probe found.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,7 +31,8 @@ pub struct ProbeReport {
     pub plc_heartbeat: Option<u32>,
     /// Sum-reads done.
     pub reads: usize,
-    pub rtt_us: Option<RttUs>,
+    /// Round trip of the sum-reads (taut's one percentile implementation).
+    pub rtt_us: Option<Percentiles>,
     /// Why the target is not usable; `None` when it is.
     pub failure: Option<String>,
 }
@@ -157,12 +133,12 @@ fn read_loop(
         tension_elem: map.expected(Role::Tension, n).elem().size(),
     };
     let names = Role::READ.map(|x| map.name(x).to_string());
-    let mut rtt = Vec::with_capacity(reads);
+    let mut rtt = Histogram::new();
     let mut last = None;
     for _ in 0..reads {
         match set.read(link, &names) {
             Ok((v, dt)) => {
-                rtt.push(dt.as_nanos() as u64);
+                rtt.record_ns(dt.as_nanos() as u64);
                 last = Some(v);
             }
             Err(e) => {
@@ -172,8 +148,8 @@ fn read_loop(
             }
         }
     }
-    r.reads = rtt.len();
-    r.rtt_us = RttUs::of(&mut rtt);
+    r.reads = rtt.len() as usize;
+    r.rtt_us = rtt.percentiles();
     if let Some(v) = last {
         r.tension_n = match (scale, &v.counts) {
             (TensionScale::Counts(cells), Some(c)) => cells
