@@ -29,7 +29,6 @@ pub mod probe;
 #[cfg(test)]
 mod tests;
 
-use super::plc_type::Elem;
 use super::spec::AdsTarget;
 use super::symbols::{PlcStatus, Role, SymbolMap, TensionUnit};
 use super::{BackendError, DriveBackend, LinkStats};
@@ -448,13 +447,5 @@ impl Drop for AdsBackend {
         if self.disable().is_ok() {
             self.link.release(self.handles);
         }
-    }
-}
-
-/// The element type the tension symbol has under `unit` (for the fake PLC's table).
-pub fn tension_elem(unit: TensionUnit) -> Elem {
-    match unit {
-        TensionUnit::Newton => Elem::Lreal,
-        TensionUnit::El3064Counts => Elem::Int,
     }
 }

@@ -4,7 +4,7 @@
 use super::probe::probe;
 use super::*;
 use crate::drive::ads_server::{AdsServer, Fault};
-use crate::drive::plc_type::PlcType;
+use crate::drive::plc_type::{Elem, PlcType};
 use crate::drive::spec::DriveSpec;
 use crate::robot::LAB_6C3D;
 use std::time::Duration;
