@@ -97,7 +97,7 @@ impl DriveioStage {
             Some(t) if self.limiter.state() == DriveState::Armed => {
                 self.out_of_limits += 1;
                 if self.out_of_limits >= LIMIT_TICKS {
-                    self.limiter.trip();
+                    self.limiter.latch_fault();
                     cx.latch_fault(FaultKind::TensionLimit, t);
                     self.command(cx);
                 }

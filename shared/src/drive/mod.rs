@@ -7,8 +7,17 @@
 //! (the operator's Arm, applied by the driveio stage at the Arm's tick) arms or
 //! re-arms. Time is passed in; nothing here sleeps.
 //!
-//! The drives sit behind [`DriveBackend`]; the simulator's drives are the
-//! `drive/command` and `sim/sensors` topics themselves (the driveio stage's ports).
+//! The drives sit behind [`DriveBackend`], chosen by a [`spec::DriveSpec`] string:
+//! the simulator (the default: its drives are the `drive/command` and `sim/sensors`
+//! topics themselves, the driveio stage's ports) or [`ads::AdsBackend`] (a TwinCAT PLC
+//! over ADS, with its [`symbols::SymbolMap`]; never run against a real TwinCAT yet,
+//! only against [`ads_server`], the project's own fake PLC).
+
+pub mod ads;
+pub mod ads_server;
+pub mod plc_type;
+pub mod spec;
+pub mod symbols;
 
 use crate::config::{Checker, ConfigError};
 use crate::msg::{
@@ -129,12 +138,6 @@ impl DriveLimiter {
         self.last_setpoint_ns = None;
     }
 
-    /// Latches a fault (safe state, holding the current output) for a reason found
-    /// outside the limiter, e.g. a measured tension out of its limits.
-    pub fn trip(&mut self) {
-        self.state = DriveState::Fault;
-    }
-
     /// Goes safe, holding the current output (Stop, Standby, shutdown); a latched fault
     /// stays latched.
     pub fn disarm(&mut self) {
@@ -214,6 +217,13 @@ impl DriveLimiter {
         false
     }
 
+    /// Latches a fault found outside the limiter (the drive link, FAULTS 24; a measured
+    /// tension out of its limits): safe state, output held; cleared, like the
+    /// watchdog's, only by [`DriveLimiter::arm`].
+    pub fn latch_fault(&mut self) {
+        self.state = DriveState::Fault;
+    }
+
     /// The command for the backend, carrying `header`'s tick and t_meas.
     pub fn command(&self, header: Header) -> DriveCommand {
         DriveCommand {
@@ -225,12 +235,120 @@ impl DriveLimiter {
     }
 }
 
-/// The hardware side of driveio.
+/// Why a drive backend call failed. Every variant from the ADS link is a drive fault
+/// (the backend latches it and writes `enable := FALSE`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BackendError {
+    /// The simulator's topics failed.
+    #[error(transparent)]
+    Topic(#[from] NodeError),
+    /// The symbol map or the robot file cannot be used.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The target cannot be reached at all (name, address, TCP connect).
+    #[error("{target}: unreachable: {reason}")]
+    Unreachable { target: String, reason: String },
+    /// The target is reached but does not serve us: no route, wrong Net ID or port.
+    #[error("{target}: no route: {reason}")]
+    NoRoute { target: String, reason: String },
+    /// The PLC runtime is not in RUN.
+    #[error("{target}: the PLC is in {state}, not RUN")]
+    NotRunning { target: String, state: String },
+    /// Symbols of the map are missing or of the wrong type or size.
+    #[error("{map}: {} symbol(s) do not fit the robot {robot}: {}", problems.len(), problems.join("; "))]
+    Symbols {
+        map: String,
+        robot: String,
+        problems: Vec<String>,
+    },
+    /// An ADS call failed: the connection broke, or the answer made no sense.
+    #[error("ADS {call} failed: {reason}")]
+    Link { call: &'static str, reason: String },
+    /// An ADS call was not answered within the link's timeout (or answered later).
+    #[error("ADS {call} timed out: no answer within {timeout_ms} ms")]
+    TimedOut { call: &'static str, timeout_ms: u64 },
+    /// The target answered with an ADS error code.
+    #[error("ADS {call}{}: error {code:#x} ({text})", if symbol.is_empty() { String::new() } else { format!(" of `{symbol}`") })]
+    AdsCode {
+        call: &'static str,
+        symbol: String,
+        code: u32,
+        text: String,
+    },
+    /// The PLC reports trouble, or its values cannot be used.
+    #[error("PLC: {0}")]
+    Plc(String),
+    /// The command itself cannot be sent.
+    #[error("drive command refused: {0}")]
+    BadCommand(String),
+    /// A fault is latched; nothing is sent until [`DriveBackend::recover`].
+    #[error("drive link fault latched ({0}); waiting for a re-arm")]
+    Latched(String),
+}
+
+impl BackendError {
+    /// The value a latched `FaultKind::DriveLink` carries: the ADS error code when the
+    /// target sent one, else taut's own: 1 the connection broke or the answer made no
+    /// sense, 2 timed out, 3 the PLC reported trouble, 4 a command could not be sent,
+    /// 5 the start-up checks failed (unreachable, no route, not in RUN, symbols, config),
+    /// 6 the simulator's topics failed, 7 a fault was already latched.
+    pub fn code(&self) -> u32 {
+        match self {
+            BackendError::AdsCode { code, .. } => *code,
+            BackendError::Link { .. } => 1,
+            BackendError::TimedOut { .. } => 2,
+            BackendError::Plc(_) => 3,
+            BackendError::BadCommand(_) => 4,
+            BackendError::Config(_)
+            | BackendError::Unreachable { .. }
+            | BackendError::NoRoute { .. }
+            | BackendError::NotRunning { .. }
+            | BackendError::Symbols { .. } => 5,
+            BackendError::Topic(_) => 6,
+            BackendError::Latched(_) => 7,
+        }
+    }
+}
+
+/// The ADS link's figures, per tick and in total.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// ADS calls that succeeded.
+    pub calls: u64,
+    /// Round trip of the last sum-write, ns.
+    pub last_write_rtt_ns: u64,
+    /// Round trip of the last sum-read, ns.
+    pub last_read_rtt_ns: u64,
+    /// Calls slower than the overrun budget (but within the timeout).
+    pub overruns: u64,
+    /// Drive faults latched.
+    pub faults: u64,
+    /// `enable := FALSE` writes tried, and those the PLC confirmed.
+    pub disable_attempts: u64,
+    pub disable_confirmed: u64,
+    /// The PLC's heartbeat and status word, as read last.
+    pub plc_heartbeat: u32,
+    pub plc_status: u32,
+}
+
+/// The hardware side of driveio. Each tick: [`Self::command`] then [`Self::feedback`]
+/// (an ADS backend: one round trip each). Every stop path calls [`Self::disable`].
 pub trait DriveBackend {
-    /// Sends one command to the drives; never blocks.
-    fn command(&mut self, cmd: &DriveCommand) -> Result<(), NodeError>;
-    /// The newest sensor frame since the last call, if any; never blocks.
-    fn feedback(&mut self) -> Result<Option<SensorFrame>, NodeError>;
+    /// Sends one command to the drives. Never blocks past the backend's timeout.
+    fn command(&mut self, cmd: &DriveCommand) -> Result<(), BackendError>;
+    /// The newest sensor frame, if any. Never blocks past the backend's timeout.
+    fn feedback(&mut self) -> Result<Option<SensorFrame>, BackendError>;
+    /// Disables the drives (ADS: `enable := FALSE`); on every stop path. Best effort:
+    /// `Err` says the write could not be confirmed.
+    fn disable(&mut self) -> Result<(), BackendError>;
+    /// After a latched fault and an operator's re-arm: reconnects and checks again.
+    fn recover(&mut self) -> Result<(), BackendError> {
+        Ok(())
+    }
+    /// The link's figures (ADS round trips, overruns); `None` for the simulator.
+    fn link_stats(&self) -> Option<LinkStats> {
+        None
+    }
 }
 
 #[cfg(test)]
@@ -352,6 +470,20 @@ mod tests {
         assert_eq!(d.state(), DriveState::Safe);
         let _ = d.on_setpoint(&setpoint(2, 80.0), START);
         assert_eq!(d.output(), &[51.0, 51.0]);
+    }
+
+    #[test]
+    fn a_link_fault_latches_like_the_watchdog_and_only_an_arm_clears_it() {
+        let mut d = armed();
+        let _ = d.on_setpoint(&setpoint(1, 52.0), START);
+        d.latch_fault();
+        assert_eq!(d.state(), DriveState::Fault);
+        let _ = d.on_setpoint(&setpoint(2, 90.0), START + MS);
+        assert_eq!(d.output(), &[52.0, 52.0], "the output holds");
+        d.disarm();
+        assert_eq!(d.state(), DriveState::Fault, "a stop does not clear it");
+        d.arm();
+        assert_eq!(d.state(), DriveState::Armed);
     }
 
     #[test]
