@@ -11,10 +11,13 @@
 //! - [`node`]: the node runtime every service is built on (iceoryx2);
 //! - [`mocap`], [`drive`]: the pure logic of the mocap and driveio services
 //!   (pose validation; clamp, rate limit, watchdog, arming);
+//! - [`camera`]: camera input: VRPN and NatNet clients, the project's VRPN server,
+//!   replay of a recorded run, the camera → robot transform, the source string;
 //! - [`mcaplog`], [`logsink`]: the MCAP run log and the logger's writer thread;
 //! - [`mcaplog`]: the MCAP run log (JSON samples with JSON Schemas), writer and reader;
 //! - [`config`]: TOML loading with errors that name file, key and reason.
 
+pub mod camera;
 pub mod closed_loop;
 pub mod config;
 pub mod control;
