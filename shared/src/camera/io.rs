@@ -206,6 +206,27 @@ pub fn udp_reuse(addr: SocketAddrV4) -> io::Result<UdpSocket> {
     Ok(sock)
 }
 
+/// Sends this socket's multicast datagrams out of the interface `ip`.
+pub fn set_multicast_if(sock: &UdpSocket, ip: std::net::Ipv4Addr) -> io::Result<()> {
+    let addr = libc::in_addr {
+        s_addr: u32::from(ip).to_be(),
+    };
+    // SAFETY: `addr` is a valid in_addr and its size is passed.
+    let r = unsafe {
+        libc::setsockopt(
+            sock.as_raw_fd(),
+            libc::IPPROTO_IP,
+            libc::IP_MULTICAST_IF,
+            (&addr as *const libc::in_addr).cast(),
+            std::mem::size_of::<libc::in_addr>() as libc::socklen_t,
+        )
+    };
+    if r < 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
+}
+
 /// True for the error a non-blocking call returns when it would have to wait.
 pub fn would_block(e: &io::Error) -> bool {
     e.kind() == io::ErrorKind::WouldBlock || e.kind() == io::ErrorKind::Interrupted
