@@ -2,8 +2,13 @@
 //!
 //! [`PoseValidator::step`] is a pure step (time is passed in): it rejects
 //! non-finite values, jumps beyond `v_max·dt`, duplicate or out-of-order frames
-//! and lost tracking (FAULTS 8, 9, 10), and counts every rejection. The frames
-//! come from a [`PoseSource`] so a VRPN, NatNet or replay source slots in later.
+//! and lost tracking (FAULTS 8, 9, 10), and counts every rejection by kind
+//! ([`RejectCounts`]). Order is judged by the control tick and, where the
+//! camera protocol carries them, by the camera's own frame time and sequence
+//! ([`FrameStamp`], [`PoseValidator::step_stamped`]); the sim's `camera` topic
+//! carries neither and goes through [`PoseValidator::step`] unchanged. The
+//! frames come from a [`PoseSource`] (the `camera` topic) or a camera source of
+//! [`crate::camera`].
 
 use crate::config::ConfigError;
 use crate::msg::{all_finite, CameraFrame, Pose, PoseStatus};
@@ -68,16 +73,65 @@ impl Reject {
     }
 }
 
+/// The camera's own order marks of a frame, where its protocol carries them.
+/// `Default` (nothing) for the sim's `camera` topic.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FrameStamp {
+    /// The camera system's time of the frame, ns on its own clock.
+    pub t_frame_ns: Option<u64>,
+    /// The camera system's frame counter.
+    pub seq: Option<u64>,
+    /// The source's session: across a new one the camera's clock and counter may
+    /// restart, so they are compared only within one epoch.
+    pub epoch: u32,
+}
+
+/// Rejections so far, by kind (the counts `taut track` and the log show).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RejectCounts {
+    /// NaN or infinite position or orientation.
+    pub non_finite: u64,
+    /// Same tick, camera time or sequence as an earlier frame.
+    pub duplicate: u64,
+    /// Older tick, camera time or sequence than an earlier frame.
+    pub out_of_order: u64,
+    /// Moved farther than `v_max·dt + margin`.
+    pub jump: u64,
+    /// The camera reported the body lost, or no frame came for the staleness bound.
+    pub lost: u64,
+}
+
+impl RejectCounts {
+    /// All rejections.
+    pub fn total(&self) -> u64 {
+        self.non_finite + self.duplicate + self.out_of_order + self.jump + self.lost
+    }
+
+    fn add(&mut self, r: &Reject) {
+        match r {
+            Reject::NonFinite => self.non_finite += 1,
+            Reject::TrackingLost => self.lost += 1,
+            Reject::Duplicate { .. } => self.duplicate += 1,
+            Reject::OutOfOrder { .. } => self.out_of_order += 1,
+            Reject::Jump { .. } => self.jump += 1,
+        }
+    }
+}
+
 /// Validates a stream of camera frames.
 #[derive(Debug, Clone)]
 pub struct PoseValidator {
     settings: ValidatorSettings,
     /// Last accepted frame (the reference for jump and order checks).
     last: Option<CameraFrame>,
+    /// Stamp of the last accepted frame (the reference for the jump's dt).
+    last_accepted_stamp: FrameStamp,
     /// Highest tick seen (accepted or not, for duplicate/order checks).
     last_tick: Option<u64>,
     last_t_meas_ns: u64,
-    rejected: u64,
+    /// The camera's marks of the last frame that moved the order marks.
+    last_stamp: Option<FrameStamp>,
+    counts: RejectCounts,
 }
 
 impl PoseValidator {
@@ -85,22 +139,41 @@ impl PoseValidator {
         Self {
             settings,
             last: None,
+            last_accepted_stamp: FrameStamp::default(),
             last_tick: None,
             last_t_meas_ns: 0,
-            rejected: 0,
+            last_stamp: None,
+            counts: RejectCounts::default(),
         }
     }
 
     /// Frames rejected so far.
     pub fn rejected(&self) -> u64 {
-        self.rejected
+        self.counts.total()
+    }
+
+    /// Rejections so far, by kind.
+    pub fn counts(&self) -> RejectCounts {
+        self.counts
     }
 
     /// Validates one frame. On success returns the pose to publish (the camera's tick and
     /// t_meas_ns unchanged, status Valid). `now_ns` is the monotonic receive time (kept
     /// for staleness checks by the caller; the logic uses the frame's own times).
-    pub fn step(&mut self, frame: &CameraFrame, _now_ns: u64) -> Result<Pose, Reject> {
-        let r = self.check(frame);
+    pub fn step(&mut self, frame: &CameraFrame, now_ns: u64) -> Result<Pose, Reject> {
+        self.step_stamped(frame, FrameStamp::default(), now_ns)
+    }
+
+    /// [`PoseValidator::step`] for a frame that also carries the camera's own time
+    /// and/or sequence: a repeat of either is a duplicate, a step back out of order
+    /// (within one [`FrameStamp::epoch`]), and the jump limit uses the camera's dt.
+    pub fn step_stamped(
+        &mut self,
+        frame: &CameraFrame,
+        stamp: FrameStamp,
+        _now_ns: u64,
+    ) -> Result<Pose, Reject> {
+        let r = self.check(frame, &stamp);
         let tick = frame.header.tick;
         // Only a frame that is in order and finite moves the order marks: a NaN frame
         // (whose header may be garbage too) must not let a replayed frame pass as new,
@@ -111,21 +184,48 @@ impl PoseValidator {
         ) {
             self.last_tick = Some(tick);
             self.last_t_meas_ns = frame.header.t_meas_ns;
+            self.last_stamp = Some(stamp);
         }
         match r {
             Ok(()) => {
                 self.last = Some(*frame);
+                self.last_accepted_stamp = stamp;
                 Ok(self.pose_from(frame, frame, PoseStatus::Valid))
             }
             Err(e) => {
-                self.rejected += 1;
+                self.counts.add(&e);
                 Err(e)
             }
         }
     }
 
-    fn check(&self, f: &CameraFrame) -> Result<(), Reject> {
+    /// Checks the camera's own marks against the last frame's, within one epoch.
+    fn check_stamp(&self, tick: u64, s: &FrameStamp) -> Result<(), Reject> {
+        let (Some(last), Some(last_tick)) = (self.last_stamp, self.last_tick) else {
+            return Ok(());
+        };
+        if last.epoch != s.epoch {
+            return Ok(());
+        }
+        for (now, before) in [(s.seq, last.seq), (s.t_frame_ns, last.t_frame_ns)] {
+            if let (Some(now), Some(before)) = (now, before) {
+                if now == before {
+                    return Err(Reject::Duplicate { tick });
+                }
+                if now < before {
+                    return Err(Reject::OutOfOrder {
+                        tick,
+                        last: last_tick,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn check(&self, f: &CameraFrame, stamp: &FrameStamp) -> Result<(), Reject> {
         let tick = f.header.tick;
+        self.check_stamp(tick, stamp)?;
         if let Some(last) = self.last_tick {
             if tick == last {
                 return Err(Reject::Duplicate { tick });
@@ -141,7 +241,14 @@ impl PoseValidator {
             return Err(Reject::TrackingLost);
         }
         if let Some(prev) = &self.last {
-            let dt_s = f.header.t_meas_ns.saturating_sub(prev.header.t_meas_ns) as f64 * 1e-9;
+            // The camera's own dt where both frames carry its time (receive jitter
+            // must not widen or narrow the limit), the receive times otherwise.
+            let prev_stamp = &self.last_accepted_stamp;
+            let dt_ns = match (stamp.t_frame_ns, prev_stamp.t_frame_ns) {
+                (Some(a), Some(b)) if stamp.epoch == prev_stamp.epoch => a.saturating_sub(b),
+                _ => f.header.t_meas_ns.saturating_sub(prev.header.t_meas_ns),
+            };
+            let dt_s = dt_ns as f64 * 1e-9;
             let d: f64 = (0..3)
                 .map(|i| (f.position_m[i] - prev.position_m[i]).powi(2))
                 .sum::<f64>()
@@ -164,7 +271,7 @@ impl PoseValidator {
             orientation_xyzw: pos_of.orientation_xyzw,
             status: s as u32,
             _pad: 0,
-            rejected_total: self.rejected,
+            rejected_total: self.counts.total(),
         }
     }
 
@@ -175,6 +282,25 @@ impl PoseValidator {
         self.last
             .as_ref()
             .map(|last| self.pose_from(frame, last, PoseStatus::Stale))
+    }
+
+    /// The pose to publish when no frame came for the staleness bound: the last
+    /// accepted position, status Stale, for `tick` (counted as lost). `None` before
+    /// any frame was accepted, or for a tick not after the last one (the order
+    /// marks move to `tick`, so a late frame of an older tick stays out of order).
+    pub fn silence_pose(&mut self, tick: u64, t_meas_ns: u64) -> Option<Pose> {
+        let last = self.last?;
+        if self.last_tick.is_some_and(|t| tick <= t) {
+            return None;
+        }
+        self.last_tick = Some(tick);
+        self.last_t_meas_ns = self.last_t_meas_ns.max(t_meas_ns);
+        self.counts.lost += 1;
+        let mut header = last.header;
+        header.tick = tick;
+        header.t_meas_ns = t_meas_ns;
+        let at = CameraFrame { header, ..last };
+        Some(self.pose_from(&at, &last, PoseStatus::Stale))
     }
 }
 
@@ -427,5 +553,111 @@ mod tests {
             v.step(&frame(11, 13_000_000, 0.0), 0).err(),
             Some(Reject::Duplicate { tick: 11 })
         );
+    }
+
+    fn stamp(t_ms: u64, seq: u64, epoch: u32) -> FrameStamp {
+        FrameStamp {
+            t_frame_ns: Some(t_ms * MS),
+            seq: Some(seq),
+            epoch,
+        }
+    }
+
+    #[test]
+    fn a_repeated_camera_time_or_sequence_is_a_duplicate_even_on_a_new_tick() {
+        let mut v = validator();
+        assert!(v.step_stamped(&frame(1, 0.1), stamp(10, 1, 1), 0).is_ok());
+        let same_time = FrameStamp {
+            seq: Some(2),
+            ..stamp(10, 1, 1)
+        };
+        assert_eq!(
+            v.step_stamped(&frame(2, 0.1), same_time, 0),
+            Err(Reject::Duplicate { tick: 2 })
+        );
+        let same_seq = FrameStamp {
+            t_frame_ns: Some(11 * MS),
+            ..stamp(10, 1, 1)
+        };
+        assert_eq!(
+            v.step_stamped(&frame(3, 0.1), same_seq, 0),
+            Err(Reject::Duplicate { tick: 3 })
+        );
+        assert_eq!(v.counts().duplicate, 2);
+    }
+
+    #[test]
+    fn a_step_back_of_the_camera_clock_is_out_of_order_within_an_epoch_only() {
+        let mut v = validator();
+        assert!(v.step_stamped(&frame(1, 0.1), stamp(10, 5, 1), 0).is_ok());
+        assert!(matches!(
+            v.step_stamped(&frame(2, 0.1), stamp(9, 6, 1), 0),
+            Err(Reject::OutOfOrder { .. })
+        ));
+        assert!(matches!(
+            v.step_stamped(&frame(3, 0.1), stamp(11, 4, 1), 0),
+            Err(Reject::OutOfOrder { .. })
+        ));
+        // A new session (server restart): its clock restarted, the ticks still rise.
+        assert!(v.step_stamped(&frame(4, 0.1), stamp(1, 1, 2), 0).is_ok());
+        assert_eq!(v.counts().out_of_order, 2);
+    }
+
+    #[test]
+    fn the_jump_limit_uses_the_cameras_own_dt() {
+        let mut v = validator();
+        // Received 1 ms apart, but 10 ms apart on the camera: 2 m/s · 10 ms + 2 mm = 22 mm.
+        assert!(v.step_stamped(&frame(1, 0.100), stamp(10, 1, 1), 0).is_ok());
+        assert!(v.step_stamped(&frame(2, 0.115), stamp(20, 2, 1), 0).is_ok());
+        // 1 ms on the camera: 4 mm.
+        assert!(matches!(
+            v.step_stamped(&frame(3, 0.125), stamp(21, 3, 1), 0),
+            Err(Reject::Jump { .. })
+        ));
+        assert_eq!(
+            v.counts(),
+            RejectCounts {
+                jump: 1,
+                ..RejectCounts::default()
+            }
+        );
+    }
+
+    #[test]
+    fn every_rejection_is_counted_by_kind() {
+        let mut v = validator();
+        assert!(v.step(&frame(1, 0.1), 0).is_ok());
+        let _ = v.step(&frame(1, 0.1), 0);
+        let _ = v.step(&frame(0, 0.1), 0);
+        let _ = v.step(&frame(2, f64::NAN), 0);
+        let _ = v.step(&frame(3, 0.5), 0);
+        let mut lost = frame(4, 0.1);
+        lost.tracked = 0;
+        let _ = v.step(&lost, 0);
+        let c = v.counts();
+        assert_eq!(
+            (c.duplicate, c.out_of_order, c.non_finite, c.jump, c.lost),
+            (1, 1, 1, 1, 1)
+        );
+        assert_eq!(v.rejected(), 5);
+    }
+
+    #[test]
+    fn silence_serves_a_stale_pose_at_the_last_position_and_moves_the_tick_mark() {
+        let mut v = validator();
+        assert_eq!(v.silence_pose(5, 5 * MS), None, "nothing accepted yet");
+        assert!(v.step(&frame(1, 0.1), 0).is_ok());
+        let p = v.silence_pose(200, 2_000 * MS);
+        assert_eq!(
+            p.map(|p| (p.header.tick, p.status)),
+            Some((200, PoseStatus::Stale as u32))
+        );
+        assert_eq!(p.map(|p| p.position_m[0]), Some(0.1));
+        assert_eq!(v.silence_pose(200, 2_001 * MS), None, "one per tick");
+        assert_eq!(v.counts().lost, 1);
+        assert!(matches!(
+            v.step(&frame(150, 0.1), 0),
+            Err(Reject::OutOfOrder { .. })
+        ));
     }
 }

@@ -150,7 +150,9 @@ impl NatNetClient {
     pub fn link(&self, now_ns: u64) -> LinkState {
         match (self.version, self.last_report_ns) {
             (None, _) => LinkState::Connecting,
-            (Some(_), Some(t)) if now_ns.saturating_sub(t) <= self.cfg.stale_after_ns => LinkState::Streaming,
+            (Some(_), Some(t)) if now_ns.saturating_sub(t) <= self.cfg.stale_after_ns => {
+                LinkState::Streaming
+            }
             (Some(_), _) => LinkState::Stale,
         }
     }
@@ -160,7 +162,9 @@ impl NatNetClient {
         if self.problem.is_some() {
             return self.problem.clone();
         }
-        let waited = self.started_ns.is_some_and(|s| now_ns.saturating_sub(s) >= HELLO_INTERVAL_NS);
+        let waited = self
+            .started_ns
+            .is_some_and(|s| now_ns.saturating_sub(s) >= HELLO_INTERVAL_NS);
         if self.last_report_ns.is_none() && waited {
             if !self.offered.is_empty() {
                 return Some(LinkProblem::NoSuchBody {
@@ -251,7 +255,8 @@ impl NatNetClient {
 
     fn malformed(&mut self, what: &str, e: &NatNetError) {
         self.stats.malformed += 1;
-        self.log.push(format!("natnet {}: malformed {what}: {e}", self.cfg.server));
+        self.log
+            .push(format!("natnet {}: malformed {what}: {e}", self.cfg.server));
     }
 
     fn on_command(&mut self, b: &[u8]) {
@@ -303,7 +308,10 @@ impl NatNetClient {
         if let Some(last) = self.last_timestamp_s {
             if f.timestamp_s < last - CLOCK_RESET_S {
                 self.epoch += 1;
-                self.log.push(format!("natnet {}: the server's clock restarted", self.cfg.server));
+                self.log.push(format!(
+                    "natnet {}: the server's clock restarted",
+                    self.cfg.server
+                ));
             }
         }
         self.last_timestamp_s = Some(f.timestamp_s);
@@ -321,7 +329,8 @@ impl NatNetClient {
             out.push(SourceFrame {
                 position: rb.position.map(f64::from),
                 orientation_xyzw: rb.quat_xyzw.map(f64::from),
-                t_frame_ns: (t.is_finite() && t >= 0.0 && t < u64::MAX as f64).then_some(t.round() as u64),
+                t_frame_ns: (t.is_finite() && t >= 0.0 && t < u64::MAX as f64)
+                    .then_some(t.round() as u64),
                 frame_seq: u64::try_from(f.frame_number).ok(),
                 tick: None,
                 t_recv_ns: now_ns,

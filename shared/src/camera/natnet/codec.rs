@@ -176,7 +176,11 @@ impl<'a> Rd<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], NatNetError> {
         let have = self.b.len() - self.at;
         if n > have {
-            return Err(NatNetError::Truncated { at: self.at, need: n, have });
+            return Err(NatNetError::Truncated {
+                at: self.at,
+                need: n,
+                have,
+            });
         }
         let s = &self.b[self.at..self.at + n];
         self.at += n;
@@ -240,7 +244,10 @@ pub fn split_packet(datagram: &[u8]) -> Result<(u16, &[u8]), NatNetError> {
     let actual = datagram.len() - 4;
     // The reference servers send exactly the payload; a few trailing pad bytes are tolerated.
     if len > actual {
-        return Err(NatNetError::LengthMismatch { header: len, actual });
+        return Err(NatNetError::LengthMismatch {
+            header: len,
+            actual,
+        });
     }
     Ok((id, &datagram[4..4 + len]))
 }
@@ -482,7 +489,11 @@ pub fn encode_frame(f: &FrameOfData, v: Version, x: &Extras) -> Vec<u8> {
     if v.sized_sections() {
         sec(&mut p, 0, Vec::new());
     }
-    sec(&mut p, x.labeled_markers, vec![0x11; LABELED_MARKER_LEN * x.labeled_markers]);
+    sec(
+        &mut p,
+        x.labeled_markers,
+        vec![0x11; LABELED_MARKER_LEN * x.labeled_markers],
+    );
     let mut b = Vec::new();
     for (i, (channels, frames)) in x.force_plates.iter().enumerate() {
         b.extend_from_slice(&(i as i32).to_le_bytes());
@@ -560,7 +571,13 @@ mod tests {
 
     #[test]
     fn frames_built_by_the_test_decode_in_every_supported_version() {
-        for v in [Version::new(3, 0), Version::new(3, 1), Version::new(4, 0), Version::new(4, 1), Version::new(4, 2)] {
+        for v in [
+            Version::new(3, 0),
+            Version::new(3, 1),
+            Version::new(4, 0),
+            Version::new(4, 1),
+            Version::new(4, 2),
+        ] {
             let mut f = frame(42);
             if v.sized_sections() {
                 f.precision = (1_700_000_000, 123_456);
@@ -574,7 +591,17 @@ mod tests {
 
     #[test]
     fn tracking_valid_flag_is_bit_zero_of_the_params() {
-        let f = decode_frame(split_packet(&encode_frame(&frame(1), Version::new(4, 1), &Extras::default())).expect("split").1, Version::new(4, 1)).expect("decodes");
+        let f = decode_frame(
+            split_packet(&encode_frame(
+                &frame(1),
+                Version::new(4, 1),
+                &Extras::default(),
+            ))
+            .expect("split")
+            .1,
+            Version::new(4, 1),
+        )
+        .expect("decodes");
         assert!(f.rigid_bodies[0].tracking_valid);
         assert!(!f.rigid_bodies[1].tracking_valid);
     }
@@ -586,7 +613,10 @@ mod tests {
             decode_frame(&bytes[4..], Version::new(2, 10)),
             Err(NatNetError::UnsupportedVersion(Version::new(2, 10)))
         );
-        assert!(matches!(split_packet(&bytes[..bytes.len() - 1]), Err(NatNetError::LengthMismatch { .. })));
+        assert!(matches!(
+            split_packet(&bytes[..bytes.len() - 1]),
+            Err(NatNetError::LengthMismatch { .. })
+        ));
         // Decoding 4.1 bytes as 3.0 (or the reverse) is an error, not garbage.
         let b41 = encode_frame(&frame(1), Version::new(4, 1), &extras());
         assert!(decode_frame(&b41[4..], Version::new(3, 0)).is_err());
@@ -598,10 +628,16 @@ mod tests {
         p.extend_from_slice(&0i32.to_le_bytes()); // marker sets
         p.extend_from_slice(&0i32.to_le_bytes()); // other markers
         p.extend_from_slice(&i32::MAX.to_le_bytes()); // rigid bodies
-        assert!(matches!(decode_frame(&p, Version::new(3, 1)), Err(NatNetError::Truncated { .. })));
+        assert!(matches!(
+            decode_frame(&p, Version::new(3, 1)),
+            Err(NatNetError::Truncated { .. })
+        ));
         let mut p = 5i32.to_le_bytes().to_vec();
         p.extend_from_slice(&(-3i32).to_le_bytes());
-        assert!(matches!(decode_frame(&p, Version::new(3, 1)), Err(NatNetError::BadCount { .. })));
+        assert!(matches!(
+            decode_frame(&p, Version::new(3, 1)),
+            Err(NatNetError::BadCount { .. })
+        ));
     }
 
     #[test]

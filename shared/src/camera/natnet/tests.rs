@@ -48,7 +48,9 @@ impl Peer {
                     multicast: false,
                     multicast_group: codec::DEFAULT_MULTICAST,
                 };
-                self.cmd.send_to(&codec::encode_server_info(&info), from).expect("reply");
+                self.cmd
+                    .send_to(&codec::encode_server_info(&info), from)
+                    .expect("reply");
                 n += 1;
             }
         }
@@ -62,7 +64,9 @@ impl Peer {
             labeled_markers: 3,
             force_plates: vec![(1, 2)],
         };
-        self.out.send_to(&codec::encode_frame(f, self.version, &x), to).expect("send");
+        self.out
+            .send_to(&codec::encode_frame(f, self.version, &x), to)
+            .expect("send");
     }
 }
 
@@ -92,7 +96,11 @@ fn frame(n: i32, tracked: bool) -> FrameOfData {
     }
 }
 
-fn poll_until(c: &mut NatNetClient, out: &mut Vec<SourceFrame>, mut on: impl FnMut(&mut NatNetClient, &[SourceFrame]) -> bool) -> bool {
+fn poll_until(
+    c: &mut NatNetClient,
+    out: &mut Vec<SourceFrame>,
+    mut on: impl FnMut(&mut NatNetClient, &[SourceFrame]) -> bool,
+) -> bool {
     let end = Instant::now() + Duration::from_secs(10);
     while Instant::now() < end {
         wait_readable(&[c.fd()], 2);
@@ -120,9 +128,15 @@ fn unicast_frames_decode_after_the_server_info_gives_the_version() {
     let mut out = Vec::new();
     // A frame before the version is known cannot be decoded: counted, dropped.
     peer.send(to, &frame(0, true));
-    assert!(poll_until(&mut c, &mut out, |c, _| c.counters().unknown_sender == 1));
-    assert!(poll_until(&mut c, &mut out, |c, _| peer.answer(data_port) > 0 || c.version().is_some()));
-    assert!(poll_until(&mut c, &mut out, |c, _| c.version() == Some(Version::new(4, 1))));
+    assert!(poll_until(&mut c, &mut out, |c, _| c
+        .counters()
+        .unknown_sender
+        == 1));
+    assert!(poll_until(&mut c, &mut out, |c, _| peer.answer(data_port)
+        > 0
+        || c.version().is_some()));
+    assert!(poll_until(&mut c, &mut out, |c, _| c.version()
+        == Some(Version::new(4, 1))));
     for n in 1..=5 {
         peer.send(to, &frame(n, true));
     }
@@ -130,14 +144,23 @@ fn unicast_frames_decode_after_the_server_info_gives_the_version() {
     for (i, f) in out.iter().enumerate() {
         let n = i as i32 + 1;
         assert_eq!(f.position, [f64::from(0.1 * n as f32), 0.25, -1.5]);
-        assert_eq!(f.orientation_xyzw, [0.0, 0.0, f64::from(0.6f32), f64::from(0.8f32)]);
+        assert_eq!(
+            f.orientation_xyzw,
+            [0.0, 0.0, f64::from(0.6f32), f64::from(0.8f32)]
+        );
         assert_eq!(f.frame_seq, Some(n as u64));
-        assert_eq!(f.t_frame_ns, Some(((100.0 + f64::from(n) / 120.0) * 1e9).round() as u64));
+        assert_eq!(
+            f.t_frame_ns,
+            Some(((100.0 + f64::from(n) / 120.0) * 1e9).round() as u64)
+        );
         assert!(f.tracked);
     }
     assert_eq!(c.counters().other_bodies, 5);
     assert_eq!(c.link(out[4].t_recv_ns), LinkState::Streaming);
-    assert_eq!(c.link(out[4].t_recv_ns + c.config().stale_after_ns + 1), LinkState::Stale);
+    assert_eq!(
+        c.link(out[4].t_recv_ns + c.config().stale_after_ns + 1),
+        LinkState::Stale
+    );
 }
 
 #[test]
@@ -158,7 +181,10 @@ fn multicast_frames_with_a_configured_version_carry_the_tracking_flag() {
     peer.send(SocketAddrV4::new(group, data_port), &frame(1, true));
     peer.send(SocketAddrV4::new(group, data_port), &frame(2, false));
     assert!(poll_until(&mut c, &mut out, |_, f| f.len() == 2));
-    assert_eq!(out.iter().map(|f| f.tracked).collect::<Vec<_>>(), vec![true, false]);
+    assert_eq!(
+        out.iter().map(|f| f.tracked).collect::<Vec<_>>(),
+        vec![true, false]
+    );
 }
 
 #[test]
@@ -178,10 +204,16 @@ fn garbage_and_wrong_versions_are_counted_and_a_missing_body_is_named() {
     let junk = UdpSocket::bind(SocketAddrV4::new(LO, 0)).expect("bind");
     junk.send_to(b"\x07\x00\xff\xffshort", to).expect("send");
     junk.send_to(&[0u8; 3], to).expect("send");
-    junk.send_to(&codec::encode_frame(&frame(1, true), Version::new(3, 0), &Extras::default()), to).expect("send");
+    junk.send_to(
+        &codec::encode_frame(&frame(1, true), Version::new(3, 0), &Extras::default()),
+        to,
+    )
+    .expect("send");
     peer.send(to, &frame(2, true));
     let mut out = Vec::new();
-    assert!(poll_until(&mut c, &mut out, |c, _| c.counters().malformed == 3 && c.counters().other_bodies == 2));
+    assert!(poll_until(&mut c, &mut out, |c, _| c.counters().malformed
+        == 3
+        && c.counters().other_bodies == 2));
     assert!(out.is_empty());
     let later = now_ns() + 2_000_000_000;
     assert_eq!(
