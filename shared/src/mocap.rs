@@ -226,11 +226,17 @@ impl PoseValidator {
     fn check(&self, f: &CameraFrame, stamp: &FrameStamp) -> Result<(), Reject> {
         let tick = f.header.tick;
         self.check_stamp(tick, stamp)?;
+        // Where the camera's own clock orders the frames, the receive times do not
+        // have to: two frames read in one poll share their receive time.
+        let camera_ordered = stamp.t_frame_ns.is_some()
+            && self
+                .last_stamp
+                .is_some_and(|l| l.epoch == stamp.epoch && l.t_frame_ns.is_some());
         if let Some(last) = self.last_tick {
             if tick == last {
                 return Err(Reject::Duplicate { tick });
             }
-            if tick < last || f.header.t_meas_ns <= self.last_t_meas_ns {
+            if tick < last || (!camera_ordered && f.header.t_meas_ns <= self.last_t_meas_ns) {
                 return Err(Reject::OutOfOrder { tick, last });
             }
         }
@@ -374,6 +380,7 @@ impl PoseSource for &crate::node::Subscriber<CameraFrame> {
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)] // a failed expectation is a failed test
 mod tests {
     use super::*;
 
@@ -659,5 +666,20 @@ mod tests {
             v.step(&frame(150, 0.1), 0),
             Err(Reject::OutOfOrder { .. })
         ));
+    }
+
+    #[test]
+    fn two_frames_read_in_one_poll_pass_when_the_camera_clock_orders_them() {
+        let mut v = validator();
+        let mut a = frame(1, 0.1);
+        let mut b = frame(2, 0.1);
+        b.header.t_meas_ns = a.header.t_meas_ns;
+        assert!(v.step_stamped(&a, stamp(1, 1, 1), 0).is_ok());
+        assert!(v.step_stamped(&b, stamp(2, 2, 1), 0).is_ok());
+        // Without the camera's clock a frozen receive time is still out of order.
+        let mut v = validator();
+        a.header.tick = 1;
+        assert!(v.step(&a, 0).is_ok());
+        assert!(matches!(v.step(&b, 0), Err(Reject::OutOfOrder { .. })));
     }
 }

@@ -109,8 +109,11 @@ pub struct IngestSettings {
 /// What became of one source frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
-    /// Publish this pose: Valid, or Stale for a bad measurement of a new tick.
+    /// Publish this Valid pose.
     Publish(Pose),
+    /// Publish this Stale pose (the last good position) for a bad measurement of
+    /// a new tick (non-finite, a jump, tracking lost).
+    Stale(Pose, Reject),
     /// Publish nothing (a duplicate or out-of-order frame, or a bad frame before
     /// any good one).
     Drop(Reject),
@@ -187,12 +190,12 @@ impl Ingest {
         let outcome = match self.validator.step_stamped(&frame, stamp, f.t_recv_ns) {
             Ok(p) => Outcome::Publish(p),
             Err(r) if r.publishes_stale() => match self.validator.stale_pose(&frame) {
-                Some(p) => Outcome::Publish(p),
+                Some(p) => Outcome::Stale(p, r),
                 None => Outcome::Drop(r),
             },
             Err(r) => Outcome::Drop(r),
         };
-        if matches!(outcome, Outcome::Publish(_)) {
+        if matches!(outcome, Outcome::Publish(_) | Outcome::Stale(..)) {
             self.published += 1;
         }
         Ingested {
@@ -232,6 +235,7 @@ impl Ingest {
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)] // a failed expectation is a failed test
 mod tests {
     use super::*;
     use crate::msg::PoseStatus;
@@ -332,7 +336,7 @@ mod tests {
             tracked: false,
             ..src(11, 1_001, 0.4)
         };
-        let Outcome::Publish(p) = i.frame(&lost).outcome else {
+        let Outcome::Stale(p, Reject::TrackingLost) = i.frame(&lost).outcome else {
             panic!("a lost frame of a new tick publishes Stale");
         };
         assert_eq!(

@@ -38,6 +38,8 @@ pub mod vrpn;
 
 #[cfg(test)]
 mod fuzz;
+#[cfg(test)]
+mod tests;
 
 /// One frame of one rigid body as a source delivers it, before the transform.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -223,6 +223,7 @@ fn to_frame(c: &LoggedCamera) -> CameraFrame {
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)] // a failed expectation is a failed test
 mod tests {
     use super::*;
     use crate::mcaplog::McapLog;

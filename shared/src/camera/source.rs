@@ -278,9 +278,11 @@ fn parse_natnet(rest: &str) -> Result<SourceSpec, String> {
                 }
                 spec.3 = Some(ver);
             }
-            _ => return Err(format!(
+            _ => {
+                return Err(format!(
                 "unknown option {k:?} (known: multicast, unicast, data_port, interface, version)"
-            )),
+            ))
+            }
         }
     }
     Ok(SourceSpec::NatNet {
@@ -523,6 +525,7 @@ pub fn open(spec: &SourceSpec, opts: OpenOptions) -> Result<Box<dyn CameraSource
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)] // a failed expectation is a failed test
 mod tests {
     use super::*;
 

@@ -279,6 +279,7 @@ fn matrix_to_quat(m: &[[f64; 3]; 3]) -> [f64; 4] {
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)] // a failed expectation is a failed test
 mod tests {
     use super::*;
 

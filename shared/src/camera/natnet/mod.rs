@@ -10,6 +10,7 @@
 
 pub mod client;
 pub mod codec;
+pub mod encode;
 
 #[cfg(test)]
 mod tests;

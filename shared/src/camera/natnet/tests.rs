@@ -1,5 +1,6 @@
 //! The NatNet client against a test peer that speaks the protocol: it answers
 //! the hello with a server-info reply and streams frames the test builds.
+#![allow(clippy::expect_used, clippy::unwrap_used)] // a failed expectation is a failed test
 
 use std::net::{Ipv4Addr, SocketAddrV4, UdpSocket};
 use std::time::{Duration, Instant};

@@ -472,6 +472,7 @@ pub fn check_time(t: Timestamp) -> Result<Timestamp, CodecError> {
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)] // a failed expectation is a failed test
 mod tests {
     use super::*;
 

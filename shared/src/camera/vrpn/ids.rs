@@ -53,6 +53,7 @@ impl IdMap {
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)] // a failed expectation is a failed test
 mod tests {
     use super::*;
 

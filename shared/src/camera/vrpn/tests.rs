@@ -1,5 +1,6 @@
 //! The project's VRPN server against its client over real loopback sockets,
 //! and the client against hand-made peers that misbehave.
+#![allow(clippy::expect_used, clippy::unwrap_used)] // a failed expectation is a failed test
 
 use std::io::{Read, Write};
 use std::net::{Ipv4Addr, SocketAddrV4, TcpListener, TcpStream};
