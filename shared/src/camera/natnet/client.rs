@@ -4,7 +4,9 @@
 //! the server's command port every [`HELLO_INTERVAL_NS`] until the server-info
 //! reply gives the version; frames that come before are counted as
 //! `unknown_sender` (they cannot be decoded yet). In unicast it sends a
-//! keep-alive every [`KEEPALIVE_INTERVAL_NS`]. Frames of the body (by its
+//! keep-alive every [`KEEPALIVE_INTERVAL_NS`], and takes frames on its command
+//! socket too (where a unicast server may send them; the SDK's samples read
+//! frames on both sockets). Frames of the body (by its
 //! streaming id) come out with the frame number, the frame timestamp and the
 //! tracking-valid flag; other ids are counted as other bodies.
 //!
@@ -214,6 +216,13 @@ impl NatNetClient {
         let mut buf = vec![0u8; 65_536];
         loop {
             match self.cmd.recv(&mut buf) {
+                // A unicast server may send frames to the socket the hello came from.
+                Ok(n)
+                    if codec::split_packet(&buf[..n])
+                        .is_ok_and(|(id, _)| id == NAT_FRAMEOFDATA) =>
+                {
+                    self.on_data(&buf[..n], now_ns, out)
+                }
                 Ok(n) => self.on_command(&buf[..n]),
                 Err(e) if cio::would_block(&e) => break,
                 Err(e) => {

@@ -18,6 +18,7 @@ struct Peer {
     cmd: UdpSocket,
     out: UdpSocket,
     version: Version,
+    hello_from: std::cell::Cell<Option<std::net::SocketAddr>>,
 }
 
 impl Peer {
@@ -27,7 +28,12 @@ impl Peer {
         let out = UdpSocket::bind(SocketAddrV4::new(LO, 0)).expect("bind");
         set_multicast_if(&out, LO).expect("multicast interface");
         out.set_multicast_loop_v4(true).expect("loop");
-        Self { cmd, out, version }
+        Self {
+            cmd,
+            out,
+            version,
+            hello_from: std::cell::Cell::new(None),
+        }
     }
 
     fn port(&self) -> u16 {
@@ -52,6 +58,7 @@ impl Peer {
                 self.cmd
                     .send_to(&codec::encode_server_info(&info), from)
                     .expect("reply");
+                self.hello_from.set(Some(from));
                 n += 1;
             }
         }
@@ -142,6 +149,13 @@ fn unicast_frames_decode_after_the_server_info_gives_the_version() {
         peer.send(to, &frame(n, true));
     }
     assert!(poll_until(&mut c, &mut out, |_, f| f.len() == 5));
+    // A unicast server may also send frames to the socket the hello came from.
+    let hello = peer.hello_from.get().expect("a hello was answered");
+    let x = codec::encode_frame(&frame(6, true), Version::new(4, 1), &Extras::default());
+    peer.cmd.send_to(&x, hello).expect("send");
+    assert!(poll_until(&mut c, &mut out, |_, f| f.len() == 6));
+    let sixth = out.pop().expect("sixth frame");
+    assert_eq!(sixth.frame_seq, Some(6));
     for (i, f) in out.iter().enumerate() {
         let n = i as i32 + 1;
         assert_eq!(f.position, [f64::from(0.1 * n as f32), 0.25, -1.5]);
@@ -156,10 +170,10 @@ fn unicast_frames_decode_after_the_server_info_gives_the_version() {
         );
         assert!(f.tracked);
     }
-    assert_eq!(c.counters().other_bodies, 5);
-    assert_eq!(c.link(out[4].t_recv_ns), LinkState::Streaming);
+    assert_eq!(c.counters().other_bodies, 6);
+    assert_eq!(c.link(sixth.t_recv_ns), LinkState::Streaming);
     assert_eq!(
-        c.link(out[4].t_recv_ns + c.config().stale_after_ns + 1),
+        c.link(sixth.t_recv_ns + c.config().stale_after_ns + 1),
         LinkState::Stale
     );
 }
