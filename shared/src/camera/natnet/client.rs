@@ -76,6 +76,8 @@ pub struct NatNetClient {
     next_keepalive_ns: u64,
     started_ns: Option<u64>,
     last_report_ns: Option<u64>,
+    /// The last poll saw the body stale (its wake-up is spent).
+    stale_seen: bool,
     last_timestamp_s: Option<f64>,
     epoch: u32,
     stats: SourceCounters,
@@ -115,6 +117,7 @@ impl NatNetClient {
             next_keepalive_ns: 0,
             started_ns: None,
             last_report_ns: None,
+            stale_seen: false,
             last_timestamp_s: None,
             stats: SourceCounters::default(),
             problem: None,
@@ -196,7 +199,7 @@ impl NatNetClient {
         if self.cfg.multicast.is_none() {
             d.push(self.next_keepalive_ns);
         }
-        if let Some(t) = self.last_report_ns {
+        if let Some(t) = self.last_report_ns.filter(|_| !self.stale_seen) {
             d.push(t + self.cfg.stale_after_ns + 1);
         }
         d.into_iter().min()
@@ -240,6 +243,9 @@ impl NatNetClient {
                     break;
                 }
             }
+        }
+        if let Some(t) = self.last_report_ns {
+            self.stale_seen = now_ns > t + self.cfg.stale_after_ns;
         }
         Ok(())
     }

@@ -176,6 +176,12 @@ fn unicast_frames_decode_after_the_server_info_gives_the_version() {
         c.link(sixth.t_recv_ns + c.config().stale_after_ns + 1),
         LinkState::Stale
     );
+    let later = sixth.t_recv_ns + c.config().stale_after_ns + 2;
+    c.poll(later, &mut Vec::new()).expect("poll");
+    assert!(
+        c.next_deadline_ns().is_some_and(|d| d > later),
+        "no busy loop once stale"
+    );
 }
 
 #[test]

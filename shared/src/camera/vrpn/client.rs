@@ -136,6 +136,8 @@ pub struct VrpnClient {
     stats: SourceCounters,
     epoch: u32,
     last_report_ns: Option<u64>,
+    /// The last poll saw the body stale (its wake-up is spent).
+    stale_seen: bool,
     problem: Option<LinkProblem>,
     offered: BTreeSet<String>,
     log: Vec<String>,
@@ -152,6 +154,7 @@ impl VrpnClient {
             stats: SourceCounters::default(),
             epoch: 0,
             last_report_ns: None,
+            stale_seen: false,
             problem: None,
             offered: BTreeSet::new(),
             log: Vec::new(),
@@ -230,11 +233,16 @@ impl VrpnClient {
             Phase::Connecting { since_ns, .. } => Some(since_ns + HANDSHAKE_TIMEOUT_NS),
             Phase::AwaitCallback(c) => Some(c.next_lob_ns),
             Phase::Live(s) => {
-                let mut d = (s.last_rx_ns + SILENCE_TIMEOUT_NS).min(s.next_ping_ns);
-                if !s.peer_cookie {
+                let mut d = s.last_rx_ns + SILENCE_TIMEOUT_NS;
+                if s.peer_cookie {
+                    d = d.min(s.next_ping_ns);
+                } else {
                     d = d.min(s.started_ns + HANDSHAKE_TIMEOUT_NS);
                 }
-                if let Some(t) = self.last_report_ns.filter(|t| *t >= s.started_ns) {
+                if let Some(t) = self
+                    .last_report_ns
+                    .filter(|t| *t >= s.started_ns && !self.stale_seen)
+                {
                     // Wake once when the body turns stale.
                     d = d.min(t + self.cfg.stale_after_ns + 1);
                 }
@@ -260,6 +268,9 @@ impl VrpnClient {
                 Some(p) => self.enter(p)?,
                 None => break,
             }
+        }
+        if let Some(t) = self.last_report_ns {
+            self.stale_seen = now_ns > t + self.cfg.stale_after_ns;
         }
         if let Phase::Live(s) = &mut self.phase {
             let want = s.conn.interest();

@@ -194,6 +194,12 @@ fn the_time_without_data_counts_as_stale_without_sleeping() {
         cli.next_deadline_ns().is_some_and(|d| d <= t + bound + 1),
         "wakes to notice"
     );
+    let later = t + bound + 2;
+    cli.poll(later, &mut Vec::new()).expect("poll");
+    assert!(
+        cli.next_deadline_ns().is_some_and(|d| d > later),
+        "and then no busy loop"
+    );
 }
 
 #[test]
