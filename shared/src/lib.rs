@@ -13,8 +13,11 @@
 //!   (pose validation; clamp, rate limit, watchdog, arming);
 //! - [`camera`]: camera input: VRPN and NatNet clients, the project's VRPN server,
 //!   replay of a recorded run, the camera → robot transform, the source string;
-//! - [`mcaplog`], [`logsink`]: the MCAP run log and the logger's writer thread;
-//! - [`mcaplog`]: the MCAP run log (JSON samples with JSON Schemas), writer and reader;
+//! - [`mcaplog`], [`logsink`]: the MCAP run log (JSON samples with JSON Schemas) and
+//!   the logger's writer thread;
+//! - [`service`]: the command-line flags every service shares;
+//! - [`stats`]: the one percentile implementation (HDR histogram);
+//! - [`timing`]: every timing contract between the processes, named once;
 //! - [`config`]: TOML loading with errors that name file, key and reason.
 
 pub mod camera;
@@ -31,6 +34,8 @@ pub mod node;
 pub mod plant;
 pub mod robot;
 pub mod service;
+pub mod stats;
 pub mod tension;
+pub mod timing;
 pub mod topics;
 pub mod trajectory;
