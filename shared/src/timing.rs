@@ -67,6 +67,12 @@ pub fn command_lead_ticks(tick_rate_hz: f64) -> u64 {
 /// the gravity hold; a real loss stops the motion.
 pub const LOST_TRACKING_S: f64 = 0.1;
 
+/// A camera source that delivers no frame of its body for this long is stale: its
+/// link state says so and mocap publishes Stale poses, one per tick of silence, which
+/// [`LOST_TRACKING_S`] later latch the loss, ns. 100 ms: tens of frames of a lab camera
+/// (100–360 Hz), so a dropped datagram or two never counts.
+pub const CAMERA_STALE_NS: u64 = 100_000_000;
+
 /// The largest tick gap a controller integrates over in one step: a longer outage
 /// does not become one huge step.
 pub const MAX_GAP_TICKS: u64 = 100;

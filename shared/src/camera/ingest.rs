@@ -98,7 +98,7 @@ impl TickClock {
 pub struct IngestSettings {
     /// The control period, ns.
     pub period_ns: u64,
-    /// No frame for this long makes the pose stale, ns. Default 100 ms.
+    /// No frame for this long makes the pose stale, ns (normally [`crate::timing::CAMERA_STALE_NS`]).
     pub stale_after_ns: u64,
     /// Jump and order checks.
     pub validator: ValidatorSettings,

@@ -435,14 +435,14 @@ impl CameraSource for Named<ReplaySource> {
 /// Options every network source takes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct OpenOptions {
-    /// No frame for this long makes the link stale, ns. Default 100 ms.
+    /// No frame for this long makes the link stale, ns. Default [`crate::timing::CAMERA_STALE_NS`].
     pub stale_after_ns: u64,
 }
 
 impl Default for OpenOptions {
     fn default() -> Self {
         Self {
-            stale_after_ns: 100_000_000,
+            stale_after_ns: crate::timing::CAMERA_STALE_NS,
         }
     }
 }

@@ -27,7 +27,7 @@ pub const HELLO_INTERVAL_NS: u64 = 1_000_000_000;
 /// Period of the unicast keep-alive, ns.
 pub const KEEPALIVE_INTERVAL_NS: u64 = 1_000_000_000;
 /// No frame of the body for this long makes the link stale, ns (default).
-pub const STALE_AFTER_NS: u64 = 100_000_000;
+pub const STALE_AFTER_NS: u64 = crate::timing::CAMERA_STALE_NS;
 /// A frame timestamp this far behind the last one means the server restarted, s.
 const CLOCK_RESET_S: f64 = 1.0;
 

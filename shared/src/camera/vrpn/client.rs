@@ -43,7 +43,7 @@ pub const PING_INTERVAL_NS: u64 = 1_000_000_000;
 /// A link with no bytes from the server for this long is dropped, ns.
 pub const SILENCE_TIMEOUT_NS: u64 = 5_000_000_000;
 /// No report of the body for this long makes the link stale, ns (default).
-pub const STALE_AFTER_NS: u64 = 100_000_000;
+pub const STALE_AFTER_NS: u64 = crate::timing::CAMERA_STALE_NS;
 /// A TCP connect or a handshake not done in this time is retried, ns.
 pub const HANDSHAKE_TIMEOUT_NS: u64 = 3_000_000_000;
 /// First wait after a failed attempt, ns; doubles per failure.
