@@ -15,6 +15,8 @@
 //!   [`node::driver`] that runs a stage;
 //! - [`mocap`], [`drive`]: the pure logic of the mocap and driveio services
 //!   (pose validation; clamp, rate limit, watchdog, arming);
+//! - [`camera`]: camera input: VRPN and NatNet clients, the project's VRPN server,
+//!   replay of a recorded run, the camera → robot transform, the source string;
 //! - [`mcaplog`], [`logsink`]: the MCAP run log (JSON samples with JSON Schemas) and
 //!   the logger's writer thread;
 //! - [`service`]: the command-line flags every service shares;
@@ -22,6 +24,7 @@
 //! - [`timing`]: every timing contract between the processes, named once;
 //! - [`config`]: TOML loading with errors that name file, key and reason.
 
+pub mod camera;
 pub mod closed_loop;
 pub mod config;
 pub mod control;
