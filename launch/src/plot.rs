@@ -7,7 +7,11 @@
 //!   x-z, y-z, mm;
 //! - `tensions.svg`: each cable's tension setpoint over time with the f_min /
 //!   f_max lines, N (Figs. 6, 10, 13).
+//!
+//! It draws from a [`RunLog`] alone (its [`RunLog::tracking`] view and the `tension`
+//! samples) and imports nothing of `taut report`'s summary.
 
+use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
@@ -15,8 +19,9 @@ use anyhow::Context;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::report::{errors, RunData};
 use taut::mcaplog::meta;
+use taut::runlog::{RunLog, TrackPoint};
+use taut::topics;
 
 /// Most points drawn per line; longer series are thinned evenly.
 const MAX_POINTS: usize = 4000;
@@ -45,7 +50,7 @@ struct Line {
 }
 
 /// Writes the three plots into `dir` (created if needed); returns their paths.
-pub fn write_plots(data: &RunData, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+pub fn write_plots(data: &RunLog, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let files = [
         dir.join("tracking_error.svg"),
@@ -119,11 +124,26 @@ fn no_data(area: &Area<'_>, what: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn plot_errors(data: &RunData, file: &Path) -> anyhow::Result<()> {
+/// e = x_d − x (m) with trajectory time, over the points that have `actual`.
+fn errors(
+    track: &[TrackPoint],
+    actual: impl Fn(&TrackPoint) -> Option<[f64; 3]>,
+) -> Vec<(f64, [f64; 3])> {
+    track
+        .iter()
+        .filter_map(|p| {
+            let (d, x) = (p.reference_m, actual(p)?);
+            Some((p.t_traj_s, [d[0] - x[0], d[1] - x[1], d[2] - x[2]]))
+        })
+        .collect()
+}
+
+fn plot_errors(data: &RunLog, file: &Path) -> anyhow::Result<()> {
     let root = SVGBackend::new(file, (1000, 900)).into_drawing_area();
     root.fill(&WHITE)?;
-    let e = thin(&errors(data, &data.poses));
-    let et = thin(&errors(data, &data.truth));
+    let track = data.tracking();
+    let e = thin(&errors(&track, |p| p.pose_m));
+    let et = thin(&errors(&track, |p| p.truth_m));
     if e.is_empty() && et.is_empty() {
         no_data(&root, "running ticks with pose and reference")?;
         root.present()?;
@@ -158,23 +178,23 @@ fn plot_errors(data: &RunData, file: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn plot_path(data: &RunData, file: &Path) -> anyhow::Result<()> {
+fn plot_path(data: &RunLog, file: &Path) -> anyhow::Result<()> {
     let root = SVGBackend::new(file, (1500, 520)).into_drawing_area();
     root.fill(&WHITE)?;
-    let run: Vec<_> = data.running().map(|(k, r)| (k, r.position_m)).collect();
-    if run.is_empty() {
+    let track = data.tracking();
+    if track.is_empty() {
         no_data(&root, "running reference")?;
         root.present()?;
         return Ok(());
     }
-    let pts = |src: Option<&std::collections::HashMap<u64, [f64; 3]>>| -> Vec<[f64; 3]> {
-        let v: Vec<[f64; 3]> = match src {
-            None => run.iter().map(|(_, p)| *p).collect(),
-            Some(m) => run.iter().filter_map(|(k, _)| m.get(k).copied()).collect(),
-        };
-        thin(&v)
+    let pts = |f: &dyn Fn(&TrackPoint) -> Option<[f64; 3]>| -> Vec<[f64; 3]> {
+        thin(&track.iter().filter_map(f).collect::<Vec<_>>())
     };
-    let (r, m, t) = (pts(None), pts(Some(&data.poses)), pts(Some(&data.truth)));
+    let (r, m, t) = (
+        pts(&|p| Some(p.reference_m)),
+        pts(&|p| p.pose_m),
+        pts(&|p| p.truth_m),
+    );
     let names = ["x", "y", "z"];
     for (area, (a, b)) in root
         .split_evenly((1, 3))
@@ -208,32 +228,38 @@ fn plot_path(data: &RunData, file: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// f_min, f_max (N): from the run metadata, else the lab robot's.
-fn tension_bounds(data: &RunData) -> Option<(f64, f64)> {
-    let get = |k: &str| data.metadata.get(k).and_then(|v| v.parse::<f64>().ok());
+/// f_min, f_max (N): from the run metadata, else the robot attached to the log.
+fn tension_bounds(data: &RunLog) -> Option<(f64, f64)> {
+    let get = |k: &str| data.run.get(k).and_then(|v| v.parse::<f64>().ok());
     if let (Some(lo), Some(hi)) = (get(meta::F_MIN_N), get(meta::F_MAX_N)) {
         return Some((lo, hi));
     }
-    taut::robot::Robot::lab_default()
+    let robot = data.attachment("robot")?;
+    let text = String::from_utf8_lossy(&robot.data);
+    taut::robot::Robot::from_toml("the log's robot attachment", &text)
         .ok()
         .map(|r| (r.f_min_n, r.f_max_n))
 }
 
-fn plot_tensions(data: &RunData, file: &Path) -> anyhow::Result<()> {
+fn plot_tensions(data: &RunLog, file: &Path) -> anyhow::Result<()> {
     let root = SVGBackend::new(file, (1000, 600)).into_drawing_area();
     root.fill(&WHITE)?;
-    let pts: Vec<_> = data
-        .setpoints
+    let time: BTreeMap<u64, f64> = data
+        .tracking()
         .iter()
-        .filter_map(|p| {
-            data.refs
-                .get(&p.tick)
-                .filter(|r| r.phase == 1)
-                .map(|r| (r.t_traj_s, p))
-        })
+        .map(|p| (p.tick, p.t_traj_s))
+        .collect();
+    let pts: Vec<_> = data
+        .samples(&topics::TENSION)
+        .iter()
+        .filter_map(|s| time.get(&s.sample.header.tick).map(|t| (*t, &s.sample)))
         .collect();
     let pts = thin(&pts);
-    let n = pts.iter().map(|(_, p)| p.n_cables).max().unwrap_or(0);
+    let n = pts
+        .iter()
+        .map(|(_, p)| (p.n_cables as usize).min(taut::msg::MAX_CABLES))
+        .max()
+        .unwrap_or(0);
     if n == 0 {
         no_data(&root, "tension setpoints while running")?;
         root.present()?;

@@ -1,13 +1,13 @@
 //! Tests of [`super`]: kept beside it so the module stays short.
 
-#![allow(clippy::expect_used)] // a failed expectation is a failed test
-
+use super::summary::MinMax;
 use super::*;
-use taut::mcaplog::McapLog;
+use taut::mcaplog::{McapLog, TOML};
 use taut::msg::{
-    CameraFrame, DriveCommand, DriveFeedback, Header, Health, Pose, Reference, TensionSetpoint,
-    Truth, WrenchCommand,
+    CameraFrame, DriveCommand, DriveFeedback, FaultKind, Header, Health, Pose, Reference,
+    TensionSetpoint, Truth, WrenchCommand,
 };
+use taut::topics;
 
 const TICKS: u64 = 200;
 const RUN: std::ops::Range<u64> = 20..180;
@@ -27,10 +27,11 @@ fn x_d(tick: u64) -> [f64; 3] {
     [0.1 * t.sin(), 0.05 * t.cos(), 0.8 + 0.01 * t]
 }
 
-/// Pose = reference + 1 mm in x, ±2 mm in z while running; 50 mm off otherwise.
-fn x_meas(tick: u64) -> [f64; 3] {
+/// Pose = reference + 1 mm in x, ±2 mm in z while running before the fault (if any);
+/// 50 mm off otherwise.
+fn x_meas(tick: u64, fault: Option<u64>) -> [f64; 3] {
     let d = x_d(tick);
-    if !RUN.contains(&tick) {
+    if !RUN.contains(&tick) || fault.is_some_and(|f| tick >= f) {
         return [d[0] + 0.05, d[1] + 0.05, d[2] + 0.05];
     }
     let z = if tick.is_multiple_of(2) {
@@ -43,7 +44,7 @@ fn x_meas(tick: u64) -> [f64; 3] {
 
 type Ch = taut::mcaplog::ChannelId;
 
-fn write_tick(log: &mut McapLog, ch: &[Ch; 9], k: u64, pose_seq: &mut u64) {
+fn write_tick(log: &mut McapLog, ch: &[Ch; 9], k: u64, pose_seq: &mut u64, fault: Option<u64>) {
     let now = k * 1_000_000 + 500_000;
     let running = RUN.contains(&k);
     let cam = CameraFrame {
@@ -54,7 +55,7 @@ fn write_tick(log: &mut McapLog, ch: &[Ch; 9], k: u64, pose_seq: &mut u64) {
     if !DROPPED_POSES.contains(&k) {
         let p = Pose {
             header: hdr(*pose_seq, k, 20),
-            position_m: x_meas(k),
+            position_m: x_meas(k, fault),
             ..Default::default()
         };
         log.write(ch[1], &p, now).expect("pose");
@@ -135,32 +136,53 @@ fn write_tick(log: &mut McapLog, ch: &[Ch; 9], k: u64, pose_seq: &mut u64) {
                 ..Default::default()
             };
             h.set_name(name);
+            // driveio latches a drive watchdog at the fault tick and beats it on.
+            if let Some(f) = fault.filter(|f| *name == "driveio" && k >= *f) {
+                h.fault = FaultKind::DriveWatchdog.wire();
+                h.fault_tick = f;
+                h.fault_time_ns = f * 1_000_000 + 500_000;
+                h.fault_value = 52.0;
+            }
             log.write(ch[8], &h, now).expect("health");
         }
     }
 }
 
 fn synthetic_log(path: &Path) {
+    synthetic_log_with(path, None);
+}
+
+/// The synthetic run; with `fault`, driveio latches a drive watchdog at that tick and the
+/// pose is 50 mm off from then on.
+fn synthetic_log_with(path: &Path, fault: Option<u64>) {
     let meta = [
         ("robot", "lab".to_string()),
         ("f_min_n", "5".into()),
         ("f_max_n", "100".into()),
+        ("robot_file", "builtin:lab-6c3d".into()),
     ];
     let mut log = McapLog::create(path, &meta).expect("create");
+    log.attach("robot", TOML, taut::robot::LAB_6C3D.as_bytes())
+        .expect("attach");
     let ch = [
-        log.channel::<CameraFrame>(T_CAMERA).expect("ch"),
-        log.channel::<Pose>(T_POSE).expect("ch"),
-        log.channel::<Reference>(T_REFERENCE).expect("ch"),
-        log.channel::<WrenchCommand>(T_WRENCH[0]).expect("ch"),
-        log.channel::<TensionSetpoint>(T_TENSION).expect("ch"),
-        log.channel::<DriveCommand>(T_DRIVE_COMMAND).expect("ch"),
-        log.channel::<DriveFeedback>(T_DRIVE_FEEDBACK).expect("ch"),
-        log.channel::<Truth>(T_TRUTH).expect("ch"),
-        log.channel::<Health>(T_HEALTH).expect("ch"),
+        log.channel::<CameraFrame>(topics::CAMERA.name).expect("ch"),
+        log.channel::<Pose>(topics::POSE.name).expect("ch"),
+        log.channel::<Reference>(topics::REFERENCE.name)
+            .expect("ch"),
+        log.channel::<WrenchCommand>(topics::WRENCH_A.name)
+            .expect("ch"),
+        log.channel::<TensionSetpoint>(topics::TENSION.name)
+            .expect("ch"),
+        log.channel::<DriveCommand>(topics::DRIVE_COMMAND.name)
+            .expect("ch"),
+        log.channel::<DriveFeedback>(topics::DRIVE_FEEDBACK.name)
+            .expect("ch"),
+        log.channel::<Truth>(topics::SIM_TRUTH.name).expect("ch"),
+        log.channel::<Health>(topics::HEALTH.name).expect("ch"),
     ];
     let mut pose_seq = 0;
     for k in 0..TICKS {
-        write_tick(&mut log, &ch, k, &mut pose_seq);
+        write_tick(&mut log, &ch, k, &mut pose_seq, fault);
     }
     log.finish().expect("finish");
 }
@@ -173,6 +195,11 @@ fn scratch(name: &str) -> PathBuf {
 
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() < 1e-6
+}
+
+/// Within the HDR histogram's precision (three significant digits).
+fn near(got: f64, want: f64) -> bool {
+    (got - want).abs() <= want.abs() * 1e-3
 }
 
 #[test]
@@ -209,11 +236,17 @@ fn latency_percentiles_and_hops_come_out_as_constructed() {
     let s = summarize(&path).expect("summary");
     // Drive-command latencies are 1..=100 µs, each twice.
     let l = s.latency_us.expect("latency");
-    assert_eq!((l.p50, l.p99, l.max, l.n), (50.0, 99.0, 100.0, TICKS));
+    assert_eq!(l.n, TICKS);
+    for (got, want) in [(l.p50, 50.0), (l.p99, 99.0), (l.max, 100.0), (l.min, 1.0)] {
+        assert!(near(got, want), "{got} vs {want}: {l:?}");
+    }
     for hop in ["camera->pose", "pose->wrench", "wrench->tension"] {
         let h = s.latency_hops_us[hop];
-        assert_eq!((h.p50, h.max), (10.0, 10.0), "{hop}");
+        assert!(near(h.p50, 10.0) && near(h.max, 10.0), "{hop}: {h:?}");
     }
+    // The same figures as the one percentile implementation gives for the same values.
+    let values: Vec<f64> = (0..TICKS).map(|k| (k % 100 + 1) as f64).collect();
+    assert_eq!(Some(l), taut::stats::percentiles_us(&values));
     // Two poses were dropped, so that hop has two fewer ticks.
     assert_eq!(s.latency_hops_us["camera->pose"].n, TICKS - 2);
     let _ = std::fs::remove_dir_all(&dir);
@@ -225,16 +258,21 @@ fn gaps_are_counted_and_restarts_and_other_publishers_are_not_gaps() {
     let path = dir.join("run.mcap");
     synthetic_log(&path);
     let s = summarize(&path).expect("summary");
-    assert_eq!(s.seq_gaps[T_POSE], 2);
-    assert_eq!(s.seq[T_POSE].gaps, 1);
-    assert_eq!(s.seq[T_POSE].samples, TICKS - 2);
-    assert_eq!(s.seq_gaps[T_WRENCH[0]], 0);
+    let (pose, wrench, health) = (
+        topics::POSE.name,
+        topics::WRENCH_A.name,
+        topics::HEALTH.name,
+    );
+    assert_eq!(s.seq_gaps[pose], 2);
+    assert_eq!(s.seq[pose].gaps, 1);
+    assert_eq!(s.seq[pose].samples, TICKS - 2);
+    assert_eq!(s.seq_gaps[wrench], 0);
     // The restarted controller has a new id: a second publisher, not a gap.
-    assert_eq!(s.seq[T_WRENCH[0]].resets, 0);
-    assert_eq!(s.seq[T_WRENCH[0]].publishers, 2);
-    assert_eq!(s.seq[T_HEALTH].publishers, 2);
-    assert_eq!(s.seq_gaps[T_HEALTH], 0);
-    assert_eq!(s.seq_gaps[T_TENSION], 0);
+    assert_eq!(s.seq[wrench].resets, 0);
+    assert_eq!(s.seq[wrench].publishers, 2);
+    assert_eq!(s.seq[health].publishers, 2);
+    assert_eq!(s.seq_gaps[health], 0);
+    assert_eq!(s.seq_gaps[topics::TENSION.name], 0);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -288,7 +326,7 @@ fn plots_are_written_for_a_run() {
     let dir = scratch("plots");
     let path = dir.join("run.mcap");
     synthetic_log(&path);
-    let data = collect(&path).expect("collect");
+    let data = RunLog::read(&path).expect("read");
     let files = crate::plot::write_plots(&data, &dir.join("plots")).expect("plots");
     assert_eq!(files.len(), 3);
     for f in &files {
@@ -301,5 +339,94 @@ fn plots_are_written_for_a_run() {
     }
     let tensions = std::fs::read_to_string(&files[2]).expect("svg");
     assert!(tensions.contains("cable 6") && tensions.contains("f_max"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_fault_is_named_first_and_tracking_covers_only_the_ticks_before_it() {
+    let dir = scratch("fault");
+    let path = dir.join("run.mcap");
+    const FAULT: u64 = 120;
+    synthetic_log_with(&path, Some(FAULT));
+    let s = summarize(&path).expect("summary");
+    assert_eq!(s.faults.len(), 1, "{:?}", s.faults);
+    let f = &s.faults[0];
+    assert_eq!(
+        (f.node.as_str(), f.kind, f.tick),
+        ("driveio", FaultKind::DriveWatchdog, FAULT)
+    );
+    assert_eq!(f.reason, "drive watchdog: no setpoint for 52 ms");
+    // The run started moving at tick 20 (its measurement at 20 ms): latched 100.5 ms later.
+    assert!(close(f.time_s.expect("time"), 0.1005), "{:?}", f.time_s);
+    assert_eq!(s.rmse_before_tick, Some(FAULT));
+    // The ticks after the fault are 50 mm off; the figures leave them out.
+    let r = s.rmse_mm.expect("rmse");
+    assert!(close(r.x, 1.0) && close(r.z, 2.0), "{r:?}");
+    assert_eq!(s.rmse_ticks, FAULT - RUN.start - DROPPED_POSES.len() as u64);
+    assert_eq!(s.ticks, RUN.end - RUN.start - DROPPED_POSES.len() as u64);
+    let text = format_summary(&s);
+    let first = text.lines().next().unwrap_or_default();
+    assert_eq!(
+        first,
+        "FAULT          driveio latched at tick 120, t = 0.101 s: drive watchdog: no setpoint \
+         for 52 ms"
+    );
+    assert!(
+        text.contains("over the 98 ticks before the first fault (tick 120)"),
+        "{text}"
+    );
+    let json = serde_json::to_value(&s).expect("json");
+    assert_eq!(json["faults"][0]["kind"], "drive-watchdog");
+    assert_eq!(json["faults"][0]["node"], "driveio");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_clean_run_has_an_empty_faults_list_and_lists_its_attachments() {
+    let dir = scratch("clean");
+    let path = dir.join("run.mcap");
+    synthetic_log(&path);
+    let s = summarize(&path).expect("summary");
+    assert!(s.faults.is_empty() && s.rmse_before_tick.is_none());
+    let json = serde_json::to_value(&s).expect("json");
+    assert_eq!(json["faults"], serde_json::json!([]));
+    assert_eq!(s.attachments.len(), 1);
+    assert_eq!(s.attachments[0].source.as_deref(), Some("builtin:lab-6c3d"));
+    let text = format_summary(&s);
+    assert!(text.starts_with("run log "), "{text}");
+    assert!(
+        text.contains("attached     robot (application/toml, "),
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_taut_log_without_samples_has_no_summary_and_says_so() {
+    let dir = scratch("empty");
+    let path = dir.join("run.mcap");
+    let mut log = McapLog::create(&path, &[("robot", "lab".into())]).expect("create");
+    log.attach("gains", TOML, b"x = 1\n").expect("attach");
+    log.finish().expect("finish");
+    let e = summarize(&path).expect_err("no samples").to_string();
+    assert!(
+        e.contains("is a taut run log (robot `lab`) with no samples"),
+        "{e}"
+    );
+    assert!(e.contains("no summary can be made"), "{e}");
+    // Its files can still be taken out of it, with the way to rerun.
+    let out = dir.join("files");
+    let read = RunLog::read(&path).expect("read");
+    extract(&read, &out, false).expect("extract");
+    assert_eq!(
+        std::fs::read(out.join("gains.toml")).expect("gains"),
+        b"x = 1\n"
+    );
+    let files = [("gains", out.join("gains.toml"))];
+    let cmd = rerun_command(&read, &files);
+    assert_eq!(
+        cmd,
+        format!("taut up --gains {}", out.join("gains.toml").display())
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -11,8 +11,10 @@
 //! - [`node`]: the node runtime every service is built on (iceoryx2);
 //! - [`mocap`], [`drive`]: the pure logic of the mocap and driveio services
 //!   (pose validation; clamp, rate limit, watchdog, arming);
-//! - [`mcaplog`], [`logsink`]: the MCAP run log (JSON samples with JSON Schemas) and
-//!   the logger's writer thread;
+//! - [`mcaplog`], [`logsink`], [`logger`]: the MCAP run log (JSON samples with JSON
+//!   Schemas, attachments), the logger's writer thread, and the logger service's logic;
+//! - [`runlog`]: the one reader of a run log: typed samples by topic, attachments,
+//!   completeness, and the views `taut report`, the tests and the bench share;
 //! - [`service`]: the command-line flags every service shares;
 //! - [`stats`]: the one percentile implementation (HDR histogram);
 //! - [`timing`]: every timing contract between the processes, named once;
@@ -23,6 +25,7 @@ pub mod config;
 pub mod control;
 pub mod drive;
 pub mod kinematics;
+pub mod logger;
 pub mod logsink;
 pub mod mcaplog;
 pub mod mocap;
@@ -30,6 +33,7 @@ pub mod msg;
 pub mod node;
 pub mod plant;
 pub mod robot;
+pub mod runlog;
 pub mod service;
 pub mod stats;
 pub mod tension;

@@ -104,27 +104,25 @@ impl LogSink {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mcaplog::read_log;
     use crate::msg::Pose;
+    use crate::runlog::RunLog;
 
     #[test]
     fn samples_submitted_are_written_and_readable() {
         let dir = std::env::temp_dir().join(format!("taut-sink-{}", std::process::id()));
         let path = dir.join("a.mcap");
-        let mut log = McapLog::create(&path, &[]).unwrap_or_else(|e| panic!("{e}"));
-        let ch = log
-            .channel::<Pose>("pose")
-            .unwrap_or_else(|e| panic!("{e}"));
+        let mut log = McapLog::create(&path, &[]).unwrap();
+        let ch = log.channel::<Pose>("pose").unwrap();
         let sink = LogSink::start(log, 1024);
         for i in 0..500u64 {
             let mut p = Pose::default();
             p.header.seq = i;
             assert!(sink.submit(ch, p, i));
         }
-        let stats = sink.finish().unwrap_or_else(|e| panic!("{e}"));
+        let stats = sink.finish().unwrap();
         assert_eq!(stats.messages.get("pose"), Some(&500));
-        let data = read_log(&path).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(data.topics.get("pose").map(|t| t.messages.len()), Some(500));
+        let log = RunLog::read(&path).unwrap();
+        assert_eq!(log.samples(&crate::topics::POSE).len(), 500);
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -133,12 +131,9 @@ mod tests {
         // A channel id of another log is unknown to this one: its first write fails, as a
         // full disk would; the sink must report that error and count every sample.
         let dir = std::env::temp_dir().join(format!("taut-sink-err-{}", std::process::id()));
-        let mut other =
-            McapLog::create(&dir.join("other.mcap"), &[]).unwrap_or_else(|e| panic!("{e}"));
-        let ch = other
-            .channel::<Pose>("pose")
-            .unwrap_or_else(|e| panic!("{e}"));
-        let log = McapLog::create(&dir.join("b.mcap"), &[]).unwrap_or_else(|e| panic!("{e}"));
+        let mut other = McapLog::create(&dir.join("other.mcap"), &[]).unwrap();
+        let ch = other.channel::<Pose>("pose").unwrap();
+        let log = McapLog::create(&dir.join("b.mcap"), &[]).unwrap();
         let sink = LogSink::start(log, 1024);
         let counters = sink.counters.clone();
         let mut accepted = 0u64;

@@ -12,13 +12,15 @@
 //! the file regularly (every [`LogOptions::chunk_bytes`] of JSON, or every
 //! [`LogOptions::flush_interval_ns`] of log time), so a run that ends without
 //! `finish` (a crash, `kill -9`, a full disk) still leaves every flushed chunk
-//! readable by [`read_log`] / [`scan_log`].
+//! readable. This module only writes; [`crate::runlog`] is the one reader.
 //!
 //! A write error latches: the log stops writing and every later call returns
 //! [`LogError::Failed`], so the logger can count the drops and carry on.
 //!
 //! The run's description (robot, law, trajectory, rate, taut version) is a
-//! metadata record named [`RUN_METADATA`], written before the first message.
+//! metadata record named [`RUN_METADATA`], written before the first message. The files
+//! the run was made from (robot, gains, launch file, trajectory) are stored whole as
+//! MCAP attachments ([`McapLog::attach`]), so the log alone is enough to rerun the run.
 
 use std::any::TypeId;
 use std::collections::{BTreeMap, HashMap};
@@ -26,7 +28,7 @@ use std::fs::{self, File};
 use std::io::{self, BufWriter};
 use std::path::{Path, PathBuf};
 
-use mcap::records::{MessageHeader, Metadata, Record};
+use mcap::records::{MessageHeader, Metadata};
 use mcap::{McapError, WriteOptions, Writer};
 
 use crate::msg::Sample;
@@ -49,9 +51,17 @@ pub mod meta {
     pub const F_MIN_N: &str = "f_min_n";
     /// Upper tension bound, N (drawn in the tension plot).
     pub const F_MAX_N: &str = "f_max_n";
+    /// Gains: `sim`, `exp` or the gains file.
+    pub const GAINS: &str = "gains";
     /// taut's version, added by the writer.
     pub const TAUT_VERSION: &str = "taut_version";
 }
+
+/// Names of the attachments a run log may hold: the files the run was made from.
+pub const ATTACHMENTS: [&str; 5] = ["robot", "gains", "launch", "trajectory", "plant"];
+
+/// Media type of a TOML attachment.
+pub const TOML: &str = "application/toml";
 
 /// Message encoding of every channel.
 pub const MESSAGE_ENCODING: &str = "json";
@@ -67,12 +77,12 @@ const PROFILE: &str = "";
 pub enum LogError {
     /// The log's directory could not be created (a parent is a file, or the
     /// file system is read-only or not permitted).
-    #[error("cannot create the log directory for {path}: {source}")]
-    CreateDir { path: PathBuf, source: io::Error },
+    #[error("cannot create the log directory for {path}: {error}")]
+    CreateDir { path: PathBuf, error: io::Error },
     /// The log file could not be created (read-only directory or file system,
     /// permission denied, ...).
-    #[error("cannot create log file {path}: {source}")]
-    Create { path: PathBuf, source: io::Error },
+    #[error("cannot create log file {path}: {error}")]
+    Create { path: PathBuf, error: io::Error },
     /// The disk (or quota) is full. Writing has stopped; every chunk flushed
     /// before stays readable.
     #[error(
@@ -80,17 +90,17 @@ pub enum LogError {
     )]
     DiskFull { path: PathBuf },
     /// Any other error while writing (I/O or MCAP encoding).
-    #[error("cannot write log file {path}: {source}")]
-    Write { path: PathBuf, source: McapError },
+    #[error("cannot write log file {path}: {error}")]
+    Write { path: PathBuf, error: McapError },
     /// An earlier write failed; the log no longer writes (the message is dropped).
     #[error("log file {path} stopped after an earlier write error; message dropped")]
     Failed { path: PathBuf },
     /// A sample could not be encoded as JSON.
-    #[error("cannot encode a sample for {topic} in {path} as JSON: {source}")]
+    #[error("cannot encode a sample for {topic} in {path} as JSON: {error}")]
     Encode {
         path: PathBuf,
         topic: String,
-        source: serde_json::Error,
+        error: serde_json::Error,
     },
     /// The topic was already registered with another sample type, or a
     /// channel id was used with a type other than the one it was made for.
@@ -104,12 +114,6 @@ pub enum LogError {
     /// The channel id was not made by this log.
     #[error("channel id {id} is not a channel of {path}")]
     UnknownChannel { path: PathBuf, id: u16 },
-    /// The log file could not be opened or read.
-    #[error("cannot read log file {path}: {source}")]
-    Open { path: PathBuf, source: io::Error },
-    /// The file is not an MCAP file (bad magic or an unreadable start).
-    #[error("{path} is not a readable MCAP file: {source}")]
-    Format { path: PathBuf, source: McapError },
 }
 
 /// Tuning of the writer. The defaults suit a 1 kHz run with ~10 topics.
@@ -148,6 +152,8 @@ pub struct LogStats {
     pub bytes: u64,
     /// Chunks written.
     pub chunks: u32,
+    /// Attachments stored.
+    pub attachments: u32,
 }
 
 struct ChannelInfo {
@@ -168,6 +174,7 @@ pub struct McapLog {
     unflushed_bytes: u64,
     last_flush_ns: Option<u64>,
     failed: bool,
+    attachments: u32,
 }
 
 impl McapLog {
@@ -186,14 +193,14 @@ impl McapLog {
     ) -> Result<Self, LogError> {
         let p = path.to_path_buf();
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            fs::create_dir_all(dir).map_err(|source| LogError::CreateDir {
+            fs::create_dir_all(dir).map_err(|error| LogError::CreateDir {
                 path: p.clone(),
-                source,
+                error,
             })?;
         }
-        let file = File::create(path).map_err(|source| LogError::Create {
+        let file = File::create(path).map_err(|error| LogError::Create {
             path: p.clone(),
-            source,
+            error,
         })?;
         let writer = WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -214,6 +221,7 @@ impl McapLog {
             unflushed_bytes: 0,
             last_flush_ns: None,
             failed: false,
+            attachments: 0,
         };
         log.write_run_metadata(metadata)?;
         Ok(log)
@@ -315,11 +323,11 @@ impl McapLog {
             return Err(self.mismatch(&topic, &registered, &requested));
         }
         self.buf.clear();
-        if let Err(source) = serde_json::to_writer(&mut self.buf, sample) {
+        if let Err(error) = serde_json::to_writer(&mut self.buf, sample) {
             return Err(LogError::Encode {
                 path: self.path.clone(),
                 topic: info.topic.clone(),
-                source,
+                error,
             });
         }
         let h = sample.header();
@@ -346,6 +354,29 @@ impl McapLog {
             self.flush()?;
         }
         Ok(())
+    }
+
+    /// Stores a file in the log as an MCAP attachment called `name` (`robot`, `gains`,
+    /// `launch`, `trajectory`, `plant`) with its media type (`application/toml`), and puts
+    /// it on disk at once, so even a run that crashes keeps it.
+    pub fn attach(&mut self, name: &str, media_type: &str, bytes: &[u8]) -> Result<(), LogError> {
+        if self.failed {
+            return Err(LogError::Failed {
+                path: self.path.clone(),
+            });
+        }
+        let now = crate::node::now_ns();
+        let attachment = mcap::Attachment {
+            log_time: now,
+            create_time: now,
+            name: name.to_string(),
+            media_type: media_type.to_string(),
+            data: std::borrow::Cow::Borrowed(bytes),
+        };
+        let r = self.writer.attach(&attachment);
+        self.check(r)?;
+        self.attachments += 1;
+        self.flush()
     }
 
     /// Closes the current chunk and writes it to the file. Everything written
@@ -385,6 +416,7 @@ impl McapLog {
             messages,
             bytes,
             chunks,
+            attachments: self.attachments,
         })
     }
 
@@ -416,7 +448,7 @@ fn write_error(path: &Path, e: McapError) -> LogError {
     }
     LogError::Write {
         path: path.to_path_buf(),
-        source: e,
+        error: e,
     }
 }
 
@@ -424,166 +456,6 @@ fn write_error(path: &Path, e: McapError) -> LogError {
 pub fn schema_json<T: schemars::JsonSchema>() -> String {
     let schema = schemars::schema_for!(T);
     serde_json::to_string(&schema).unwrap_or_else(|_| "{}".to_string())
-}
-
-/// One message read from a log.
-#[derive(Debug, Clone, Copy)]
-pub struct LogMessage<'a> {
-    /// Topic (channel name).
-    pub topic: &'a str,
-    /// Schema name (the sample type's name).
-    pub schema_name: &'a str,
-    /// MCAP sequence: `header.seq` as u32.
-    pub sequence: u32,
-    /// The logger's receive time, monotonic ns.
-    pub log_time_ns: u64,
-    /// `header.t_pub_ns`.
-    pub publish_time_ns: u64,
-    /// The JSON text of the sample.
-    pub data: &'a [u8],
-}
-
-impl LogMessage<'_> {
-    /// Decodes the sample as JSON into any type whose fields match (unknown
-    /// fields are ignored unless `T` denies them).
-    pub fn decode<T: serde::de::DeserializeOwned>(&self) -> Result<T, serde_json::Error> {
-        serde_json::from_slice(self.data)
-    }
-}
-
-/// What [`scan_log`] found besides the messages.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ScanInfo {
-    /// Metadata records by name ([`RUN_METADATA`] describes the run).
-    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
-    /// Messages read.
-    pub messages: u64,
-    /// Why reading stopped early, when it did: the file was not finished
-    /// (crash, full disk) or is damaged. Every message before is delivered.
-    pub truncated: Option<String>,
-}
-
-/// Reads every message of the log at `path` in file order and hands it to
-/// `f`. A file that was never finished is read up to its last complete
-/// chunk; [`ScanInfo::truncated`] then says why reading stopped.
-pub fn scan_log(path: &Path, mut f: impl FnMut(LogMessage<'_>)) -> Result<ScanInfo, LogError> {
-    let p = path.to_path_buf();
-    let buf = fs::read(path).map_err(|source| LogError::Open {
-        path: p.clone(),
-        source,
-    })?;
-    if !buf.starts_with(mcap::MAGIC) {
-        return Err(LogError::Format {
-            path: p,
-            source: McapError::BadMagic,
-        });
-    }
-    let mut info = ScanInfo {
-        metadata: read_metadata(&buf),
-        ..ScanInfo::default()
-    };
-    let opts = mcap::read::Options::IgnoreEndMagic.into();
-    let stream = mcap::MessageStream::new_with_options(&buf, opts)
-        .map_err(|source| LogError::Format { path: p, source })?;
-    for m in stream {
-        match m {
-            Ok(m) => {
-                let schema_name = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
-                f(LogMessage {
-                    topic: &m.channel.topic,
-                    schema_name,
-                    sequence: m.sequence,
-                    log_time_ns: m.log_time,
-                    publish_time_ns: m.publish_time,
-                    data: &m.data,
-                });
-                info.messages += 1;
-            }
-            Err(e) => {
-                info.truncated = Some(e.to_string());
-                break;
-            }
-        }
-    }
-    Ok(info)
-}
-
-/// Metadata records found by a linear scan (works on unfinished files too).
-fn read_metadata(buf: &[u8]) -> BTreeMap<String, BTreeMap<String, String>> {
-    let mut out = BTreeMap::new();
-    let opts = mcap::read::Options::IgnoreEndMagic.into();
-    let Ok(reader) = mcap::read::LinearReader::new_with_options(buf, opts) else {
-        return out;
-    };
-    for rec in reader {
-        match rec {
-            Ok(Record::Metadata(m)) => {
-                out.insert(m.name, m.metadata);
-            }
-            Ok(Record::DataEnd(_)) | Err(_) => break,
-            Ok(_) => {}
-        }
-    }
-    out
-}
-
-/// One message of a [`LogData`], decoded to JSON.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LoggedMessage {
-    /// MCAP sequence: `header.seq` as u32.
-    pub sequence: u32,
-    /// The logger's receive time, monotonic ns.
-    pub log_time_ns: u64,
-    /// `header.t_pub_ns`.
-    pub publish_time_ns: u64,
-    /// The sample (NaN and infinities, which JSON lacks, read as `null`).
-    pub value: serde_json::Value,
-}
-
-/// The messages of one topic, in file order.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct TopicLog {
-    /// Schema name: the sample type's name.
-    pub schema_name: String,
-    /// The messages.
-    pub messages: Vec<LoggedMessage>,
-}
-
-/// A whole log in memory. For long runs prefer [`scan_log`].
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct LogData {
-    /// Metadata records by name.
-    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
-    /// Messages per topic.
-    pub topics: BTreeMap<String, TopicLog>,
-    /// Messages whose JSON could not be parsed (should stay 0).
-    pub undecodable: u64,
-    /// See [`ScanInfo::truncated`].
-    pub truncated: Option<String>,
-}
-
-/// Reads the whole log at `path` into memory, every sample as JSON.
-pub fn read_log(path: &Path) -> Result<LogData, LogError> {
-    let mut data = LogData::default();
-    let info = scan_log(path, |m| {
-        let Ok(value) = serde_json::from_slice(m.data) else {
-            data.undecodable += 1;
-            return;
-        };
-        let topic = data.topics.entry(m.topic.to_string()).or_default();
-        if topic.schema_name.is_empty() {
-            topic.schema_name = m.schema_name.to_string();
-        }
-        topic.messages.push(LoggedMessage {
-            sequence: m.sequence,
-            log_time_ns: m.log_time_ns,
-            publish_time_ns: m.publish_time_ns,
-            value,
-        });
-    })?;
-    data.metadata = info.metadata;
-    data.truncated = info.truncated;
-    Ok(data)
 }
 
 #[cfg(test)]

@@ -1,9 +1,9 @@
 //! Tests of [`super`]: kept beside it so the module stays short.
 
-#![allow(clippy::expect_used)] // a failed expectation is a failed test
-
 use super::*;
 use crate::msg::{Header, Pose, Reference, TensionSetpoint, WrenchCommand};
+use crate::runlog::RunLog;
+use crate::topics;
 use serde_json::Value;
 
 /// A fresh, empty directory under the system temp dir.
@@ -84,32 +84,26 @@ fn every_sample_field_and_sequence_round_trips_through_the_log() {
     assert!(stats.chunks > 1, "256 KiB chunks: {} chunks", stats.chunks);
     assert_eq!(stats.bytes, fs::metadata(&path).expect("stat").len());
 
-    let data = read_log(&path).expect("read");
-    assert_eq!(data.truncated, None);
-    assert_eq!(data.undecodable, 0);
-    let run = &data.metadata[RUN_METADATA];
-    assert_eq!(run["robot"], "lab");
-    assert_eq!(run["law"], "smc-ht");
-    assert_eq!(run["taut_version"], env!("CARGO_PKG_VERSION"));
-    let poses = &data.topics["pose"];
-    assert_eq!(poses.schema_name, "Pose");
-    assert_eq!(poses.messages.len() as u64, N);
-    for (seq, m) in poses.messages.iter().enumerate() {
+    let log = RunLog::read(&path).expect("read");
+    assert!(log.is_complete(), "{:?}", log.unfinished);
+    assert_eq!(log.run["robot"], "lab");
+    assert_eq!(log.run["law"], "smc-ht");
+    assert_eq!(log.run["taut_version"], env!("CARGO_PKG_VERSION"));
+    let poses = log.samples(&topics::POSE);
+    assert_eq!(poses.len() as u64, N);
+    for (seq, m) in poses.iter().enumerate() {
         let want = pose(seq as u64);
-        assert_eq!(m.value, serde_json::to_value(want).expect("json"));
-        assert_eq!(m.sequence, seq as u32);
+        assert_eq!(m.sample, want);
         assert_eq!(m.publish_time_ns, want.header.t_pub_ns);
         assert_eq!(m.log_time_ns, 10_000_000 + seq as u64 * 1_000_000);
     }
-    let tensions = &data.topics["tension"];
-    assert_eq!(tensions.schema_name, "TensionSetpoint");
-    for (seq, m) in tensions.messages.iter().enumerate() {
-        assert_eq!(
-            m.value,
-            serde_json::to_value(tension(seq as u64)).expect("json")
-        );
+    let tensions = log.samples(&topics::TENSION);
+    assert_eq!(tensions.len() as u64, N);
+    for (seq, m) in tensions.iter().enumerate() {
+        assert_eq!(m.sample, tension(seq as u64));
     }
-    assert_eq!(data.topics["wrench/a"].schema_name, "WrenchCommand");
+    assert_eq!(log.samples(&topics::WRENCH_A).len() as u64, N / 10);
+    assert_eq!(log.messages["wrench/a"], N / 10);
     let _ = fs::remove_dir_all(&dir);
 }
 
@@ -195,6 +189,8 @@ fn create_under_a_file_fails_naming_the_path() {
     let path = blocker.join("sub").join("run.mcap");
     let err = McapLog::create(&path, &[]).err().expect("must fail");
     assert!(matches!(err, LogError::CreateDir { .. }), "{err:?}");
+    // The reason is in the message once, and is no separate source (printed twice).
+    assert!(std::error::Error::source(&err).is_none());
     assert!(
         err.to_string().contains(&path.display().to_string()),
         "{err}"
@@ -257,12 +253,15 @@ fn an_unfinished_log_keeps_every_flushed_chunk_readable() {
     }
     // A crash: nothing after the flush reaches the file, no summary is written.
     std::mem::forget(log);
-    let data = read_log(&path).expect("read");
-    assert!(data.truncated.is_some());
-    assert_eq!(data.metadata[RUN_METADATA]["robot"], "lab");
-    let msgs = &data.topics["pose"].messages;
+    let read = RunLog::read(&path).expect("read");
+    assert!(read.unfinished.is_some());
+    assert_eq!(read.run["robot"], "lab");
+    let msgs = read.samples(&topics::POSE);
     assert_eq!(msgs.len(), 100);
-    assert!(msgs.iter().enumerate().all(|(i, m)| m.sequence == i as u32));
+    assert!(msgs
+        .iter()
+        .enumerate()
+        .all(|(i, m)| m.sample.header.seq == i as u64));
 
     // Cut the file in the middle of a later chunk: the earlier chunks stay readable.
     let full = dir.join("full.mcap");
@@ -270,25 +269,30 @@ fn an_unfinished_log_keeps_every_flushed_chunk_readable() {
     let bytes = fs::read(&full).expect("read");
     let cut = dir.join("cut.mcap");
     fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write");
-    let data = read_log(&cut).expect("read cut");
-    assert!(data.truncated.is_some());
-    let n = data.topics["pose"].messages.len() as u64;
+    let read = RunLog::read(&cut).expect("read cut");
+    assert!(read.unfinished.is_some());
+    let n = read.samples(&topics::POSE).len() as u64;
     assert!(n > 0 && n < N, "{n} poses survive the cut");
     let _ = fs::remove_dir_all(&dir);
 }
 
 #[test]
-fn a_file_that_is_not_mcap_is_a_format_error() {
-    let dir = scratch("notmcap");
-    fs::create_dir_all(&dir).expect("mkdir");
-    let path = dir.join("x.mcap");
-    fs::write(&path, b"not an mcap file at all").expect("write");
-    let err = read_log(&path).err();
-    assert!(matches!(err, Some(LogError::Format { .. })), "{err:?}");
-    let missing = read_log(&dir.join("missing.mcap")).err();
-    assert!(
-        matches!(missing, Some(LogError::Open { .. })),
-        "{missing:?}"
-    );
+fn attachments_are_stored_whole_and_survive_a_crash() {
+    let dir = scratch("attach");
+    let path = dir.join("run.mcap");
+    let mut log = McapLog::create(&path, &[]).expect("create");
+    let robot = crate::robot::LAB_6C3D.as_bytes();
+    log.attach("robot", TOML, robot).expect("attach");
+    log.attach("gains", TOML, b"[smc_ht]\n").expect("attach");
+    let ch = log.channel::<Pose>("pose").expect("channel");
+    log.write(ch, &pose(0), 0).expect("write");
+    // A crash before finish: the attachments were put on disk when they were made.
+    std::mem::forget(log);
+    let read = RunLog::read(&path).expect("read");
+    assert!(read.unfinished.is_some());
+    let a = read.attachment("robot").expect("robot attached");
+    assert_eq!((a.data.as_slice(), a.media_type.as_str()), (robot, TOML));
+    assert_eq!(a.file_name(), "robot.toml");
+    assert_eq!(read.attachments.len(), 2);
     let _ = fs::remove_dir_all(&dir);
 }

@@ -635,9 +635,18 @@ impl Health {
     }
 }
 
-/// Every sample type starts with a [`Header`]; this gives generic code access to it.
+/// Every sample type starts with a [`Header`]; this gives generic code access to it. The
+/// bounds let generic code log a sample and read it back ([`crate::runlog`]).
 pub trait Sample:
-    Copy + Send + core::fmt::Debug + Serialize + JsonSchema + ZeroCopySend + 'static
+    Copy
+    + Send
+    + Sync
+    + core::fmt::Debug
+    + Serialize
+    + serde::de::DeserializeOwned
+    + JsonSchema
+    + ZeroCopySend
+    + 'static
 {
     fn header(&self) -> &Header;
     fn header_mut(&mut self) -> &mut Header;

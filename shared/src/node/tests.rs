@@ -168,7 +168,13 @@ fn a_different_layout_of_a_topic_refuses_to_connect() {
     use crate::msg::{Header, Sample};
     use crate::topics::{Qos, Topic};
     #[derive(
-        Debug, Clone, Copy, iceoryx2::prelude::ZeroCopySend, serde::Serialize, schemars::JsonSchema,
+        Debug,
+        Clone,
+        Copy,
+        iceoryx2::prelude::ZeroCopySend,
+        serde::Serialize,
+        serde::Deserialize,
+        schemars::JsonSchema,
     )]
     #[type_name("taut.Pose.v1")]
     #[repr(C)]
