@@ -17,8 +17,10 @@
 //! ```
 //!
 //! Arguments may use the placeholders `{robot}`, `{law}`, `{trajectory}`,
-//! `{gains}`, `{rate}`, `{log}`, `{lockstep}` (→ `--lockstep` or dropped) and
-//! `{standby}`; an argument that expands to nothing is dropped.
+//! `{gains}`, `{rate}`, `{log}`, `{lockstep}` (→ `--lockstep` or dropped),
+//! `{standby}`, and the logger's `{robot_attach}`, `{gains_attach}`, `{launch_attach}`,
+//! `{trajectory_attach}` (→ `--attach=NAME=PATH`, or dropped when the run has no such
+//! file); an argument that expands to nothing is dropped.
 
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -190,6 +192,10 @@ impl Launch {
             "{log}",
             "{lockstep}",
             "{standby}",
+            "{robot_attach}",
+            "{gains_attach}",
+            "{launch_attach}",
+            "{trajectory_attach}",
         ];
         for (i, p) in file.process.iter().enumerate() {
             let key = |k: &str| format!("process[{i}].{k}");
@@ -254,6 +260,11 @@ pub struct Vars {
     pub rate: String,
     pub log: String,
     pub lockstep: bool,
+    /// The logger's `--attach=NAME=PATH` arguments ("" = nothing to attach).
+    pub robot_attach: String,
+    pub gains_attach: String,
+    pub launch_attach: String,
+    pub trajectory_attach: String,
 }
 
 /// Expands one process's arguments.
@@ -268,6 +279,10 @@ pub fn expand(args: &[String], v: &Vars) -> Vec<String> {
                 .replace("{rate}", &v.rate)
                 .replace("{log}", &v.log)
                 .replace("{lockstep}", if v.lockstep { "--lockstep" } else { "" })
+                .replace("{robot_attach}", &v.robot_attach)
+                .replace("{gains_attach}", &v.gains_attach)
+                .replace("{launch_attach}", &v.launch_attach)
+                .replace("{trajectory_attach}", &v.trajectory_attach)
                 .replace("{standby}", "");
             (!s.is_empty()).then_some(s)
         })
@@ -325,6 +340,10 @@ mod tests {
             rate: "500".into(),
             log: "x.mcap".into(),
             lockstep: false,
+            robot_attach: "--attach=robot=r.toml".into(),
+            gains_attach: "--attach=gains=builtin:sim".into(),
+            launch_attach: String::new(),
+            trajectory_attach: String::new(),
         };
         let a = expand(
             &[
@@ -332,9 +351,14 @@ mod tests {
                 "{law}".into(),
                 "{lockstep}".into(),
                 "--rate={rate}".into(),
+                "{robot_attach}".into(),
+                "{trajectory_attach}".into(),
             ],
             &v,
         );
-        assert_eq!(a, vec!["--law", "pid", "--rate=500"]);
+        assert_eq!(
+            a,
+            vec!["--law", "pid", "--rate=500", "--attach=robot=r.toml"]
+        );
     }
 }

@@ -126,7 +126,22 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         .clone()
         .or_else(|| std::env::var(taut::node::PREFIX_ENV).ok())
         .unwrap_or_else(|| taut::node::DEFAULT_PREFIX.to_string());
+    // The logger stores the run's files in the log (`--attach=NAME=PATH`).
+    let attach = |name: &str, path: &dyn std::fmt::Display| format!("--attach={name}={path}");
+    let gains_source = match gains.as_str() {
+        "sim" | "exp" => format!("builtin:{gains}"),
+        file => file.to_string(),
+    };
+    let file_attach = |name: &str, p: &Path| {
+        p.is_file()
+            .then(|| attach(name, &p.display()))
+            .unwrap_or_default()
+    };
     let vars = Vars {
+        robot_attach: attach("robot", &robot_file.display()),
+        gains_attach: attach("gains", &gains_source),
+        launch_attach: file_attach("launch", &launch.path),
+        trajectory_attach: file_attach("trajectory", Path::new(&trajectory)),
         robot: robot_file.display().to_string(),
         law,
         trajectory,
