@@ -10,22 +10,23 @@
 //! that read them.
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::path::PathBuf;
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
-use taut::msg::PlanPhase;
+use taut::msg::{DriveState, PlanPhase};
 use taut::robot::Robot;
+use taut::runlog::RunLog;
+use taut::timing::DRIVE_WATCHDOG_PERIODS;
+use taut::topics;
 use taut_tests::{
-    axes, run_taut, spawn_taut, unique_prefix, up_args, wait_prefix_gone, LogScan, Scratch,
-    TautRun, HANG_GUARD,
+    axes, cable_tensions, heavy, rmse_mm, run_taut, spawn_taut, ticks_in_phase, unique_prefix,
+    up_args, wait_prefix_gone, Actual, Scratch, TautRun, HANG_GUARD,
 };
 
 const LAWS: [&str; 3] = ["smc-ht", "pid", "olc"];
 
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures/up")
-        .join(name)
+fn fixture(name: &str) -> String {
+    taut_tests::fixture(&format!("up/{name}"))
 }
 
 fn s(v: &[&str]) -> Vec<String> {
@@ -34,15 +35,6 @@ fn s(v: &[&str]) -> Vec<String> {
 
 fn lab() -> Result<Robot, String> {
     Robot::lab_default().map_err(|e| e.to_string())
-}
-
-/// Held while a test runs process sets, so at most one such test (and at most
-/// two sets) runs at a time on this 2-core machine: the logger is not part of the
-/// lockstep chain, and with three sets at once it fell behind its 256-sample
-/// buffer and dropped samples (see the seq test).
-fn heavy() -> MutexGuard<'static, ()> {
-    static HEAVY: Mutex<()> = Mutex::new(());
-    HEAVY.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Prints a test's wall time (for the record; never asserted).
@@ -64,7 +56,7 @@ struct LockstepRun {
     law: &'static str,
     json: Value,
     log: PathBuf,
-    scan: LogScan,
+    scan: RunLog,
     sim: Value,
 }
 
@@ -83,7 +75,7 @@ fn run_lockstep(law: &'static str) -> Result<LockstepRun, String> {
         return Err(format!("lockstep run failed:\n{up}"));
     }
     let json = up.json()?;
-    let scan = LogScan::read(&log)?;
+    let scan = RunLog::read(&log).map_err(|e| e.to_string())?;
     let sim = run_taut(&s(&["sim", "--law", law, "--json"]), &dir.dir)?;
     if !sim.status.success() {
         return Err(format!("taut sim failed:\n{sim}"));
@@ -171,11 +163,9 @@ fn lockstep_process_set_tracks_like_taut_sim() -> Result<(), String> {
     let _c = Clock::start("lockstep equals taut sim");
     for law in LAWS {
         let r = lockstep(law)?;
-        let running = r.scan.ticks_in_phase(PlanPhase::Running);
+        let running = ticks_in_phase(&r.scan, PlanPhase::Running);
         let last = *running.last().ok_or(format!("{law}: no Running tick"))?;
-        let first_finished = r
-            .scan
-            .ticks_in_phase(PlanPhase::Finished)
+        let first_finished = ticks_in_phase(&r.scan, PlanPhase::Finished)
             .into_iter()
             .find(|&k| k > last)
             .ok_or(format!("{law}: the reference never said Finished"))?;
@@ -189,13 +179,13 @@ fn lockstep_process_set_tracks_like_taut_sim() -> Result<(), String> {
         let sim_ticks = r.sim["ticks"].as_u64().ok_or("taut sim: no ticks")?;
         assert_eq!(through_end.len() as u64, sim_ticks, "{law}: tick count");
         let pairs = [
-            ("rmse_mm", &r.scan.poses, "rmse_mm"),
-            ("rmse_truth_mm", &r.scan.truth, "rmse_truth_mm"),
+            ("rmse_mm", Actual::Pose, "rmse_mm"),
+            ("rmse_truth_mm", Actual::Truth, "rmse_truth_mm"),
         ];
         for (key, actual, sim_key) in pairs {
             let summary = rmse(&r.json, key)?;
-            let mine = r.scan.rmse_mm(&running, actual).ok_or("no running pair")?;
-            let whole = r.scan.rmse_mm(&through_end, actual).ok_or("no pair")?;
+            let mine = rmse_mm(&r.scan, &running, actual).ok_or("no running pair")?;
+            let whole = rmse_mm(&r.scan, &through_end, actual).ok_or("no pair")?;
             let lib = rmse(&r.sim, sim_key)?;
             eprintln!("{law} {key}: up {summary:.6?}  through T {whole:.9?}  sim {lib:.9?}");
             for i in 0..3 {
@@ -229,33 +219,31 @@ fn lockstep_tensions_stay_inside_the_limits_and_no_cable_goes_slack() -> Result<
     for law in LAWS {
         let r = lockstep(law)?;
         assert_eq!(
-            r.scan.metadata.get("f_min_n"),
+            r.scan.run.get("f_min_n"),
             Some(&format!("{}", robot.f_min_n))
         );
+        let setpoints = r.scan.samples(&topics::TENSION);
+        let measured = r.scan.samples(&topics::DRIVE_FEEDBACK);
         assert!(
-            r.scan.setpoints.len() > 10_000,
+            setpoints.len() > 10_000,
             "{law}: only {} setpoints",
-            r.scan.setpoints.len()
+            setpoints.len()
         );
         assert!(
-            r.scan.measured.len() > 1_000,
+            measured.len() > 1_000,
             "{law}: only {} feedbacks",
-            r.scan.measured.len()
+            measured.len()
         );
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for t in &r.scan.setpoints {
-            assert_eq!(
-                t.tension_n.len(),
-                robot.n_cables(),
-                "{law}: tick {}",
-                t.tick
-            );
-            for &f in &t.tension_n {
+        for s in setpoints {
+            let (t, tick) = (&s.sample, s.sample.header.tick);
+            let f = cable_tensions(t.n_cables, &t.tension_n);
+            assert_eq!(f.len(), robot.n_cables(), "{law}: tick {tick}");
+            for &f in f {
                 assert!(
                     f >= robot.f_min_n && f <= robot.f_max_n,
-                    "{law}: setpoint {f} N at tick {} (status {:?}) outside [{}, {}]",
-                    t.tick,
-                    t.status,
+                    "{law}: setpoint {f} N at tick {tick} (status {:?}) outside [{}, {}]",
+                    t.status(),
                     robot.f_min_n,
                     robot.f_max_n
                 );
@@ -263,19 +251,12 @@ fn lockstep_tensions_stay_inside_the_limits_and_no_cable_goes_slack() -> Result<
             }
         }
         let mut measured_lo = f64::INFINITY;
-        for t in &r.scan.measured {
-            assert_eq!(
-                t.tension_n.len(),
-                robot.n_cables(),
-                "{law}: tick {}",
-                t.tick
-            );
-            for &f in &t.tension_n {
-                assert!(
-                    f > 0.0,
-                    "{law}: measured {f} N at tick {}: slack cable",
-                    t.tick
-                );
+        for m in measured {
+            let (t, tick) = (&m.sample, m.sample.header.tick);
+            let f = cable_tensions(t.n_cables, &t.tension_n);
+            assert_eq!(f.len(), robot.n_cables(), "{law}: tick {tick}");
+            for &f in f {
+                assert!(f > 0.0, "{law}: measured {f} N at tick {tick}: slack cable");
                 measured_lo = measured_lo.min(f);
             }
         }
@@ -296,16 +277,16 @@ fn lockstep_log_has_every_sequence_number_on_every_topic() -> Result<(), String>
     for law in LAWS {
         let r = lockstep(law)?;
         assert!(
-            r.scan.truncated.is_none(),
+            r.scan.is_complete(),
             "{law}: log unfinished: {:?}",
-            r.scan.truncated
+            r.scan.unfinished
         );
-        assert_eq!(r.scan.undecodable, 0, "{law}: undecodable samples");
-        let first: Vec<&String> = r.scan.seq_breaks.iter().take(10).collect();
+        let seq = r.scan.sequences();
+        let first: Vec<String> = seq.breaks.iter().take(10).map(|b| b.to_string()).collect();
         assert!(
-            r.scan.seq_breaks.is_empty(),
+            seq.breaks.is_empty(),
             "{law}: {} seq breaks, first {first:?}",
-            r.scan.seq_breaks.len()
+            seq.breaks.len()
         );
         let gaps = r.json["seq_gaps"].as_object().ok_or("no seq_gaps")?;
         for topic in [
@@ -325,32 +306,37 @@ fn lockstep_log_has_every_sequence_number_on_every_topic() -> Result<(), String>
                 "{law}: summary says {n} missing on {topic}"
             );
         }
-        let nodes = r
-            .scan
-            .publishers
-            .get("health")
-            .map(|s| s.len())
-            .unwrap_or(0);
+        let nodes = seq.publishers.get("health").map(Vec::len).unwrap_or(0);
         assert_eq!(
             nodes,
             7,
             "{law}: health publishers {:?}",
-            r.scan.publishers.get("health")
+            seq.publishers.get("health")
         );
     }
     Ok(())
 }
 
-/// Contract: at 1 kHz in real time for a few seconds the loop closes: the
-/// reference reaches Running, thousands of drive commands are logged, the RMSE
-/// is finite and within a loose 100 mm (it catches a platform that falls or runs
-/// away; tracking quality in real time depends on the machine's load: up to
-/// 27 mm x / 74 mm z was seen at load average ~4 on 2 cores), and the summary carries
-/// `deadline_misses` and `latency_us {p50, p99, max, n}` as finite numbers.
-/// No figure of time is asserted (the machine may be busy). A regression: a
-/// real-time path that never arms, stalls, or a summary that drops its timing keys.
+/// Contract: at 1 kHz in real time for a few seconds, on a loaded 2-core machine, the
+/// run keeps what real time guarantees whatever the load: the reference reaches
+/// Running and thousands of drive commands are logged; up to a latched fault (if one
+/// latched), no stretch of Running ticks goes without a tension setpoint for as long as
+/// driveio's watchdog ([`taut::timing::DRIVE_WATCHDOG_PERIODS`]), so the drives always
+/// hold a fresh setpoint; every setpoint and every drive command is inside
+/// [f_min, f_max]; no topic has a sequence gap (the logger lost nothing); and the
+/// summary carries `deadline_misses` and finite `latency_us {p50, p99, max, n}`. A run
+/// may end non-zero only with a latched fault in its summary (a scheduling stall long
+/// enough for the watchdog is a fault, and reported as one). Tracking accuracy is left
+/// to the lockstep tests: in real time it depends on the machine's load.
+///
+/// Not every tick gets a setpoint under load: the controller takes the newest pose
+/// (`latest()`, newest-wins by design), so a late controller skips ticks (at load ~10
+/// on 2 cores: 156 of 2732 Running ticks, the longest stretch 5 ticks); the skipped
+/// count is printed. No figure of time is asserted. A regression: a real-time path that
+/// never arms or stalls without a fault, a tension out of its limits, a logger that
+/// drops samples, or a summary that drops its keys.
 #[test]
-fn real_time_run_closes_the_loop_and_reports_deadlines_and_latency() -> Result<(), String> {
+fn real_time_run_keeps_the_drives_fed_inside_the_limits_with_no_seq_gap() -> Result<(), String> {
     let _heavy = heavy();
     let _c = Clock::start("real time 3 s");
     let dir = Scratch::new("up-realtime")?;
@@ -362,24 +348,83 @@ fn real_time_run_closes_the_loop_and_reports_deadlines_and_latency() -> Result<(
         &["--duration", "3", "--trajectory", "spiral-sim"],
     );
     let run = run_taut(&args, &dir.dir)?;
-    assert!(run.status.success(), "{run}");
     let v = run.json()?;
-    assert_eq!(v["failures"].as_array().map(Vec::len), Some(0), "{run}");
+    let faults = v["faults"].as_array().cloned().unwrap_or_default();
+    if run.status.success() {
+        assert_eq!(v["failures"].as_array().map(Vec::len), Some(0), "{run}");
+    } else {
+        assert!(!faults.is_empty(), "failed without a latched fault:\n{run}");
+    }
     assert_eq!(v["lockstep"], Value::Bool(false));
-    let scan = LogScan::read(&log)?;
-    let running = scan.ticks_in_phase(PlanPhase::Running);
-    let commands = scan.counts.get("drive/command").copied().unwrap_or(0);
+    let scan = RunLog::read(&log).map_err(|e| e.to_string())?;
+    let commands = scan.samples(&topics::DRIVE_COMMAND);
+    // The first latched fault: in the summary, or a drive command in state Fault.
+    let drive_fault = commands
+        .iter()
+        .find(|c| c.sample.state() == Ok(DriveState::Fault))
+        .map(|c| c.sample.header.tick);
+    let first_fault = faults
+        .iter()
+        .filter_map(|f| f["tick"].as_u64())
+        .chain(drive_fault)
+        .min();
+    let running: Vec<u64> = ticks_in_phase(&scan, PlanPhase::Running)
+        .into_iter()
+        .filter(|k| first_fault.is_none_or(|f| *k < f))
+        .collect();
     assert!(
         running.len() >= 1000,
         "only {} Running ticks",
         running.len()
     );
-    assert!(commands >= 1000, "only {commands} drive commands logged");
-    let e = rmse(&v, "rmse_mm")?;
     assert!(
-        e.iter().all(|x| x.is_finite() && *x < 20.0),
-        "rmse {e:?} mm"
+        commands.len() >= 1000,
+        "only {} drive commands logged",
+        commands.len()
     );
+    let setpoints = scan.first_per_tick(&topics::TENSION);
+    let (mut skipped, mut stretch, mut longest) = (0u64, 0u64, 0u64);
+    for k in &running {
+        match setpoints.contains_key(k) {
+            true => stretch = 0,
+            false => {
+                (skipped, stretch) = (skipped + 1, stretch + 1);
+                longest = longest.max(stretch);
+            }
+        }
+    }
+    assert!(
+        longest < DRIVE_WATCHDOG_PERIODS,
+        "{longest} Running ticks in a row without a setpoint, and no fault latched"
+    );
+    let robot = lab()?;
+    let inside = |f: &f64| *f >= robot.f_min_n && *f <= robot.f_max_n;
+    for s in scan.samples(&topics::TENSION) {
+        let f = cable_tensions(s.sample.n_cables, &s.sample.tension_n);
+        assert!(
+            f.iter().all(inside),
+            "setpoint {f:?} at tick {}",
+            s.sample.header.tick
+        );
+    }
+    for c in commands {
+        let f = cable_tensions(c.sample.n_cables, &c.sample.tension_n);
+        assert!(
+            f.iter().all(inside),
+            "drive command {f:?} at tick {}",
+            c.sample.header.tick
+        );
+    }
+    let breaks = scan.sequences().breaks;
+    let first: Vec<String> = breaks.iter().take(10).map(|b| b.to_string()).collect();
+    assert!(
+        breaks.is_empty(),
+        "{} seq breaks, first {first:?}",
+        breaks.len()
+    );
+    for (topic, n) in v["seq_gaps"].as_object().ok_or("no seq_gaps")? {
+        assert_eq!(n.as_u64(), Some(0), "summary: {n} missing on {topic}");
+    }
     let misses = v["deadline_misses"]
         .as_u64()
         .ok_or(format!("deadline_misses: {v}"))?;
@@ -397,9 +442,13 @@ fn real_time_run_closes_the_loop_and_reports_deadlines_and_latency() -> Result<(
         "latency_us: {lat}"
     );
     eprintln!(
-        "real time: {} running ticks, {commands} commands, rmse {e:.3?} mm, misses {misses}, \
+        "real time: {} running ticks ({skipped} without a setpoint, at most {longest} in a \
+         row), {} commands, rmse {:?} mm, misses {misses}, faults {} (drives {drive_fault:?}), \
          latency p50 {:.0} p99 {:.0} max {:.0} µs",
         running.len(),
+        commands.len(),
+        axes(&v["rmse_mm"]),
+        faults.len(),
         p[0],
         p[1],
         p[2]
@@ -445,7 +494,7 @@ fn assert_refused(tag: &str, extra: &[&str], expect: &[&str]) -> Result<(), Stri
 #[test]
 fn bad_launch_files_are_refused_with_a_clear_error_and_start_nothing() -> Result<(), String> {
     let _c = Clock::start("bad launch files");
-    let f = |n: &str| fixture(n).display().to_string();
+    let f = fixture;
     let unknown_key = f("unknown_key.toml");
     assert_refused("badkey", &[&unknown_key], &["unknown_key.toml", "restat"])?;
     let ph = f("unknown_placeholder.toml");
@@ -485,7 +534,7 @@ fn bad_run_arguments_are_refused_before_any_motion() -> Result<(), String> {
         h.y,
         h.z + 900.0
     );
-    let start = fixture("out_of_frame_start.toml").display().to_string();
+    let start = fixture("out_of_frame_start.toml");
     assert_refused(
         "trajstart",
         &["--trajectory", &start],
@@ -497,13 +546,13 @@ fn bad_run_arguments_are_refused_before_any_motion() -> Result<(), String> {
         ],
     )?;
     // Climbing out of the frame part-way along the leg: refused, at a later time.
-    let leg = fixture("out_of_frame_leg.toml").display().to_string();
+    let leg = fixture("out_of_frame_leg.toml");
     assert_refused(
         "trajleg",
         &["--trajectory", &leg],
         &["refusing to start", "infeasible at t = "],
     )?;
-    let gains = fixture("negative_gain.toml").display().to_string();
+    let gains = fixture("negative_gain.toml");
     assert_refused(
         "neggain",
         &["--gains", &gains],
@@ -665,6 +714,65 @@ fn report_of_a_lockstep_log_reproduces_the_up_summary_and_plots_three_svgs() -> 
             text.contains("<polyline") || text.contains("<path"),
             "{f} draws nothing"
         );
+    }
+    Ok(())
+}
+
+/// Contract: the log alone is enough to rerun a run: a lockstep run's log holds the
+/// exact robot and gains files it ran with (here the built-in ones, byte for byte);
+/// `taut report LOG --extract DIR` writes them out and prints the `taut up` command that
+/// reruns the run from them; that command gives the same tracking figures to the last
+/// bit (lockstep is reproducible). A regression: a log without its files, an extracted
+/// file that differs, or a rerun command that runs something else.
+#[test]
+fn a_lockstep_run_reruns_from_its_log_alone_with_identical_figures() -> Result<(), String> {
+    let r = lockstep("smc-ht")?;
+    let _c = Clock::start("rerun from the log");
+    let robot = r.scan.attachment("robot").ok_or("no robot attached")?;
+    assert_eq!(robot.data, taut::robot::LAB_6C3D.as_bytes());
+    let gains = r.scan.attachment("gains").ok_or("no gains attached")?;
+    assert_eq!(gains.data, taut::control::GAINS_SIM.as_bytes());
+    assert_eq!(
+        r.scan.run.get("gains_file").map(String::as_str),
+        Some("builtin:sim")
+    );
+    let dir = Scratch::new("up-rerun")?;
+    let files = dir.path("files");
+    let log = r.log.display().to_string();
+    let out = run_taut(
+        &s(&["report", &log, "--extract", &files.display().to_string()]),
+        &dir.dir,
+    )?;
+    assert!(out.status.success(), "{out}");
+    let extracted = std::fs::read(files.join("robot.toml")).map_err(|e| e.to_string())?;
+    assert_eq!(extracted, robot.data);
+    let rerun = out
+        .stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("rerun"))
+        .ok_or(format!("no rerun command:\n{out}"))?;
+    let words: Vec<&str> = rerun.split_whitespace().collect();
+    assert_eq!(words.get(..2), Some(&["taut", "up"][..]), "{rerun}");
+    for want in [
+        "--robot",
+        "--gains",
+        "--trajectory",
+        "spiral-sim",
+        "--law",
+        "smc-ht",
+        "--lockstep",
+    ] {
+        assert!(words.contains(&want), "`{want}` missing from `{rerun}`");
+    }
+    let _heavy = heavy();
+    let prefix = unique_prefix("rerun");
+    let mut args = up_args(&prefix, &dir.path("again.mcap"), &[]);
+    args.extend(words[2..].iter().map(|w| w.to_string()));
+    let again = run_taut(&args, &dir.dir)?;
+    assert!(again.status.success(), "{again}");
+    let v = again.json()?;
+    for key in ["rmse_mm", "rmse_truth_mm", "tension_n"] {
+        assert_eq!(v[key], r.json[key], "{key}: the rerun differs");
     }
     Ok(())
 }

@@ -18,7 +18,7 @@ use taut::kinematics::{model_wrench, structure_matrix};
 use taut::msg::TensionStatus;
 use taut::robot::Robot;
 use taut::tension::{SolvePath, TensionSettings, TensionSolution, TensionSolver};
-use taut_bench::{spiral_sim, summarize, Summary};
+use taut_bench::{figures, spiral_sim, Figures};
 
 /// Counts heap allocations, to show which solvers allocate per tick.
 struct Counting;
@@ -111,10 +111,10 @@ fn run(
     (times, sols, paths, allocs)
 }
 
-fn row(name: &str, s: &Summary) {
+fn row(name: &str, s: &Figures) {
     println!(
         "  {name:<36} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>7}",
-        s.p50, s.p99, s.max, s.mean, s.count
+        s.p.p50, s.p.p99, s.p.max, s.mean, s.p.n
     );
 }
 
@@ -175,22 +175,22 @@ fn main() -> Result<(), Box<dyn Error>> {
     ];
     let mut results = Vec::new();
     for (name, m) in methods {
-        let (mut times, sols, paths, allocs) = run(&mut solver, &ticks, m);
+        let (times, sols, paths, allocs) = run(&mut solver, &ticks, m);
         println!(
             "  heap allocations inside {name}: {allocs} ({:.1} per tick)",
             allocs as f64 / ticks.len() as f64
         );
-        let by_kind: Vec<Summary> = KINDS
+        let by_kind: Vec<Figures> = KINDS
             .iter()
             .map(|(k, _)| {
-                let mut v: Vec<f64> = (0..ticks.len())
+                let v: Vec<f64> = (0..ticks.len())
                     .filter(|&i| ticks[i].kind == *k)
                     .map(|i| times[i])
                     .collect();
-                summarize(&mut v)
+                figures(&v)
             })
             .collect();
-        results.push((name, summarize(&mut times), by_kind, sols, paths));
+        results.push((name, figures(&times), by_kind, sols, paths));
     }
     report(&ticks, &results);
     Ok(())
@@ -198,8 +198,8 @@ fn main() -> Result<(), Box<dyn Error>> {
 
 type Result4<'a> = (
     &'a str,
-    Summary,
-    Vec<Summary>,
+    Figures,
+    Vec<Figures>,
     Vec<TensionSolution>,
     Vec<SolvePath>,
 );
@@ -219,15 +219,15 @@ fn report(ticks: &[Tick], results: &[Result4]) {
     println!("\nratios");
     println!(
         "  clarabel fresh / production:   p50 {:>6.1}x   p99 {:>6.1}x   max {:>6.1}x",
-        fresh.p50 / prod.p50,
-        fresh.p99 / prod.p99,
-        fresh.max / prod.max
+        fresh.p.p50 / prod.p.p50,
+        fresh.p.p99 / prod.p.p99,
+        fresh.p.max / prod.p.max
     );
     println!(
         "  production / pseudoinverse:    p50 {:>6.1}x   p99 {:>6.1}x   max {:>6.1}x",
-        prod.p50 / pinv.p50,
-        prod.p99 / pinv.p99,
-        prod.max / pinv.max
+        prod.p.p50 / pinv.p.p50,
+        prod.p.p99 / pinv.p.p99,
+        prod.p.max / pinv.p.max
     );
     println!("\nstatuses");
     for (name, _, _, sols, _) in results {

@@ -1,48 +1,34 @@
-//! Helpers shared by the benchmarks in `benches/`: latency summaries and the paper's
+//! Helpers shared by the benchmarks in `benches/`: series figures and the paper's
 //! reference inputs. Benchmarks print figures; they never fail on a time.
 
 use nalgebra::Vector3;
 
-/// Latency figures of one series, µs.
+/// Figures of one series, µs: its percentiles from taut's one percentile implementation
+/// ([`taut::stats`], an HDR histogram: within 0.1 % of the exact values), and its mean.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Summary {
-    /// Median, µs.
-    pub p50: f64,
-    /// 99th percentile (nearest rank), µs.
-    pub p99: f64,
-    /// Largest sample, µs.
-    pub max: f64,
-    /// Mean, µs.
+pub struct Figures {
+    /// The percentiles (all 0 for an empty series).
+    pub p: taut::stats::Percentiles,
+    /// Mean, µs (0 for an empty series).
     pub mean: f64,
-    /// Number of samples.
-    pub count: usize,
 }
 
-/// Nearest-rank percentile `q` (0..=1) of sorted samples; 0 for an empty slice.
-pub fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let rank = (q * sorted.len() as f64).ceil() as usize;
-    sorted[rank.clamp(1, sorted.len()) - 1]
-}
-
-/// Sorts `samples` and summarises them.
-pub fn summarize(samples: &mut [f64]) -> Summary {
-    samples.sort_by(f64::total_cmp);
-    let count = samples.len();
-    let mean = if count == 0 {
-        0.0
-    } else {
-        samples.iter().sum::<f64>() / count as f64
+/// The figures of `samples_us`.
+pub fn figures(samples_us: &[f64]) -> Figures {
+    let p = taut::stats::percentiles_us(samples_us).unwrap_or(taut::stats::Percentiles {
+        n: 0,
+        min: 0.0,
+        p50: 0.0,
+        p90: 0.0,
+        p99: 0.0,
+        p999: 0.0,
+        max: 0.0,
+    });
+    let mean = match samples_us.len() {
+        0 => 0.0,
+        n => samples_us.iter().sum::<f64>() / n as f64,
     };
-    Summary {
-        p50: percentile(samples, 0.5),
-        p99: percentile(samples, 0.99),
-        max: samples.last().copied().unwrap_or(0.0),
-        mean,
-        count,
-    }
+    Figures { p, mean }
 }
 
 /// The paper's simulated spiral (eq. 32, in mm and s, relative to home): position offset in m
@@ -65,13 +51,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn percentiles_use_nearest_rank() {
-        let mut v: Vec<f64> = (1..=100).rev().map(f64::from).collect();
-        let s = summarize(&mut v);
-        assert_eq!((s.p50, s.p99, s.max, s.count), (50.0, 99.0, 100.0, 100));
-        assert!((s.mean - 50.5).abs() < 1e-12);
-        assert_eq!(percentile(&[], 0.5), 0.0);
-        assert_eq!(percentile(&[3.0], 0.99), 3.0);
+    fn figures_come_from_taut_stats_and_the_mean_is_exact() {
+        let v: Vec<f64> = (1..=100).rev().map(f64::from).collect();
+        let f = figures(&v);
+        assert_eq!(Some(f.p), taut::stats::percentiles_us(&v));
+        assert!((f.p.p50 - 50.0).abs() <= 0.05 && (f.p.max - 100.0).abs() <= 0.1);
+        assert!((f.mean - 50.5).abs() < 1e-12);
+        assert_eq!((figures(&[]).p.n, figures(&[]).mean), (0, 0.0));
     }
 
     #[test]

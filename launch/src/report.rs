@@ -22,6 +22,7 @@ use std::path::{Path, PathBuf};
 use std::fmt::Write as _;
 
 use anyhow::{bail, Context};
+use taut::mcaplog::meta;
 use taut::runlog::{RunLog, STAGES};
 use taut::stats::Percentiles;
 
@@ -126,6 +127,9 @@ fn rerun_command(log: &RunLog, files: &[(&str, PathBuf)]) -> String {
         if let Some(v) = log.run.get(key) {
             cmd.extend([flag.to_string(), v.clone()]);
         }
+    }
+    if log.run.get(meta::LOCKSTEP).is_some_and(|v| v == "true") {
+        cmd.push("--lockstep".into());
     }
     cmd.join(" ")
 }

@@ -133,9 +133,11 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         file => file.to_string(),
     };
     let file_attach = |name: &str, p: &Path| {
-        p.is_file()
-            .then(|| attach(name, &p.display()))
-            .unwrap_or_default()
+        if p.is_file() {
+            attach(name, &p.display())
+        } else {
+            String::new()
+        }
     };
     let vars = Vars {
         robot_attach: attach("robot", &robot_file.display()),

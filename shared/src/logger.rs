@@ -49,6 +49,9 @@ pub struct LoggerArgs {
     /// builtin:sim or builtin:exp for the gains).
     #[arg(long = "attach", value_name = "NAME=PATH")]
     pub attach: Vec<String>,
+    /// The run is in lockstep: recorded in the run metadata (`lockstep = true`).
+    #[arg(long)]
+    pub lockstep: bool,
     /// Writer queue, samples. Past it samples are dropped and counted. Default 65536.
     #[arg(long, default_value_t = 65_536)]
     pub queue: usize,
@@ -203,8 +206,8 @@ pub fn source_key(name: &str) -> String {
 }
 
 /// The run's description: the robot's name and tension limits (from `--robot`, else the
-/// `robot` attachment, else the built-in robot), the `--meta` pairs, and the source of
-/// each attachment.
+/// `robot` attachment, else the built-in robot), lockstep or not, the `--meta` pairs,
+/// and the source of each attachment.
 pub fn run_metadata(
     args: &LoggerArgs,
     attachments: &[AttachFile],
@@ -220,6 +223,7 @@ pub fn run_metadata(
         (meta::ROBOT.to_string(), robot.name.clone()),
         (meta::F_MIN_N.to_string(), robot.f_min_n.to_string()),
         (meta::F_MAX_N.to_string(), robot.f_max_n.to_string()),
+        (meta::LOCKSTEP.to_string(), args.lockstep.to_string()),
     ];
     for kv in &args.meta {
         let (k, v) = kv

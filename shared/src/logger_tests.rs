@@ -82,10 +82,11 @@ fn metadata_takes_the_robot_from_its_attachment_and_records_each_source() {
     let spec = format!("robot={}", robot.display());
     let a = load_attachments(&[spec, "gains=builtin:sim".into()]).unwrap();
     assert_eq!(a[0].media_type, TOML);
-    let m = run_metadata(&args(&["--meta", "law=pid"]), &a).unwrap();
+    let m = run_metadata(&args(&["--meta", "law=pid", "--lockstep"]), &a).unwrap();
     let get = |k: &str| m.iter().find(|(key, _)| key == k).map(|(_, v)| v.as_str());
     assert_eq!(get("robot"), Some("wide"));
     assert_eq!(get("law"), Some("pid"));
+    assert_eq!(get("lockstep"), Some("true"));
     assert_eq!(
         get("robot_file"),
         Some(robot.display().to_string().as_str())

@@ -16,6 +16,10 @@ use std::thread::JoinHandle;
 
 type Job = Box<dyn FnOnce(&mut McapLog) -> Result<(), LogError> + Send>;
 
+/// What the writer thread ends with: the finished log's statistics, and the first write
+/// error (after which it wrote nothing more).
+type Outcome = (Result<LogStats, LogError>, Option<LogError>);
+
 /// Counters shared between the receiving side and the writer thread.
 #[derive(Debug, Default)]
 pub struct SinkCounters {
@@ -28,7 +32,7 @@ pub struct SinkCounters {
 /// A running writer thread.
 pub struct LogSink {
     tx: Option<SyncSender<Job>>,
-    handle: Option<JoinHandle<(Result<LogStats, LogError>, Option<LogError>)>>,
+    handle: Option<JoinHandle<Outcome>>,
     counters: Arc<SinkCounters>,
 }
 

@@ -53,6 +53,8 @@ pub mod meta {
     pub const F_MAX_N: &str = "f_max_n";
     /// Gains: `sim`, `exp` or the gains file.
     pub const GAINS: &str = "gains";
+    /// `true` for a lockstep run, `false` for real time.
+    pub const LOCKSTEP: &str = "lockstep";
     /// taut's version, added by the writer.
     pub const TAUT_VERSION: &str = "taut_version";
 }

@@ -237,8 +237,10 @@ fn a_foreign_channel_in_a_taut_log_is_kept_apart_and_nan_reads_back_as_nan() {
     log.attach("robot", TOML, b"name = \"x\"\n").unwrap();
     let p = log.channel::<Pose>("pose").unwrap();
     let other = log.channel::<Pose>("pose/debug").unwrap();
-    let mut nan = Pose::default();
-    nan.position_m = [f64::NAN, 0.0, 1.0];
+    let nan = Pose {
+        position_m: [f64::NAN, 0.0, 1.0],
+        ..Pose::default()
+    };
     log.write(p, &nan, 1).unwrap();
     log.write(other, &Pose::default(), 2).unwrap();
     log.finish().unwrap();

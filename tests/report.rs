@@ -1,0 +1,223 @@
+//! `taut report` and `taut-logger` on what is not a finished taut run, through the real
+//! binaries: each refusal exits non-zero and says what the file is; an unfinished log
+//! is summarised as unfinished; a missing attachment stops the logger before it writes.
+//! None of these starts a process set.
+
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::Path;
+use std::process::Command;
+use taut::mcaplog::McapLog;
+use taut::msg::{Pose, Reference, TensionSetpoint};
+use taut::topics;
+use taut_tests::{ensure_built, run_taut, Scratch, TautRun};
+
+fn report(args: &[&str], dir: &Scratch) -> TautRun {
+    let mut v = vec!["report".to_string()];
+    v.extend(args.iter().map(|a| a.to_string()));
+    run_taut(&v, &dir.dir).unwrap()
+}
+
+fn refused(run: &TautRun, words: &[&str]) {
+    assert!(!run.status.success(), "accepted:\n{run}");
+    for w in words {
+        assert!(run.stderr.contains(w), "`{w}` missing:\n{run}");
+    }
+    assert!(
+        run.stdout.trim().is_empty(),
+        "printed a summary anyway:\n{run}"
+    );
+}
+
+/// Writes an MCAP as another tool would: its own library name, one channel, one message.
+fn other_mcap(path: &Path, topic: &str, schema: &str, data: &[u8]) {
+    let file = BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .library("rosbag2 0.15")
+        .create(file)
+        .unwrap();
+    let sid = w.add_schema(schema, "jsonschema", b"{}").unwrap();
+    let cid = w.add_channel(sid, topic, "json", &BTreeMap::new()).unwrap();
+    let h = mcap::records::MessageHeader {
+        channel_id: cid,
+        sequence: 0,
+        log_time: 1,
+        publish_time: 1,
+    };
+    w.write_to_known_channel(&h, data).unwrap();
+    w.finish().unwrap();
+}
+
+/// Guarantee: `taut report` refuses a valid MCAP of another tool with one unrelated
+/// channel, a file that is only the 8-byte MCAP magic, and a `pose` channel holding
+/// other JSON: each exits non-zero, prints no summary, and its message names the file,
+/// says what it is and why no summary can be made. A regression: an empty summary
+/// and exit 0 for a file that is not a taut run.
+#[test]
+fn report_refuses_files_that_are_not_taut_runs_saying_what_they_are() {
+    let dir = Scratch::new("report-refused").unwrap();
+    let other = dir.path("chatter.mcap");
+    other_mcap(
+        &other,
+        "/chatter",
+        "std_msgs/String",
+        br#"{"data": "hello"}"#,
+    );
+    let run = report(&[&other.display().to_string()], &dir);
+    refused(
+        &run,
+        &[
+            "chatter.mcap",
+            "written by `rosbag2 0.15`",
+            "not a taut run",
+            "`/chatter`",
+            "no summary can be made",
+        ],
+    );
+    let magic = dir.path("magic.mcap");
+    std::fs::write(&magic, mcap::MAGIC).unwrap();
+    let run = report(&[&magic.display().to_string()], &dir);
+    refused(
+        &run,
+        &[
+            "magic.mcap",
+            "only the 8-byte MCAP magic",
+            "no summary can be made",
+        ],
+    );
+    let wrong = dir.path("wrong-pose.mcap");
+    other_mcap(&wrong, "pose", "Pose", br#"{"x": 0.1, "y": 0.2}"#);
+    let run = report(&[&wrong.display().to_string(), "--json"], &dir);
+    refused(
+        &run,
+        &[
+            "wrong-pose.mcap",
+            "channel `pose`",
+            "taut `Pose` samples",
+            "header",
+        ],
+    );
+    eprintln!("{}", run.stderr.trim());
+}
+
+/// Guarantee: `taut report` on a missing file exits non-zero and prints the OS error
+/// once, with the path. A regression: the reason printed twice (an error and its
+/// source both carrying it), or no path.
+#[test]
+fn report_on_a_missing_file_prints_the_os_error_once() {
+    let dir = Scratch::new("report-missing").unwrap();
+    let run = report(&["no-such-run.mcap"], &dir);
+    refused(&run, &["no-such-run.mcap"]);
+    assert_eq!(
+        run.stderr.matches("No such file or directory").count(),
+        1,
+        "{run}"
+    );
+}
+
+/// A small taut log: 300 ticks of reference (Running), pose and setpoints, finished.
+fn small_run(path: &Path) {
+    let mut log = McapLog::create(path, &[("robot", "lab-6c3d".into())]).unwrap();
+    let (r, p, t) = (
+        log.channel::<Reference>(topics::REFERENCE.name).unwrap(),
+        log.channel::<Pose>(topics::POSE.name).unwrap(),
+        log.channel::<TensionSetpoint>(topics::TENSION.name)
+            .unwrap(),
+    );
+    for k in 0..300u64 {
+        let mut rf = Reference {
+            phase: taut::msg::PlanPhase::Running.wire(),
+            ..Reference::default()
+        };
+        rf.header.seq = k;
+        rf.header.tick = k;
+        let mut pose = Pose {
+            position_m: [0.001, 0.0, 0.0],
+            ..Pose::default()
+        };
+        pose.header = rf.header;
+        let mut sp = TensionSetpoint {
+            n_cables: 6,
+            tension_n: [10.0; 8],
+            ..TensionSetpoint::default()
+        };
+        sp.header = rf.header;
+        log.write(r, &rf, k).unwrap();
+        log.write(p, &pose, k).unwrap();
+        log.write(t, &sp, k).unwrap();
+    }
+    log.finish().unwrap();
+}
+
+/// Guarantee: a log that lost its last bytes (a copy cut short, a disk that filled at
+/// the end) is summarised from what could be read and reported as unfinished, in the
+/// table and as `complete: false` in the JSON, with exit 0; the same log whole is
+/// complete. A regression: a cut file reported as complete.
+#[test]
+fn report_of_a_log_missing_its_last_bytes_says_unfinished() {
+    let dir = Scratch::new("report-cut").unwrap();
+    let whole = dir.path("whole.mcap");
+    small_run(&whole);
+    let v = report(&[&whole.display().to_string(), "--json"], &dir)
+        .json()
+        .unwrap();
+    assert_eq!(v["complete"], true, "{v}");
+    let bytes = std::fs::read(&whole).unwrap();
+    for cut in [1usize, 8, 40] {
+        let p = dir.path(&format!("cut{cut}.mcap"));
+        std::fs::write(&p, &bytes[..bytes.len() - cut]).unwrap();
+        let run = report(&[&p.display().to_string()], &dir);
+        assert!(run.status.success(), "{run}");
+        assert!(run.stdout.contains("(unfinished: "), "cut {cut}: {run}");
+        let v = report(&[&p.display().to_string(), "--json"], &dir)
+            .json()
+            .unwrap();
+        assert_eq!(v["complete"], false, "cut {cut}: {v}");
+        assert_eq!(v["ticks"], 300, "cut {cut}: the samples are all there");
+    }
+}
+
+/// Guarantee: the logger refuses to start when a file it must attach is missing,
+/// naming the file and the OS error, and writes no log. A regression: a run recorded
+/// without the files it was made from, or a log file left behind.
+#[test]
+fn logger_refuses_a_missing_attachment_at_start_naming_it() {
+    let dir = Scratch::new("logger-attach").unwrap();
+    let out = dir.path("run.mcap");
+    let missing = dir.path("no-robot.toml");
+    let st = Command::new(ensure_built().unwrap().join("taut-logger"))
+        .arg("--out")
+        .arg(&out)
+        .arg(format!("--attach=robot={}", missing.display()))
+        .env(
+            taut::node::PREFIX_ENV,
+            taut_tests::unique_prefix("lgattach"),
+        )
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(!st.status.success(), "{err}");
+    let want = format!(
+        "--attach robot={}: cannot read {}",
+        missing.display(),
+        missing.display()
+    );
+    assert!(err.contains(&want) && err.contains("No such file"), "{err}");
+    assert!(!out.exists(), "a log was written");
+}
+
+/// Guarantee: `taut report LOG --extract DIR` refuses a log that holds no attachments,
+/// saying it cannot be rerun from the log alone. A regression: an empty folder and a
+/// rerun command that points at nothing.
+#[test]
+fn extract_from_a_log_without_attachments_is_refused() {
+    let dir = Scratch::new("report-noattach").unwrap();
+    let log = dir.path("run.mcap");
+    small_run(&log);
+    let out = dir.path("files").display().to_string();
+    let run = report(&[&log.display().to_string(), "--extract", &out], &dir);
+    refused(
+        &run,
+        &["holds no attachments", "cannot be rerun from the log alone"],
+    );
+}
