@@ -10,11 +10,12 @@
 //! two cores at once.
 
 use std::time::Duration;
+use taut::msg::Sample;
 use taut::msg::{ControllerMode, DriveState, NodeState, PlanPhase, TensionStatus, MAX_CABLES};
-use taut::node::{now_ns, NodeError};
+use taut::node::{now_ns, NodeError, TautNode};
 use taut::robot::Robot;
 use taut::runlog::RunLog;
-use taut::topics;
+use taut::topics::{self, Topic};
 use taut_tests::{
     alive, fixture, launch_file, published_after, repo_file, run_on_prefix, run_taut, run_to_end,
     signal, unique_prefix, up_args, Observer, Scratch,
@@ -52,7 +53,7 @@ fn assert_in_bounds<'a>(
 fn drive_commands_in_bounds(log: &RunLog) {
     let s = log.samples(&topics::DRIVE_COMMAND).iter();
     assert_in_bounds(
-        "drive/command",
+        topics::DRIVE_COMMAND.name,
         s.map(|c| (c.sample.header.tick, c.sample.n_cables, &c.sample.tension_n)),
     );
 }
@@ -142,7 +143,7 @@ fn killed_controller_makes_tension_hold_within_3_ticks_and_restart_comes_back_in
     }
     let setpoints = tension.iter();
     assert_in_bounds(
-        "tension",
+        topics::TENSION.name,
         setpoints.map(|s| (s.sample.header.tick, s.sample.n_cables, &s.sample.tension_n)),
     );
 }
@@ -202,7 +203,7 @@ fn killed_driveio_leaves_drives_holding_and_a_restarted_driveio_never_rearms_by_
     );
     let all = log.samples(&topics::SIM_SENSORS).iter();
     assert_in_bounds(
-        "sim/sensors",
+        topics::SIM_SENSORS.name,
         all.map(|s| (s.sample.header.tick, s.sample.n_cables, &s.sample.tension_n)),
     );
 }
@@ -432,17 +433,17 @@ fn frozen_mocap_is_caught_by_deadlines_and_old_samples_are_refused_after_sigcont
     let h = |l: &taut::msg::Header| (l.t_meas_ns, l.tick);
     let wrench = published_after(log.samples(&topics::WRENCH_A), cont_at);
     meas(
-        "wrench/a",
+        topics::WRENCH_A.name,
         wrench.iter().map(|c| h(&c.sample.header)).collect(),
     );
     let tension = published_after(log.samples(&topics::TENSION), cont_at);
     meas(
-        "tension",
+        topics::TENSION.name,
         tension.iter().map(|c| h(&c.sample.header)).collect(),
     );
     let cmds = published_after(log.samples(&topics::DRIVE_COMMAND), stopped_at);
     meas(
-        "drive/command",
+        topics::DRIVE_COMMAND.name,
         cmds.iter()
             .filter(|c| c.publish_time_ns > cont_at)
             .map(|c| h(&c.sample.header))
@@ -729,6 +730,20 @@ fn logger_on_a_full_disk_reports_and_counts_drops_while_the_run_completes() {
     eprintln!("logger said: {}", said.lines().next().unwrap_or(""));
 }
 
+/// A second publisher on `topic` is refused: the topic allows one.
+fn refused<T: Sample>(n: &TautNode, topic: &Topic<T>) {
+    let want = Err(NodeError::PublisherRefused {
+        topic: topic.name.to_string(),
+        max: 1,
+    });
+    let got = n.publisher(topic).map(|_| ());
+    assert_eq!(
+        got, want,
+        "a second publisher on `{}` was not refused",
+        topic.name
+    );
+}
+
 /// FAULTS 18 (and 7 for SIGINT). Guarantee: while the set runs, a stray process opening
 /// a publisher on any command topic (`tension`, `drive/command`, `wrench/a`,
 /// `reference`, `system/command`) is refused with `NodeError::PublisherRefused` (one
@@ -740,24 +755,11 @@ fn second_publisher_on_a_command_topic_is_refused_while_the_set_runs() {
     let end = run_to_end("r18", &[&shipped_launch(), "--duration", "30"], |live| {
         live.obs.armed_pid("tension")?;
         let n = &live.obs.node;
-        let refused = |r: Result<(), NodeError>, topic: &str| {
-            let want = Err(NodeError::PublisherRefused {
-                topic: topic.to_string(),
-                max: 1,
-            });
-            assert_eq!(r, want, "a second publisher on `{topic}` was not refused");
-        };
-        refused(n.publisher(&topics::TENSION).map(|_| ()), "tension");
-        refused(
-            n.publisher(&topics::DRIVE_COMMAND).map(|_| ()),
-            "drive/command",
-        );
-        refused(n.publisher(&topics::WRENCH_A).map(|_| ()), "wrench/a");
-        refused(n.publisher(&topics::REFERENCE).map(|_| ()), "reference");
-        refused(
-            n.publisher(&topics::SYSTEM_COMMAND).map(|_| ()),
-            "system/command",
-        );
+        refused(n, &topics::TENSION);
+        refused(n, &topics::DRIVE_COMMAND);
+        refused(n, &topics::WRENCH_A);
+        refused(n, &topics::REFERENCE);
+        refused(n, &topics::SYSTEM_COMMAND);
         signal(live.launcher, libc::SIGINT);
         Ok(())
     })

@@ -12,10 +12,14 @@ use taut::msg::{Pose, Reference, TensionSetpoint};
 use taut::topics;
 use taut_tests::{ensure_built, run_taut, Scratch, TautRun};
 
-fn report(args: &[&str], dir: &Scratch) -> TautRun {
+fn report(args: &[&str], dir: &Scratch) -> Result<TautRun, String> {
     let mut v = vec!["report".to_string()];
     v.extend(args.iter().map(|a| a.to_string()));
-    run_taut(&v, &dir.dir).unwrap()
+    run_taut(&v, &dir.dir)
+}
+
+fn text(e: impl std::fmt::Display) -> String {
+    e.to_string()
 }
 
 fn refused(run: &TautRun, words: &[&str]) {
@@ -30,22 +34,25 @@ fn refused(run: &TautRun, words: &[&str]) {
 }
 
 /// Writes an MCAP as another tool would: its own library name, one channel, one message.
-fn other_mcap(path: &Path, topic: &str, schema: &str, data: &[u8]) {
-    let file = BufWriter::new(std::fs::File::create(path).unwrap());
+fn other_mcap(path: &Path, topic: &str, schema: &str, data: &[u8]) -> Result<(), String> {
+    let file = BufWriter::new(std::fs::File::create(path).map_err(text)?);
     let mut w = mcap::WriteOptions::new()
         .library("rosbag2 0.15")
         .create(file)
-        .unwrap();
-    let sid = w.add_schema(schema, "jsonschema", b"{}").unwrap();
-    let cid = w.add_channel(sid, topic, "json", &BTreeMap::new()).unwrap();
+        .map_err(text)?;
+    let sid = w.add_schema(schema, "jsonschema", b"{}").map_err(text)?;
+    let cid = w
+        .add_channel(sid, topic, "json", &BTreeMap::new())
+        .map_err(text)?;
     let h = mcap::records::MessageHeader {
         channel_id: cid,
         sequence: 0,
         log_time: 1,
         publish_time: 1,
     };
-    w.write_to_known_channel(&h, data).unwrap();
-    w.finish().unwrap();
+    w.write_to_known_channel(&h, data).map_err(text)?;
+    w.finish().map_err(text)?;
+    Ok(())
 }
 
 /// Guarantee: `taut report` refuses a valid MCAP of another tool with one unrelated
@@ -62,8 +69,9 @@ fn report_refuses_files_that_are_not_taut_runs_saying_what_they_are() {
         "/chatter",
         "std_msgs/String",
         br#"{"data": "hello"}"#,
-    );
-    let run = report(&[&other.display().to_string()], &dir);
+    )
+    .unwrap();
+    let run = report(&[&other.display().to_string()], &dir).unwrap();
     refused(
         &run,
         &[
@@ -76,7 +84,7 @@ fn report_refuses_files_that_are_not_taut_runs_saying_what_they_are() {
     );
     let magic = dir.path("magic.mcap");
     std::fs::write(&magic, mcap::MAGIC).unwrap();
-    let run = report(&[&magic.display().to_string()], &dir);
+    let run = report(&[&magic.display().to_string()], &dir).unwrap();
     refused(
         &run,
         &[
@@ -86,8 +94,14 @@ fn report_refuses_files_that_are_not_taut_runs_saying_what_they_are() {
         ],
     );
     let wrong = dir.path("wrong-pose.mcap");
-    other_mcap(&wrong, "pose", "Pose", br#"{"x": 0.1, "y": 0.2}"#);
-    let run = report(&[&wrong.display().to_string(), "--json"], &dir);
+    other_mcap(
+        &wrong,
+        topics::POSE.name,
+        "Pose",
+        br#"{"x": 0.1, "y": 0.2}"#,
+    )
+    .unwrap();
+    let run = report(&[&wrong.display().to_string(), "--json"], &dir).unwrap();
     refused(
         &run,
         &[
@@ -106,7 +120,7 @@ fn report_refuses_files_that_are_not_taut_runs_saying_what_they_are() {
 #[test]
 fn report_on_a_missing_file_prints_the_os_error_once() {
     let dir = Scratch::new("report-missing").unwrap();
-    let run = report(&["no-such-run.mcap"], &dir);
+    let run = report(&["no-such-run.mcap"], &dir).unwrap();
     refused(&run, &["no-such-run.mcap"]);
     assert_eq!(
         run.stderr.matches("No such file or directory").count(),
@@ -116,14 +130,12 @@ fn report_on_a_missing_file_prints_the_os_error_once() {
 }
 
 /// A small taut log: 300 ticks of reference (Running), pose and setpoints, finished.
-fn small_run(path: &Path) {
-    let mut log = McapLog::create(path, &[("robot", "lab-6c3d".into())]).unwrap();
-    let (r, p, t) = (
-        log.channel::<Reference>(topics::REFERENCE.name).unwrap(),
-        log.channel::<Pose>(topics::POSE.name).unwrap(),
-        log.channel::<TensionSetpoint>(topics::TENSION.name)
-            .unwrap(),
-    );
+fn small_run(path: &Path) -> Result<(), String> {
+    let mut log = McapLog::create(path, &[("robot", "lab-6c3d".into())]).map_err(text)?;
+    let r = log.channel::<Reference>(topics::REFERENCE.name);
+    let p = log.channel::<Pose>(topics::POSE.name);
+    let t = log.channel::<TensionSetpoint>(topics::TENSION.name);
+    let (r, p, t) = (r.map_err(text)?, p.map_err(text)?, t.map_err(text)?);
     for k in 0..300u64 {
         let mut rf = Reference {
             phase: taut::msg::PlanPhase::Running.wire(),
@@ -142,11 +154,12 @@ fn small_run(path: &Path) {
             ..TensionSetpoint::default()
         };
         sp.header = rf.header;
-        log.write(r, &rf, k).unwrap();
-        log.write(p, &pose, k).unwrap();
-        log.write(t, &sp, k).unwrap();
+        log.write(r, &rf, k).map_err(text)?;
+        log.write(p, &pose, k).map_err(text)?;
+        log.write(t, &sp, k).map_err(text)?;
     }
-    log.finish().unwrap();
+    log.finish().map_err(text)?;
+    Ok(())
 }
 
 /// Guarantee: a log that lost its last bytes (a copy cut short, a disk that filled at
@@ -157,8 +170,9 @@ fn small_run(path: &Path) {
 fn report_of_a_log_missing_its_last_bytes_says_unfinished() {
     let dir = Scratch::new("report-cut").unwrap();
     let whole = dir.path("whole.mcap");
-    small_run(&whole);
+    small_run(&whole).unwrap();
     let v = report(&[&whole.display().to_string(), "--json"], &dir)
+        .unwrap()
         .json()
         .unwrap();
     assert_eq!(v["complete"], true, "{v}");
@@ -166,10 +180,11 @@ fn report_of_a_log_missing_its_last_bytes_says_unfinished() {
     for cut in [1usize, 8, 40] {
         let p = dir.path(&format!("cut{cut}.mcap"));
         std::fs::write(&p, &bytes[..bytes.len() - cut]).unwrap();
-        let run = report(&[&p.display().to_string()], &dir);
+        let run = report(&[&p.display().to_string()], &dir).unwrap();
         assert!(run.status.success(), "{run}");
         assert!(run.stdout.contains("(unfinished: "), "cut {cut}: {run}");
         let v = report(&[&p.display().to_string(), "--json"], &dir)
+            .unwrap()
             .json()
             .unwrap();
         assert_eq!(v["complete"], false, "cut {cut}: {v}");
@@ -213,9 +228,9 @@ fn logger_refuses_a_missing_attachment_at_start_naming_it() {
 fn extract_from_a_log_without_attachments_is_refused() {
     let dir = Scratch::new("report-noattach").unwrap();
     let log = dir.path("run.mcap");
-    small_run(&log);
+    small_run(&log).unwrap();
     let out = dir.path("files").display().to_string();
-    let run = report(&[&log.display().to_string(), "--extract", &out], &dir);
+    let run = report(&[&log.display().to_string(), "--extract", &out], &dir).unwrap();
     refused(
         &run,
         &["holds no attachments", "cannot be rerun from the log alone"],

@@ -290,12 +290,12 @@ fn lockstep_log_has_every_sequence_number_on_every_topic() -> Result<(), String>
         );
         let gaps = r.json["seq_gaps"].as_object().ok_or("no seq_gaps")?;
         for topic in [
-            "camera",
-            "pose",
-            "reference",
-            "wrench/a",
-            "tension",
-            "drive/command",
+            topics::CAMERA.name,
+            topics::POSE.name,
+            topics::REFERENCE.name,
+            topics::WRENCH_A.name,
+            topics::TENSION.name,
+            topics::DRIVE_COMMAND.name,
         ] {
             assert!(gaps.contains_key(topic), "{law}: seq_gaps lacks {topic}");
         }
@@ -306,12 +306,16 @@ fn lockstep_log_has_every_sequence_number_on_every_topic() -> Result<(), String>
                 "{law}: summary says {n} missing on {topic}"
             );
         }
-        let nodes = seq.publishers.get("health").map(Vec::len).unwrap_or(0);
+        let nodes = seq
+            .publishers
+            .get(topics::HEALTH.name)
+            .map(Vec::len)
+            .unwrap_or(0);
         assert_eq!(
             nodes,
             7,
             "{law}: health publishers {:?}",
-            seq.publishers.get("health")
+            seq.publishers.get(topics::HEALTH.name)
         );
     }
     Ok(())

@@ -116,7 +116,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("taut-sink-{}", std::process::id()));
         let path = dir.join("a.mcap");
         let mut log = McapLog::create(&path, &[]).unwrap();
-        let ch = log.channel::<Pose>("pose").unwrap();
+        let ch = log.channel::<Pose>(crate::topics::POSE.name).unwrap();
         let sink = LogSink::start(log, 1024);
         for i in 0..500u64 {
             let mut p = Pose::default();
@@ -124,7 +124,7 @@ mod tests {
             assert!(sink.submit(ch, p, i));
         }
         let stats = sink.finish().unwrap();
-        assert_eq!(stats.messages.get("pose"), Some(&500));
+        assert_eq!(stats.messages.get(crate::topics::POSE.name), Some(&500));
         let log = RunLog::read(&path).unwrap();
         assert_eq!(log.samples(&crate::topics::POSE).len(), 500);
         let _ = std::fs::remove_dir_all(&dir);
@@ -136,7 +136,7 @@ mod tests {
         // full disk would; the sink must report that error and count every sample.
         let dir = std::env::temp_dir().join(format!("taut-sink-err-{}", std::process::id()));
         let mut other = McapLog::create(&dir.join("other.mcap"), &[]).unwrap();
-        let ch = other.channel::<Pose>("pose").unwrap();
+        let ch = other.channel::<Pose>(crate::topics::POSE.name).unwrap();
         let log = McapLog::create(&dir.join("b.mcap"), &[]).unwrap();
         let sink = LogSink::start(log, 1024);
         let counters = sink.counters.clone();

@@ -55,9 +55,15 @@ const N: u64 = 3000;
 fn write_sample_log(path: &Path, opts: LogOptions) -> LogStats {
     let meta = [("robot", "lab".to_string()), ("law", "smc-ht".to_string())];
     let mut log = McapLog::create_with(path, &meta, opts).expect("create");
-    let p = log.channel::<Pose>("pose").expect("pose channel");
-    let t = log.channel::<TensionSetpoint>("tension").expect("tension");
-    let w = log.channel::<WrenchCommand>("wrench/a").expect("wrench");
+    let p = log
+        .channel::<Pose>(topics::POSE.name)
+        .expect("pose channel");
+    let t = log
+        .channel::<TensionSetpoint>(topics::TENSION.name)
+        .expect("tension");
+    let w = log
+        .channel::<WrenchCommand>(topics::WRENCH_A.name)
+        .expect("wrench");
     for seq in 0..N {
         let now = 10_000_000 + seq * 1_000_000;
         log.write(p, &pose(seq), now).expect("write pose");
@@ -78,9 +84,9 @@ fn every_sample_field_and_sequence_round_trips_through_the_log() {
     let dir = scratch("roundtrip");
     let path = dir.join("nested").join("run.mcap");
     let stats = write_sample_log(&path, LogOptions::default());
-    assert_eq!(stats.messages["pose"], N);
-    assert_eq!(stats.messages["tension"], N);
-    assert_eq!(stats.messages["wrench/a"], N / 10);
+    assert_eq!(stats.messages[topics::POSE.name], N);
+    assert_eq!(stats.messages[topics::TENSION.name], N);
+    assert_eq!(stats.messages[topics::WRENCH_A.name], N / 10);
     assert!(stats.chunks > 1, "256 KiB chunks: {} chunks", stats.chunks);
     assert_eq!(stats.bytes, fs::metadata(&path).expect("stat").len());
 
@@ -103,7 +109,7 @@ fn every_sample_field_and_sequence_round_trips_through_the_log() {
         assert_eq!(m.sample, tension(seq as u64));
     }
     assert_eq!(log.samples(&topics::WRENCH_A).len() as u64, N / 10);
-    assert_eq!(log.messages["wrench/a"], N / 10);
+    assert_eq!(log.messages[topics::WRENCH_A.name], N / 10);
     let _ = fs::remove_dir_all(&dir);
 }
 
@@ -148,8 +154,8 @@ fn each_channel_has_a_json_schema_naming_every_field() {
             .contains("json-schema.org"));
         assert_eq!(root["title"], schema.name.as_str());
         let sample = match ch.topic.as_str() {
-            "pose" => serde_json::to_value(pose(1)),
-            "tension" => serde_json::to_value(tension(1)),
+            t if t == topics::POSE.name => serde_json::to_value(pose(1)),
+            t if t == topics::TENSION.name => serde_json::to_value(tension(1)),
             _ => serde_json::to_value(WrenchCommand::default()),
         }
         .expect("json");
@@ -164,9 +170,9 @@ fn each_channel_has_a_json_schema_naming_every_field() {
 fn a_topic_keeps_its_type() {
     let dir = scratch("types");
     let mut log = McapLog::create(&dir.join("run.mcap"), &[]).expect("create");
-    let a = log.channel::<Pose>("pose").expect("pose");
-    assert_eq!(log.channel::<Pose>("pose").expect("again"), a);
-    let err = log.channel::<Reference>("pose").err();
+    let a = log.channel::<Pose>(topics::POSE.name).expect("pose");
+    assert_eq!(log.channel::<Pose>(topics::POSE.name).expect("again"), a);
+    let err = log.channel::<Reference>(topics::POSE.name).err();
     assert!(
         matches!(err, Some(LogError::TypeMismatch { .. })),
         "{err:?}"
@@ -226,7 +232,7 @@ fn a_full_disk_is_reported_as_such_and_latches() {
     let err = match McapLog::create(&path, &[]) {
         Err(e) => e,
         Ok(mut log) => {
-            let ch = log.channel::<Pose>("pose").expect("channel");
+            let ch = log.channel::<Pose>(topics::POSE.name).expect("channel");
             let first = log.write(ch, &pose(0), 0).and_then(|()| log.flush());
             let err = first.expect_err("must fail");
             let again = log.write(ch, &pose(1), 1).err();
@@ -243,7 +249,7 @@ fn an_unfinished_log_keeps_every_flushed_chunk_readable() {
     let dir = scratch("crash");
     let path = dir.join("run.mcap");
     let mut log = McapLog::create(&path, &[("robot", "lab".into())]).expect("create");
-    let ch = log.channel::<Pose>("pose").expect("channel");
+    let ch = log.channel::<Pose>(topics::POSE.name).expect("channel");
     for seq in 0..100 {
         log.write(ch, &pose(seq), seq).expect("write");
     }
@@ -284,7 +290,7 @@ fn attachments_are_stored_whole_and_survive_a_crash() {
     let robot = crate::robot::LAB_6C3D.as_bytes();
     log.attach("robot", TOML, robot).expect("attach");
     log.attach("gains", TOML, b"[smc_ht]\n").expect("attach");
-    let ch = log.channel::<Pose>("pose").expect("channel");
+    let ch = log.channel::<Pose>(topics::POSE.name).expect("channel");
     log.write(ch, &pose(0), 0).expect("write");
     // A crash before finish: the attachments were put on disk when they were made.
     std::mem::forget(log);

@@ -155,7 +155,7 @@ fn an_mcap_of_another_tool_is_refused_naming_its_channel_and_writer() {
 fn a_pose_channel_with_the_wrong_json_is_refused_naming_topic_type_and_field() {
     let dir = scratch("wrongjson");
     let path = dir.join("bad.mcap");
-    foreign_mcap(&path, "pose", "Pose", "json", br#"{"x": 1.0}"#);
+    foreign_mcap(&path, topics::POSE.name, "Pose", "json", br#"{"x": 1.0}"#);
     let e = RunLog::read(&path).unwrap_err().to_string();
     for want in [
         "channel `pose`",
@@ -167,7 +167,7 @@ fn a_pose_channel_with_the_wrong_json_is_refused_naming_topic_type_and_field() {
     }
     // The right JSON under another schema name is not taken either.
     let good = serde_json::to_vec(&Pose::default()).unwrap();
-    foreign_mcap(&path, "pose", "Position", "json", &good);
+    foreign_mcap(&path, topics::POSE.name, "Position", "json", &good);
     let e = RunLog::read(&path).unwrap_err().to_string();
     assert!(
         e.contains("its schema is `Position`, taut writes `Pose`"),
@@ -235,7 +235,7 @@ fn a_foreign_channel_in_a_taut_log_is_kept_apart_and_nan_reads_back_as_nan() {
     let path = dir.join("run.mcap");
     let mut log = McapLog::create(&path, &[]).unwrap();
     log.attach("robot", TOML, b"name = \"x\"\n").unwrap();
-    let p = log.channel::<Pose>("pose").unwrap();
+    let p = log.channel::<Pose>(topics::POSE.name).unwrap();
     let other = log.channel::<Pose>("pose/debug").unwrap();
     let nan = Pose {
         position_m: [f64::NAN, 0.0, 1.0],
@@ -276,12 +276,16 @@ fn health(seq: u64, tick: u64, node: &str, fault: Option<(FaultKind, u64)>) -> H
 /// it; the launcher latches a crash loop at tick 9.
 fn views_log(path: &Path) {
     let mut log = McapLog::create(path, &[]).unwrap();
-    let r = log.channel::<Reference>("reference").unwrap();
-    let p = log.channel::<Pose>("pose").unwrap();
-    let t = log.channel::<crate::msg::Truth>("sim/truth").unwrap();
-    let w = log.channel::<WrenchCommand>("wrench/a").unwrap();
-    let ts = log.channel::<TensionSetpoint>("tension").unwrap();
-    let h = log.channel::<Health>("health").unwrap();
+    let r = log.channel::<Reference>(topics::REFERENCE.name).unwrap();
+    let p = log.channel::<Pose>(topics::POSE.name).unwrap();
+    let t = log
+        .channel::<crate::msg::Truth>(topics::SIM_TRUTH.name)
+        .unwrap();
+    let w = log.channel::<WrenchCommand>(topics::WRENCH_A.name).unwrap();
+    let ts = log
+        .channel::<TensionSetpoint>(topics::TENSION.name)
+        .unwrap();
+    let h = log.channel::<Health>(topics::HEALTH.name).unwrap();
     for k in 0..10u64 {
         let phase = if (2..8).contains(&k) {
             PlanPhase::Running
@@ -388,13 +392,17 @@ fn sequence_gaps_are_per_publisher_and_a_new_controller_is_no_gap() {
     views_log(&path);
     let log = RunLog::read(&path).unwrap();
     let s = log.sequences();
-    let health = s.stats["health"];
+    let health = s.stats[topics::HEALTH.name];
     assert_eq!((health.missing, health.gaps, health.publishers), (1, 1, 2));
-    assert_eq!(s.stats["wrench/a"].publishers, 2);
-    assert_eq!(s.stats["wrench/a"].missing + s.stats["wrench/a"].resets, 0);
+    let wrench = s.stats[topics::WRENCH_A.name];
+    assert_eq!(wrench.publishers, 2);
+    assert_eq!(wrench.missing + wrench.resets, 0);
     assert_eq!(s.breaks.len(), 1, "{:?}", s.breaks);
     assert_eq!(s.breaks[0].to_string(), "health [driveio]: seq 1 then 3");
-    assert_eq!(s.publishers["wrench/a"], vec!["7".to_string(), "8".into()]);
+    assert_eq!(
+        s.publishers[topics::WRENCH_A.name],
+        vec!["7".to_string(), "8".into()]
+    );
     let _ = fs::remove_dir_all(&dir);
 }
 
