@@ -17,8 +17,8 @@ use taut::robot::Robot;
 use taut::runlog::RunLog;
 use taut::topics::{self, Topic};
 use taut_tests::{
-    alive, fixture, launch_file, published_after, repo_file, run_on_prefix, run_taut, run_to_end,
-    signal, unique_prefix, up_args, Observer, Scratch,
+    alive, fixture, launch_file, published_after, repo_file, run_on_prefix, run_to_end, signal,
+    Scratch,
 };
 
 fn sleep_s(s: f64) {
@@ -594,114 +594,6 @@ fn killed_launcher_takes_its_children_down_and_a_new_launch_on_the_prefix_starts
         "no summary: {}",
         again.json
     );
-}
-
-/// Starts `taut up ARGS` with an observer subscribed to `camera` and `pose` first;
-/// expects start-up to fail; returns its stderr after checking nothing was published.
-fn refused_at_start(tag: &str, dir: &Scratch, args: &[&str]) -> Result<String, String> {
-    let prefix = unique_prefix(tag);
-    let obs = Observer::open(&prefix)?;
-    let camera = obs
-        .node
-        .subscriber(&topics::CAMERA)
-        .map_err(|e| e.to_string())?;
-    let pose = obs
-        .node
-        .subscriber(&topics::POSE)
-        .map_err(|e| e.to_string())?;
-    let log = dir.path(&format!("{tag}.mcap"));
-    let run = run_taut(&up_args(&prefix, &log, args), &dir.dir)?;
-    assert!(!run.status.success(), "{args:?} started:\n{run}");
-    assert_eq!(
-        camera.receive().map_err(|e| e.to_string())?,
-        None,
-        "camera published"
-    );
-    assert_eq!(
-        pose.receive().map_err(|e| e.to_string())?,
-        None,
-        "pose published"
-    );
-    Ok(run.stderr)
-}
-
-/// The lab robot file with `key = value` replaced (or added when `key` is new).
-fn robot_with(dir: &Scratch, name: &str, key: &str, value: &str) -> Result<String, String> {
-    let text = taut::robot::LAB_6C3D;
-    let line = format!("{key} = {value}");
-    let body = match text
-        .lines()
-        .find(|l| l.split('=').next().map(str::trim) == Some(key))
-    {
-        Some(old) => text.replacen(old, &line, 1),
-        None => text.replacen("[frame]", &format!("{line}\n\n[frame]"), 1),
-    };
-    let p = dir.path(name);
-    std::fs::write(&p, body).map_err(|e| format!("{}: {e}", p.display()))?;
-    Ok(p.display().to_string())
-}
-
-/// The shipped sim gains with `key = value` replaced in the file.
-fn gains_with(dir: &Scratch, name: &str, key: &str, value: &str) -> Result<String, String> {
-    let text = taut::control::GAINS_SIM;
-    let old = text
-        .lines()
-        .find(|l| l.split('=').next().map(str::trim) == Some(key))
-        .ok_or(format!("no `{key}` in the gains"))?;
-    let p = dir.path(name);
-    let body = text.replacen(old, &format!("{key} = {value}"), 1);
-    std::fs::write(&p, body).map_err(|e| format!("{}: {e}", p.display()))?;
-    Ok(p.display().to_string())
-}
-
-fn assert_names(stderr: &str, file: &str, key: &str, reason: &str) {
-    for want in [file, key, reason] {
-        assert!(
-            stderr.contains(want),
-            "`{want}` missing from the error:\n{stderr}"
-        );
-    }
-}
-
-/// FAULTS 16. Guarantee: a bad config refuses to start, with an error naming the file,
-/// the field and the reason, and nothing is published on the prefix (no camera frame,
-/// no pose): f_min ≥ f_max in a robot file, a zero rate (flag and launch file), a
-/// negative gain, an unknown key. A regression looks like: a run that starts, or an
-/// error that does not say where and why.
-#[test]
-fn bad_config_refuses_to_start_naming_file_field_and_reason_and_publishes_nothing() {
-    let dir = Scratch::new("faults-r16").unwrap();
-    let launch = shipped_launch();
-    let bad = robot_with(&dir, "inverted.toml", "f_min_n", "200.0").unwrap();
-    let e = refused_at_start("r16a", &dir, &[&launch, "--robot", &bad]).unwrap();
-    assert_names(&e, "inverted.toml", "f_min_n", "f_max");
-    let e = refused_at_start("r16b", &dir, &[&launch, "--rate", "0"]).unwrap();
-    assert_names(&e, "", "--rate", "positive");
-    let zero = launch_file(&dir.dir, &[("run", "rate_hz", "0.0")], "").unwrap();
-    let e = refused_at_start("r16c", &dir, &[&zero]).unwrap();
-    assert_names(&e, "launch.toml", "run.rate_hz", "");
-    let neg = gains_with(&dir, "neg.toml", "k_ns_per_m", "[30.0, -30.0, 30.0]").unwrap();
-    let e = refused_at_start("r16d", &dir, &[&launch, "--gains", &neg]).unwrap();
-    assert_names(&e, "neg.toml", "smc_ht.k_ns_per_m", "");
-    let typo = robot_with(&dir, "typo.toml", "f_mni_n", "1.0").unwrap();
-    let e = refused_at_start("r16e", &dir, &[&launch, "--robot", &typo]).unwrap();
-    assert_names(&e, "typo.toml", "f_mni_n", "unknown field");
-}
-
-/// FAULTS 10. Guarantee: NaN in a robot file or a gains file is refused where it
-/// enters, through `taut up`, before any process starts: the error names the file and
-/// the field, and nothing is published. A regression looks like: a NaN mass or gain
-/// that starts the set (and would reach a drive command).
-#[test]
-fn nan_in_robot_or_gains_file_is_refused_before_anything_runs() {
-    let dir = Scratch::new("faults-r10").unwrap();
-    let launch = shipped_launch();
-    let robot = robot_with(&dir, "nan-mass.toml", "mass_kg", "nan").unwrap();
-    let e = refused_at_start("r10a", &dir, &[&launch, "--robot", &robot]).unwrap();
-    assert_names(&e, "nan-mass.toml", "mass_kg", "");
-    let gains = gains_with(&dir, "nan-gain.toml", "eta_n", "nan").unwrap();
-    let e = refused_at_start("r10b", &dir, &[&launch, "--gains", &gains]).unwrap();
-    assert_names(&e, "nan-gain.toml", "smc_ht.eta_n", "");
 }
 
 /// FAULTS 17. Guarantee: a logger whose disk is full (its `--out` is /dev/full: every

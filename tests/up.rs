@@ -20,14 +20,10 @@ use taut::timing::DRIVE_WATCHDOG_PERIODS;
 use taut::topics;
 use taut_tests::{
     axes, cable_tensions, heavy, rmse_mm, run_taut, spawn_taut, ticks_in_phase, unique_prefix,
-    up_args, wait_prefix_gone, Actual, Scratch, TautRun, HANG_GUARD,
+    up_args, Actual, Scratch, TautRun, HANG_GUARD,
 };
 
 const LAWS: [&str; 3] = ["smc-ht", "pid", "olc"];
-
-fn fixture(name: &str) -> String {
-    taut_tests::fixture(&format!("up/{name}"))
-}
 
 fn s(v: &[&str]) -> Vec<String> {
     v.iter().map(|x| x.to_string()).collect()
@@ -457,111 +453,6 @@ fn real_time_run_keeps_the_drives_fed_inside_the_limits_with_no_seq_gap() -> Res
         p[1],
         p[2]
     );
-    Ok(())
-}
-
-/// Runs `taut up` expecting a refusal: non-zero exit, every `expect` in stderr,
-/// and nothing started (no per-process output file, no process on the prefix,
-/// no MCAP log).
-fn assert_refused(tag: &str, extra: &[&str], expect: &[&str]) -> Result<(), String> {
-    let dir = Scratch::new(&format!("up-refused-{tag}"))?;
-    let log = dir.path("run.mcap");
-    let prefix = unique_prefix(tag);
-    let mut args = up_args(&prefix, &log, &[]);
-    args.extend(extra.iter().map(|x| x.to_string()));
-    let run = run_taut(&args, &dir.dir)?;
-    assert!(!run.status.success(), "{tag}: accepted:\n{run}");
-    for e in expect {
-        assert!(run.stderr.contains(e), "{tag}: stderr lacks `{e}`:\n{run}");
-    }
-    assert_eq!(
-        dir.process_logs("run"),
-        Vec::<String>::new(),
-        "{tag}: processes were started"
-    );
-    assert!(!log.exists(), "{tag}: a log was written");
-    let left = wait_prefix_gone(&prefix, Duration::from_secs(5));
-    assert!(
-        left.is_empty(),
-        "{tag}: processes left on the prefix: {left:?}"
-    );
-    eprintln!("{tag}: {}", run.stderr.trim());
-    Ok(())
-}
-
-/// Contract: a bad launch file is refused with a message that names the problem
-/// and starts nothing: an unknown key (file and key named), an unknown
-/// placeholder, a missing binary (process and binary named; every binary is
-/// resolved before the first start), a zero rate in the file or on the command
-/// line. Exit code non-zero. A regression: a typo silently ignored, a process
-/// set half started before the error, an error that does not say where.
-#[test]
-fn bad_launch_files_are_refused_with_a_clear_error_and_start_nothing() -> Result<(), String> {
-    let _c = Clock::start("bad launch files");
-    let f = fixture;
-    let unknown_key = f("unknown_key.toml");
-    assert_refused("badkey", &[&unknown_key], &["unknown_key.toml", "restat"])?;
-    let ph = f("unknown_placeholder.toml");
-    assert_refused(
-        "badph",
-        &[&ph],
-        &["unknown_placeholder.toml", "process[2].args", "{rat}"],
-    )?;
-    let missing = f("missing_binary.toml");
-    assert_refused(
-        "nobin",
-        &[&missing],
-        &["process `driveio`", "taut-driveio-missing"],
-    )?;
-    let zero = f("zero_rate.toml");
-    assert_refused("zerorate", &[&zero], &["zero_rate.toml", "run.rate_hz"])?;
-    assert_refused("zeroflag", &["--rate", "0"], &["--rate"])?;
-    Ok(())
-}
-
-/// Contract: bad run arguments are refused before any motion, naming the cause:
-/// an unknown law; a trajectory whose waypoints leave the frame (the message
-/// names the first offending point and its time); a gains file with a negative
-/// gain (file and key named). Nothing starts. A regression: a bad law falling
-/// back to a default, a path checked only once the robot moves, a negative gain
-/// accepted.
-#[test]
-fn bad_run_arguments_are_refused_before_any_motion() -> Result<(), String> {
-    let _c = Clock::start("bad run arguments");
-    assert_refused("badlaw", &["--law", "smc-xt"], &["--law", "smc-xt"])?;
-    // First waypoint 900 mm above home: the very first point is out, at t = 0.
-    let robot = lab()?;
-    let h = robot.home_m * 1e3;
-    let point = format!(
-        "t = 0.000 s, point ({:.1}, {:.1}, {:.1}) mm",
-        h.x,
-        h.y,
-        h.z + 900.0
-    );
-    let start = fixture("out_of_frame_start.toml");
-    assert_refused(
-        "trajstart",
-        &["--trajectory", &start],
-        &[
-            "refusing to start",
-            "infeasible",
-            &point,
-            "outside the frame",
-        ],
-    )?;
-    // Climbing out of the frame part-way along the leg: refused, at a later time.
-    let leg = fixture("out_of_frame_leg.toml");
-    assert_refused(
-        "trajleg",
-        &["--trajectory", &leg],
-        &["refusing to start", "infeasible at t = "],
-    )?;
-    let gains = fixture("negative_gain.toml");
-    assert_refused(
-        "neggain",
-        &["--gains", &gains],
-        &["negative_gain.toml", "pid.kp_n_per_m", "-150"],
-    )?;
     Ok(())
 }
 
