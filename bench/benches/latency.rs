@@ -101,7 +101,7 @@ fn main() {
     let dur = format!("{secs}");
     let results = [
         run(&bin, "real-time 1 kHz", &["--duration", &dur], &dir),
-        run(&bin, "lockstep", &[], &dir),
+        run(&bin, "lockstep", &["--lockstep"], &dir),
     ];
     for r in &results {
         match r {

@@ -180,7 +180,13 @@ pub fn format_summary(s: &Summary) -> String {
         None => w!("run log        {}", s.log),
         Some(why) => w!("run log        {}  (unfinished: {why})", s.log),
     }
-    for (k, v) in &s.run {
+    // Where each attachment came from is said on its own line below.
+    let sources: Vec<String> = s
+        .attachments
+        .iter()
+        .map(|a| taut::logger::source_key(&a.name))
+        .collect();
+    for (k, v) in s.run.iter().filter(|(k, _)| !sources.contains(k)) {
         w!("  {k:<13}{v}");
     }
     for a in &s.attachments {
