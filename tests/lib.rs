@@ -8,9 +8,10 @@
 //! - [`files`]: [`Scratch`], [`launch_file`], [`repo_file`], [`fixture`];
 //! - [`procs`]: [`signal`], [`unique_prefix`], [`heavy`], [`alive`], processes on a
 //!   prefix, [`ProcessSet`] of single services;
-//! - [`taut`](mod@taut_cmd): [`spawn_taut`], [`run_taut`], [`up_args`], [`TautRun`];
+//! - [`taut_cmd`]: [`spawn_taut`], [`run_taut`], [`up_args`], [`TautRun`];
 //! - [`observe`]: [`Observer`], the heartbeats of a running set;
-//! - [`run`]: [`run_to_end`], the start / act / wait / read-the-log of a fault test;
+//! - [`run`]: [`run_to_end`] (and [`run_on_prefix`]), the start / act / wait /
+//!   read-the-log of a fault test;
 //! - [`logs`]: what tests compute from a [`taut::runlog::RunLog`] on their own.
 
 #[path = "harness/bins.rs"]

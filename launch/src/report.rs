@@ -82,9 +82,16 @@ fn extract(log: &RunLog, dir: &Path, json: bool) -> anyhow::Result<()> {
         );
     }
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut files = Vec::new();
+    let mut files: Vec<(&str, PathBuf)> = Vec::new();
     for a in &log.attachments {
-        let f = dir.join(a.file_name());
+        let mut f = dir.join(a.file_name());
+        // A name stored twice keeps both files: the later one gets a number.
+        for n in 2.. {
+            if !files.iter().any(|(_, g)| *g == f) {
+                break;
+            }
+            f = dir.join(format!("{n}.{}", a.file_name()));
+        }
         std::fs::write(&f, &a.data).with_context(|| format!("writing {}", f.display()))?;
         files.push((a.name.as_str(), f));
     }

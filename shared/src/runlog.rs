@@ -68,7 +68,24 @@ pub struct Attachment {
 
 impl Attachment {
     /// A file name for it: its name with the extension of its media type (`robot.toml`).
+    /// Only letters, digits, `-` and `_` of the name are kept (others become `_`), so a
+    /// name from a foreign file can never point outside the folder it is written to.
     pub fn file_name(&self) -> String {
+        let name: String = self
+            .name
+            .chars()
+            .map(
+                |c| match c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                    true => c,
+                    false => '_',
+                },
+            )
+            .collect();
+        let name = if name.is_empty() {
+            "attachment".into()
+        } else {
+            name
+        };
         let ext = match self.media_type.as_str() {
             "application/toml" => "toml",
             "application/json" => "json",
@@ -76,7 +93,7 @@ impl Attachment {
             "text/plain" => "txt",
             _ => "bin",
         };
-        format!("{}.{ext}", self.name)
+        format!("{name}.{ext}")
     }
 }
 

@@ -432,4 +432,10 @@ fn attachment_file_names_follow_the_media_type() {
     assert_eq!(a(TOML).file_name(), "trajectory.toml");
     assert_eq!(a("text/csv").file_name(), "trajectory.csv");
     assert_eq!(a("application/octet-stream").file_name(), "trajectory.bin");
+    let evil = Attachment {
+        name: "../../etc/passwd".into(),
+        media_type: TOML.into(),
+        data: Vec::new(),
+    };
+    assert_eq!(evil.file_name(), "______etc_passwd.toml");
 }
