@@ -17,12 +17,12 @@ use taut::drive::symbols::{Role, SymbolMap};
 use taut::drive::DriveBackend;
 use taut::msg::{DriveCommand, DriveState};
 use taut::robot::Robot;
-use taut_bench::{summarize, Summary};
+use taut_bench::{figures, Figures};
 
-fn row(name: &str, s: &Summary) {
+fn row(name: &str, s: &Figures) {
     println!(
         "{name:<28} p50 {:>8.1}  p99 {:>8.1}  max {:>9.1}  mean {:>8.1}  (n {})",
-        s.p50, s.p99, s.max, s.mean, s.count
+        s.p.p50, s.p.p99, s.p.max, s.mean, s.p.n
     );
 }
 
@@ -66,9 +66,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     let ls = b.link_stats().unwrap_or_default();
     drop(b);
     println!("ADS backend against the fake ADS server on the loopback, {ticks} ticks, µs:");
-    row("sum-write (3 variables)", &summarize(&mut w));
-    row("sum-read (4 variables)", &summarize(&mut r));
-    row("tick (write + read)", &summarize(&mut t));
+    row("sum-write (3 variables)", &figures(&w));
+    row("sum-read (4 variables)", &figures(&r));
+    row("tick (write + read)", &figures(&t));
     println!(
         "overruns (> {} µs) {}   faults {}",
         map.link.overrun_us, ls.overruns, ls.faults

@@ -18,9 +18,9 @@ use taut::camera::vrpn::codec::{PosQuat, Timestamp};
 use taut::camera::vrpn::{ClientConfig, ConnectMode, VrpnClient, VrpnServer};
 use taut::camera::LinkState;
 use taut::node::now_ns;
-use taut_bench::{summarize, Summary};
+use taut_bench::{figures, Figures};
 
-fn run(mode: ConnectMode, seconds: f64) -> Result<(Summary, u64, u64), Box<dyn Error>> {
+fn run(mode: ConnectMode, seconds: f64) -> Result<(Figures, u64, u64), Box<dyn Error>> {
     let mut srv = VrpnServer::bind(
         SocketAddrV4::new(Ipv4Addr::LOCALHOST, 0),
         &["A", "Platform", "B"],
@@ -87,7 +87,7 @@ fn run(mode: ConnectMode, seconds: f64) -> Result<(Summary, u64, u64), Box<dyn E
     std::thread::sleep(Duration::from_millis(50));
     stop.store(true, Ordering::Relaxed);
     let (mut lat, c) = reader.join().map_err(|_| "reader thread panicked")?;
-    Ok((summarize(&mut lat), n, c.received))
+    Ok((figures(&lat), n, c.received))
 }
 
 fn main() -> Result<(), Box<dyn Error>> {
@@ -110,9 +110,9 @@ fn main() -> Result<(), Box<dyn Error>> {
         let (s, sent, got) = run(mode, seconds)?;
         println!(
             "{name:<28} {:>9.1} {:>9.1} {:>9.1} {:>5}/{sent}",
-            s.p50, s.p99, s.max, got
+            s.p.p50, s.p.p99, s.p.max, got
         );
-        p50.push(s.p50);
+        p50.push(s.p.p50);
     }
     if let [udp, tcp] = p50[..] {
         println!("p50 ratio TCP / UDP: {:.2}", tcp / udp);

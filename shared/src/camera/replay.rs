@@ -15,11 +15,9 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
-
 use crate::camera::{LinkState, SourceCounters, SourceFrame};
-use crate::mcaplog::{self, LogError};
 use crate::msg::CameraFrame;
+use crate::runlog::{RunLog, RunLogError};
 use crate::topics;
 
 /// How a replay paces its frames.
@@ -36,25 +34,10 @@ pub enum Pacing {
 pub enum ReplayError {
     /// The log cannot be read.
     #[error(transparent)]
-    Log(#[from] LogError),
+    Log(#[from] RunLogError),
     /// The log has no camera frames.
     #[error("{path}: no `camera` channel with frames to replay")]
     NoFrames { path: PathBuf },
-}
-
-#[derive(Debug, Deserialize)]
-struct LoggedHeader {
-    seq: u64,
-    tick: u64,
-    t_meas_ns: u64,
-}
-
-#[derive(Debug, Deserialize)]
-struct LoggedCamera {
-    header: LoggedHeader,
-    position_m: [Option<f64>; 3],
-    orientation_xyzw: [Option<f64>; 4],
-    tracked: u32,
 }
 
 /// One recorded camera frame.
@@ -80,26 +63,15 @@ impl ReplaySource {
     /// Reads the log's camera frames. Undecodable samples are counted as
     /// malformed and skipped; a log without any frame is an error.
     pub fn open(path: &Path, pacing: Pacing) -> Result<Self, ReplayError> {
-        let mut frames = Vec::new();
-        let mut stats = SourceCounters::default();
+        let run = RunLog::read(path)?;
+        let frames: Vec<CameraFrame> = run
+            .samples(&topics::CAMERA)
+            .iter()
+            .map(|l| l.sample)
+            .collect();
+        let stats = SourceCounters::default();
         let mut log = Vec::new();
-        let info = mcaplog::scan_log(path, |m| {
-            if m.topic != topics::CAMERA.name {
-                return;
-            }
-            match m.decode::<LoggedCamera>() {
-                Ok(c) => frames.push(to_frame(&c)),
-                Err(e) => {
-                    stats.malformed += 1;
-                    log.push(format!(
-                        "{}: camera sample {}: {e}",
-                        path.display(),
-                        m.sequence
-                    ));
-                }
-            }
-        })?;
-        if let Some(why) = info.truncated {
+        if let Some(why) = &run.unfinished {
             log.push(format!(
                 "{}: read up to its last complete chunk ({why})",
                 path.display()
@@ -207,19 +179,6 @@ impl ReplaySource {
             }
         }
     }
-}
-
-fn to_frame(c: &LoggedCamera) -> CameraFrame {
-    let mut f = CameraFrame {
-        position_m: c.position_m.map(|v| v.unwrap_or(f64::NAN)),
-        orientation_xyzw: c.orientation_xyzw.map(|v| v.unwrap_or(f64::NAN)),
-        tracked: c.tracked,
-        ..CameraFrame::default()
-    };
-    f.header.seq = c.header.seq;
-    f.header.tick = c.header.tick;
-    f.header.t_meas_ns = c.header.t_meas_ns;
-    f
 }
 
 #[cfg(test)]
