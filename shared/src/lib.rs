@@ -14,6 +14,7 @@
 //! - [`mcaplog`], [`logsink`]: the MCAP run log (JSON samples with JSON Schemas) and
 //!   the logger's writer thread;
 //! - [`service`]: the command-line flags every service shares;
+//! - [`request`]: the request channel into a running `taut up` (server and client);
 //! - [`stats`]: the one percentile implementation (HDR histogram);
 //! - [`timing`]: every timing contract between the processes, named once;
 //! - [`config`]: TOML loading with errors that name file, key and reason.
@@ -29,6 +30,7 @@ pub mod mocap;
 pub mod msg;
 pub mod node;
 pub mod plant;
+pub mod request;
 pub mod robot;
 pub mod service;
 pub mod stats;

@@ -505,6 +505,220 @@ pub struct SystemCommand {
     pub at_tick: u64,
 }
 
+/// What a client asks a running `taut up` on its request channel
+/// ([`crate::topics::LAUNCHER`]). 0 is no request, so a zeroed sample never acts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum RequestKind {
+    /// Ordered stop, as Ctrl-C: the planner stops, the controller holds, the drives go
+    /// safe, the logger flushes (`taut stop`). No arguments.
+    Stop = 1,
+    /// The state of the set (`taut status`). No arguments.
+    Status = 2,
+    /// Replace a controller (`taut swap`): `text[0]` the law, `text[1]` the gains,
+    /// `text[2]` the binary (empty = the default), `slot` the slot to start it in.
+    Swap = 3,
+    /// Clear latched faults and re-arm at a tick (`taut arm`). No arguments.
+    Arm = 4,
+    /// Start a trajectory on an armed set (`taut go`): `text[0]` the trajectory.
+    Go = 5,
+    /// Controlled stop of the current trajectory, the set stays armed (`taut hold`).
+    Hold = 6,
+}
+
+/// How the launcher answered a [`LauncherRequest`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum ResponseStatus {
+    /// Being carried out; a request that takes time is answered again with `Done`
+    /// (`value` = the longest it may take, s).
+    Accepted = 1,
+    /// Carried out; `text` says how it went.
+    Done = 2,
+    /// Not carried out; `text` says why. Nothing changed.
+    Refused = 3,
+    /// This launcher does not serve the request kind (yet). Nothing changed.
+    Unsupported = 4,
+}
+
+/// Length of each text argument of a [`LauncherRequest`], bytes (NUL-padded UTF-8).
+pub const REQUEST_TEXT_LEN: usize = 256;
+/// Number of text arguments of a [`LauncherRequest`].
+pub const REQUEST_TEXTS: usize = 3;
+/// Length of the text of a [`LauncherResponse`], bytes (NUL-padded UTF-8).
+pub const RESPONSE_TEXT_LEN: usize = 512;
+
+/// A text that does not fit its fixed-size field.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TextError {
+    /// Longer than the field (bytes of UTF-8).
+    #[error("text argument {index} is {len} bytes; at most {max} fit")]
+    TooLong {
+        index: usize,
+        len: usize,
+        max: usize,
+    },
+    /// A NUL byte would end the text early.
+    #[error("text argument {index} contains a NUL byte")]
+    Nul { index: usize },
+    /// There is no such field.
+    #[error("a request has {REQUEST_TEXTS} text arguments, not {index}")]
+    NoSuchField { index: usize },
+}
+
+/// A request into a running `taut up` (request-response service
+/// [`crate::topics::LAUNCHER`]).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("taut.LauncherRequest.v1")]
+#[repr(C)]
+pub struct LauncherRequest {
+    /// [`RequestKind`] as u32.
+    pub kind: u32,
+    /// Controller [`Slot`] as u32 for a request about one slot, else [`NO_SLOT`].
+    pub slot: u32,
+    /// Chosen by the client; every response to this request echoes it.
+    pub id: u64,
+    /// OS process id of the client (for the launcher's log line).
+    pub client_pid: u32,
+    pub _pad: u32,
+    /// A number argument, in the unit the request kind gives (unused so far).
+    pub value: f64,
+    /// Text arguments, NUL-padded UTF-8; what each means depends on the kind.
+    pub text: [[u8; REQUEST_TEXT_LEN]; REQUEST_TEXTS],
+}
+
+impl Default for LauncherRequest {
+    fn default() -> Self {
+        Self {
+            kind: 0,
+            slot: NO_SLOT,
+            id: 0,
+            client_pid: 0,
+            _pad: 0,
+            value: 0.0,
+            text: [[0; REQUEST_TEXT_LEN]; REQUEST_TEXTS],
+        }
+    }
+}
+
+impl LauncherRequest {
+    /// A request of `kind` with no arguments.
+    pub fn new(kind: RequestKind, id: u64) -> Self {
+        Self {
+            kind: kind.wire(),
+            id,
+            client_pid: std::process::id(),
+            ..Self::default()
+        }
+    }
+
+    /// Sets text argument `index`.
+    pub fn set_text(&mut self, index: usize, s: &str) -> Result<(), TextError> {
+        let field = self
+            .text
+            .get_mut(index)
+            .ok_or(TextError::NoSuchField { index })?;
+        if s.len() > REQUEST_TEXT_LEN {
+            return Err(TextError::TooLong {
+                index,
+                len: s.len(),
+                max: REQUEST_TEXT_LEN,
+            });
+        }
+        if s.bytes().any(|b| b == 0) {
+            return Err(TextError::Nul { index });
+        }
+        *field = [0; REQUEST_TEXT_LEN];
+        field[..s.len()].copy_from_slice(s.as_bytes());
+        Ok(())
+    }
+
+    /// Text argument `index` (empty when unset or out of range; invalid UTF-8 replaced).
+    pub fn text(&self, index: usize) -> String {
+        self.text
+            .get(index)
+            .map(|t| read_text(t))
+            .unwrap_or_default()
+    }
+}
+
+/// The launcher's answer to a [`LauncherRequest`]. A request may be answered more than
+/// once (`Accepted`, then `Done`).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("taut.LauncherResponse.v1")]
+#[repr(C)]
+pub struct LauncherResponse {
+    /// The request's `id`.
+    pub id: u64,
+    /// The request's [`RequestKind`] as u32.
+    pub kind: u32,
+    /// [`ResponseStatus`] as u32.
+    pub status: u32,
+    /// Tick at which the request takes effect (`SystemCommand::at_tick`), 0 when none.
+    pub at_tick: u64,
+    /// `Accepted`: the longest the request may take, s. `Done` of a stop: the run's exit
+    /// code. Else 0.
+    pub value: f64,
+    /// [`FaultKind`] of the run's first latched fault as u32 (0 = none).
+    pub fault: u32,
+    pub _pad: u32,
+    /// Tick at which that fault latched.
+    pub fault_tick: u64,
+    /// A person's words: what was done, or why not (NUL-padded UTF-8).
+    pub text: [u8; RESPONSE_TEXT_LEN],
+}
+
+impl Default for LauncherResponse {
+    fn default() -> Self {
+        Self {
+            id: 0,
+            kind: 0,
+            status: 0,
+            at_tick: 0,
+            value: 0.0,
+            fault: 0,
+            _pad: 0,
+            fault_tick: 0,
+            text: [0; RESPONSE_TEXT_LEN],
+        }
+    }
+}
+
+impl LauncherResponse {
+    /// The answer of `status` to `req`, saying `text` (cut at a character boundary to fit).
+    pub fn to(req: &LauncherRequest, status: ResponseStatus, text: &str) -> Self {
+        let mut r = Self {
+            id: req.id,
+            kind: req.kind,
+            status: status.wire(),
+            ..Self::default()
+        };
+        r.set_text(text);
+        r
+    }
+
+    /// Sets the text, cut at a character boundary to fit.
+    pub fn set_text(&mut self, s: &str) {
+        let mut end = s.len().min(RESPONSE_TEXT_LEN);
+        while !s.is_char_boundary(end) {
+            end -= 1;
+        }
+        self.text = [0; RESPONSE_TEXT_LEN];
+        self.text[..end].copy_from_slice(&s.as_bytes()[..end]);
+    }
+
+    /// The text (invalid UTF-8 replaced).
+    pub fn text(&self) -> String {
+        read_text(&self.text)
+    }
+}
+
+/// A NUL-padded text field as a string.
+fn read_text(field: &[u8]) -> String {
+    let end = field.iter().position(|&b| b == 0).unwrap_or(field.len());
+    String::from_utf8_lossy(&field[..end]).into_owned()
+}
+
 /// A wire `u32` that is no known value of the enum it encodes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("unknown {what} value {value}")]
@@ -580,6 +794,20 @@ u32_enum!(FaultKind {
     Relayed
 });
 u32_enum!(Slot { A, B });
+u32_enum!(RequestKind {
+    Stop,
+    Status,
+    Swap,
+    Arm,
+    Go,
+    Hold
+});
+u32_enum!(ResponseStatus {
+    Accepted,
+    Done,
+    Refused,
+    Unsupported
+});
 
 /// Typed getters: logic decodes the wire `u32`s through these, never by comparing numbers.
 macro_rules! getter {
@@ -603,6 +831,10 @@ getter!(Health, state, NodeState);
 getter!(Health, fault, FaultKind);
 getter!(SystemCommand, command, Command);
 getter!(SystemCommand, active_slot, Slot);
+getter!(LauncherRequest, kind, RequestKind);
+getter!(LauncherResponse, kind, RequestKind);
+getter!(LauncherResponse, status, ResponseStatus);
+getter!(LauncherResponse, fault, FaultKind);
 
 impl Health {
     /// The controller slot, `None` for a node without one.
@@ -723,6 +955,54 @@ mod tests {
     }
 
     #[test]
+    fn request_texts_round_trip_and_refuse_what_does_not_fit() {
+        let mut r = LauncherRequest::new(RequestKind::Swap, 7);
+        assert_eq!(r.kind(), Ok(RequestKind::Swap));
+        assert_eq!(r.slot, NO_SLOT);
+        assert_eq!(r.set_text(0, "pid"), Ok(()));
+        assert_eq!(r.text(0), "pid");
+        assert_eq!(r.text(1), "");
+        let long = "x".repeat(REQUEST_TEXT_LEN + 1);
+        assert_eq!(
+            r.set_text(1, &long),
+            Err(TextError::TooLong {
+                index: 1,
+                len: REQUEST_TEXT_LEN + 1,
+                max: REQUEST_TEXT_LEN
+            })
+        );
+        assert_eq!(r.set_text(0, "a\0b"), Err(TextError::Nul { index: 0 }));
+        assert_eq!(
+            r.set_text(REQUEST_TEXTS, "a"),
+            Err(TextError::NoSuchField {
+                index: REQUEST_TEXTS
+            })
+        );
+        assert_eq!(r.text(0), "pid", "a refused text leaves the field alone");
+        assert_eq!(
+            LauncherRequest::default().kind(),
+            Err(Unknown {
+                what: "RequestKind",
+                value: 0
+            })
+        );
+    }
+
+    #[test]
+    fn response_text_is_cut_at_a_character_boundary() {
+        let req = LauncherRequest::new(RequestKind::Stop, 3);
+        let long = "é".repeat(RESPONSE_TEXT_LEN);
+        let r = LauncherResponse::to(&req, ResponseStatus::Done, &long);
+        assert_eq!(
+            (r.id, r.kind(), r.status()),
+            (3, Ok(RequestKind::Stop), Ok(ResponseStatus::Done))
+        );
+        assert_eq!(r.text().len(), RESPONSE_TEXT_LEN);
+        assert!(r.text().chars().all(|c| c == 'é'));
+        assert_eq!(r.fault(), Ok(FaultKind::None));
+    }
+
+    #[test]
     fn layouts_are_padding_free_multiples_of_eight() {
         // repr(C) with explicit padding: every type is a multiple of 8 bytes, so the
         // layout is the same on every target we build for.
@@ -730,5 +1010,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<CameraFrame>() % 8, 0);
         assert_eq!(core::mem::size_of::<WrenchCommand>() % 8, 0);
         assert_eq!(core::mem::size_of::<Health>() % 8, 0);
+        assert_eq!(core::mem::size_of::<LauncherRequest>() % 8, 0);
+        assert_eq!(core::mem::size_of::<LauncherResponse>() % 8, 0);
     }
 }

@@ -2,7 +2,40 @@
 
 use crate::config::ConfigError;
 use crate::robot::Robot;
+use crate::timing::{MAX_RATE_HZ, MIN_RATE_HZ};
 use std::path::PathBuf;
+
+/// A number as a person reads it: plain for everyday magnitudes, scientific beyond
+/// (never a 310-digit 1e308).
+pub fn human_number(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-3..1e6).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// Checks a control rate against what taut is designed for
+/// ([`MIN_RATE_HZ`]..=[`MAX_RATE_HZ`]); the error is the reason, for a message that
+/// names the flag or key in front of it.
+pub fn check_rate(rate_hz: f64) -> Result<f64, String> {
+    if rate_hz.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate_hz) {
+        return Ok(rate_hz);
+    }
+    let why = if rate_hz.is_finite() && rate_hz > MAX_RATE_HZ {
+        "above it a period cannot hold one tick of the process chain, whose hops cost \
+         tens of µs each"
+    } else {
+        "below it the loop is too slow to hold the platform (the paper ran at 25 and 40 Hz)"
+    };
+    Err(format!(
+        "must be a number of Hz from {} to {}, got {}: {why}",
+        human_number(MIN_RATE_HZ),
+        human_number(MAX_RATE_HZ),
+        human_number(rate_hz)
+    ))
+}
 
 /// The flags every service takes (flatten into a service's clap `Args`).
 #[derive(Debug, Clone, clap::Args)]
@@ -10,7 +43,8 @@ pub struct CommonArgs {
     /// Robot file (TOML). Default: the built-in lab robot (shared/builtin/robots/lab-6c3d.toml).
     #[arg(long)]
     pub robot: Option<PathBuf>,
-    /// Control rate, Hz. Default 1000.
+    /// Control rate, Hz, from 10 to 10000 (taut::timing::MIN_RATE_HZ..=MAX_RATE_HZ).
+    /// Default 1000.
     #[arg(long, default_value_t = 1000.0)]
     pub rate: f64,
     /// Lockstep mode: the sim advances one tick only once that tick's drive command has
@@ -20,15 +54,10 @@ pub struct CommonArgs {
 }
 
 impl CommonArgs {
-    /// Checks the rate and loads the robot. Errors name the flag, or the file and key.
+    /// Checks the rate ([`check_rate`]) and loads the robot. Errors name the flag, or the
+    /// file and key.
     pub fn robot(&self) -> Result<Robot, ConfigError> {
-        if !(self.rate.is_finite() && self.rate > 0.0) {
-            return Err(ConfigError::new(
-                "command line",
-                "--rate",
-                format!("must be a finite number > 0 Hz, got {}", self.rate),
-            ));
-        }
+        check_rate(self.rate).map_err(|why| ConfigError::new("command line", "--rate", why))?;
         match &self.robot {
             Some(p) => Robot::load(p),
             None => Robot::lab_default(),
@@ -51,8 +80,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn zero_or_nan_rate_is_refused_naming_the_flag() {
-        for rate in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+    fn rate_outside_the_design_range_is_refused_naming_the_flag_and_the_reason() {
+        for rate in [0.0, -1.0, f64::NAN, f64::INFINITY, 1.0, 9.99, 10_000.5, 1e9] {
             let a = CommonArgs {
                 robot: None,
                 rate,
@@ -64,6 +93,16 @@ mod tests {
                 "{rate}"
             );
         }
+        let e = check_rate(1e9).err().unwrap_or_default();
+        assert!(
+            e.contains("from 10 to 10000") && e.contains("1e9") && e.contains("period"),
+            "{e}"
+        );
+        let e = check_rate(1.0).err().unwrap_or_default();
+        assert!(e.contains("25 and 40 Hz"), "{e}");
+        for rate in [MIN_RATE_HZ, 25.0, 40.0, 500.0, MAX_RATE_HZ] {
+            assert_eq!(check_rate(rate), Ok(rate));
+        }
         let a = CommonArgs {
             robot: None,
             rate: 500.0,
@@ -71,6 +110,14 @@ mod tests {
         };
         assert!(a.robot().is_ok());
         assert_eq!(a.period_ns(), 2_000_000);
+    }
+
+    #[test]
+    fn huge_and_tiny_numbers_are_written_for_people() {
+        assert_eq!(human_number(1e308), "1e308");
+        assert_eq!(human_number(1000.0), "1000");
+        assert_eq!(human_number(0.0001), "1e-4");
+        assert_eq!(human_number(0.0), "0");
     }
 
     #[test]

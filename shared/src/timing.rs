@@ -71,6 +71,33 @@ pub const LOST_TRACKING_S: f64 = 0.1;
 /// does not become one huge step.
 pub const MAX_GAP_TICKS: u64 = 100;
 
+/// `taut up` prints its progress line this often, s. It is also the launcher's one
+/// periodic wake (an iceoryx2 WaitSet interval): everything else it waits for wakes it.
+pub const PROGRESS_PERIOD_S: f64 = 1.0;
+
+/// After an Arm, the chain must complete its first control tick (a setpoint processed
+/// by driveio once the sim has reached the Arm tick) within this, s, or the run fails
+/// and says which stage is silent. Longer than [`LOCKSTEP_SIM_WAIT_NS`] (a lockstep sim
+/// steps on after 2 s), short enough that a broken set never looks like a run.
+pub const FIRST_TICK_TIMEOUT_S: f64 = 5.0;
+
+/// The controlled stop (after a Stop, or after a relayed fault) has this long to bring
+/// the reference to rest before the drives are made safe anyway, s.
+pub const STOP_SETTLE_S: f64 = 3.0;
+
+/// A client of the launcher's request channel (`taut stop`) waits this long for the
+/// launcher's first answer, s. A request that takes longer (the ordered stop) is
+/// answered at once with `Accepted` and the time it may take, then with `Done`.
+pub const REQUEST_ANSWER_S: f64 = 5.0;
+
+/// Start-up checks whose cost depends on the input (the trajectory's feasibility walk)
+/// must finish within this, s: no input makes `taut up` spin before it starts.
+pub const STARTUP_CHECK_S: f64 = 20.0;
+
+/// The launcher measures the tick rate (for the command lead in lockstep) over at least
+/// this much time, s.
+pub const TICK_RATE_WINDOW_S: f64 = 0.5;
+
 /// Whole ticks that `seconds` last at `rate_hz` (rounded up, at least 1).
 pub fn ticks_for(seconds: f64, rate_hz: f64) -> u64 {
     let t = (seconds * rate_hz).ceil();

@@ -17,8 +17,8 @@
 //!   [`Qos::subscriber_buffer`] only (newest-wins, a stale backlog is useless).
 
 use crate::msg::{
-    CameraFrame, DriveCommand, DriveFeedback, Health, Pose, Reference, Sample, SensorFrame,
-    SystemCommand, TensionSetpoint, Truth, WrenchCommand,
+    CameraFrame, DriveCommand, DriveFeedback, Health, LauncherRequest, LauncherResponse, Pose,
+    Reference, Sample, SensorFrame, SystemCommand, TensionSetpoint, Truth, WrenchCommand,
 };
 use core::marker::PhantomData;
 
@@ -131,6 +131,49 @@ pub const SYSTEM_COMMAND: Topic<SystemCommand> = Topic::new(
         subscriber_buffer: 4,
     },
 );
+
+/// A request-response service: its name below the prefix, its request and response
+/// types, and who may use it. Clients wake the server through the event service of the
+/// same name; the server wakes its clients through the event service `response_event`.
+#[derive(Debug)]
+pub struct RequestService<Req, Resp> {
+    /// Name below the prefix of the request-response service and of the server's event
+    /// service, e.g. `launcher/request`.
+    pub name: &'static str,
+    /// Name below the prefix of the event service that wakes the clients.
+    pub response_event: &'static str,
+    /// Most servers at once (1: one launcher per prefix).
+    pub max_servers: usize,
+    /// Most clients at once.
+    pub max_clients: usize,
+    /// Requests one client may have in flight.
+    pub max_active_requests_per_client: usize,
+    /// Responses buffered per request (a request may be answered more than once).
+    pub max_response_buffer: usize,
+    _t: PhantomData<fn() -> (Req, Resp)>,
+}
+
+impl<Req, Resp> Clone for RequestService<Req, Resp> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<Req, Resp> Copy for RequestService<Req, Resp> {}
+
+/// `launcher/request`: requests into a running `taut up` (stop today; swap, status, arm,
+/// go and hold later), answered by the launcher, the one server per prefix (a second
+/// `taut up` on the prefix is refused before it gets here: `system/command` has its one
+/// publisher). The launcher stays the only publisher of `system/command`: a request
+/// asks it to act, it never publishes for the client.
+pub const LAUNCHER: RequestService<LauncherRequest, LauncherResponse> = RequestService {
+    name: "launcher/request",
+    response_event: "launcher/response",
+    max_servers: 1,
+    max_clients: 8,
+    max_active_requests_per_client: 2,
+    max_response_buffer: 4,
+    _t: PhantomData,
+};
 
 /// The wrench topic of a controller slot: 0 = `wrench/a`, 1 = `wrench/b`.
 pub fn wrench(slot: u32) -> Option<Topic<WrenchCommand>> {
