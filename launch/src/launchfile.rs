@@ -6,19 +6,33 @@
 //! law = "smc-ht"
 //! trajectory = "spiral-sim"
 //! gains = "sim"
-//! rate_hz = 1000.0
+//! rate_hz = 1000.0            # 10 ..= 10000 (taut::timing::MIN_RATE_HZ..=MAX_RATE_HZ)
 //! lockstep = false
 //!
 //! [[process]]                 # in start order; stopped in reverse order
 //! name = "sim"
+//! role = "sim"                # what it is to the launcher (see below)
 //! binary = "taut-sim"         # looked up beside the `taut` binary, then on PATH
-//! args = ["--rate", "{rate}", "{lockstep}"]
+//! args = ["--robot", "{robot}", "--rate", "{rate}", "{lockstep}"]
 //! restart = "never"           # never | on-failure | always
 //! ```
 //!
-//! Arguments may use the placeholders `{robot}`, `{law}`, `{trajectory}`,
-//! `{gains}`, `{rate}`, `{log}`, `{lockstep}` (→ `--lockstep` or dropped) and
-//! `{standby}`; an argument that expands to nothing is dropped.
+//! **Roles.** Every run needs a camera source (`mocap`), a `planner`, a `controller`,
+//! `tension`, `driveio` and a `logger`; `taut up` refuses a set that lacks one, naming
+//! it, before anything starts (a set without a logger would record nothing, and no
+//! summary could be made). A process's role is its `role` key; without one, its binary
+//! `taut-<role>`, else its name `<role>`; else it has none (a helper process).
+//!
+//! **Placeholders** in `args`: `{robot}`, `{law}`, `{trajectory}`, `{gains}`, `{rate}`,
+//! `{log}` (values); `{lockstep}` (→ `--lockstep` or dropped); and the run's files for
+//! the logger's MCAP attachments, `{robot_attach}`, `{gains_attach}`, `{launch_attach}`,
+//! `{trajectory_attach}`, each → `NAME=PATH` after an `--attach` argument, or
+//! `--attach=NAME=PATH` standing alone (`PATH` may be `builtin:lab-6c3d`, `builtin:sim`,
+//! `builtin:exp`). A placeholder with no value (`{robot}` for the built-in robot,
+//! `{trajectory_attach}` for a preset trajectory, `{launch_attach}` for the built-in
+//! launch file) drops its argument, and the flag before it when the argument is the
+//! placeholder alone: each process then uses its own default (the built-in robot). An
+//! argument that expands to nothing is dropped.
 
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -48,7 +62,8 @@ pub struct RunDefaults {
     pub trajectory: String,
     /// Gains: sim, exp or a file. Default sim.
     pub gains: String,
-    /// Control rate, Hz. Default 1000.
+    /// Control rate, Hz, within taut::timing::MIN_RATE_HZ..=MAX_RATE_HZ (10 ..= 10000).
+    /// Default 1000.
     pub rate_hz: f64,
     /// Lockstep mode (the sim waits for each tick's command). Default false.
     pub lockstep: bool,
@@ -85,12 +100,88 @@ pub enum RestartPolicy {
     Always,
 }
 
+/// What a process is to the launcher.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Role {
+    /// The simulated robot (camera frames, sensors); a real robot has none.
+    Sim,
+    /// The camera source: camera frames to validated poses.
+    Mocap,
+    /// The trajectory: the reference of every tick.
+    Planner,
+    /// A control law: the wrench of every tick.
+    Controller,
+    /// Tension distribution: cable setpoints.
+    Tension,
+    /// The last check before the drives.
+    Driveio,
+    /// The run's MCAP log.
+    Logger,
+}
+
+impl Role {
+    /// Every role, in the order the launcher names them.
+    pub const ALL: [Role; 7] = [
+        Role::Sim,
+        Role::Mocap,
+        Role::Planner,
+        Role::Controller,
+        Role::Tension,
+        Role::Driveio,
+        Role::Logger,
+    ];
+    /// The roles every run needs.
+    pub const REQUIRED: [Role; 6] = [
+        Role::Mocap,
+        Role::Planner,
+        Role::Controller,
+        Role::Tension,
+        Role::Driveio,
+        Role::Logger,
+    ];
+
+    /// The key's spelling.
+    pub fn key(self) -> &'static str {
+        match self {
+            Role::Sim => "sim",
+            Role::Mocap => "mocap",
+            Role::Planner => "planner",
+            Role::Controller => "controller",
+            Role::Tension => "tension",
+            Role::Driveio => "driveio",
+            Role::Logger => "logger",
+        }
+    }
+
+    /// What a missing one means, for the refusal.
+    pub fn needed_for(self) -> &'static str {
+        match self {
+            Role::Sim => "the simulated robot",
+            Role::Mocap => "the camera source: without it no pose, no tick",
+            Role::Planner => "the trajectory: without it no reference",
+            Role::Controller => "the control law: without it no wrench",
+            Role::Tension => "the cable setpoints",
+            Role::Driveio => "the drives",
+            Role::Logger => "the record: without it nothing is recorded and no summary can be made",
+        }
+    }
+
+    fn from_key(k: &str) -> Option<Role> {
+        Role::ALL.into_iter().find(|r| r.key() == k)
+    }
+}
+
 /// One process of the set.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessSpec {
     /// Name, unique in the file.
     pub name: String,
+    /// What it is to the launcher (see the module docs). Default: from the binary
+    /// `taut-<role>`, else from the name.
+    #[serde(default)]
+    pub role: Option<Role>,
     /// Node name it reports on `health`, if not `name` (e.g. `controller-a`).
     #[serde(default)]
     pub node: Option<String>,
@@ -148,6 +239,70 @@ impl ProcessSpec {
     pub fn node_name(&self) -> &str {
         self.node.as_deref().unwrap_or(&self.name)
     }
+
+    /// Its role: the `role` key, else from the binary `taut-<role>`, else from the name.
+    pub fn role(&self) -> Option<Role> {
+        let bin = Path::new(&self.binary)
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default();
+        self.role
+            .or_else(|| bin.strip_prefix("taut-").and_then(Role::from_key))
+            .or_else(|| Role::from_key(&self.name))
+    }
+}
+
+/// The placeholders a launch file may use.
+pub const PLACEHOLDERS: [&str; 11] = [
+    "{robot}",
+    "{law}",
+    "{trajectory}",
+    "{gains}",
+    "{rate}",
+    "{log}",
+    "{lockstep}",
+    "{robot_attach}",
+    "{gains_attach}",
+    "{launch_attach}",
+    "{trajectory_attach}",
+];
+
+/// Every `{...}` in an argument (an unclosed one runs to the end).
+fn placeholders_in(a: &str) -> Vec<&str> {
+    let mut v = Vec::new();
+    let mut rest = a;
+    while let Some(start) = rest.find('{') {
+        let end = rest[start..]
+            .find('}')
+            .map(|e| start + e + 1)
+            .unwrap_or(rest.len());
+        v.push(&rest[start..end]);
+        rest = &rest[end..];
+    }
+    v
+}
+
+/// Longest `run.ready_timeout_s`, s: a start-up that takes longer is broken.
+const MAX_READY_S: f64 = 600.0;
+/// Longest `run.stop_grace_s`, s.
+const MAX_GRACE_S: f64 = 60.0;
+/// Longest `restart_window_s`, s (a day).
+const MAX_WINDOW_S: f64 = 86_400.0;
+/// Longest first restart delay `backoff_s`, s.
+const MAX_BACKOFF_S: f64 = 60.0;
+
+fn at_most(c: &Checker, key: &str, v: f64, max: f64) -> Result<(), ConfigError> {
+    if v <= max {
+        return Ok(());
+    }
+    c.fail(
+        key,
+        format!(
+            "must be at most {} s (every wait of `taut up` is bounded), got {}",
+            taut::service::human_number(max),
+            taut::service::human_number(v)
+        ),
+    )
 }
 
 /// A validated launch file with its location (relative paths resolve against it).
@@ -175,22 +330,21 @@ impl Launch {
     fn validate(path: PathBuf, file: LaunchFile) -> Result<Self, ConfigError> {
         let name = path.display().to_string();
         let c = Checker { file: &name };
-        c.positive("run.rate_hz", file.run.rate_hz)?;
+        taut::service::check_rate(file.run.rate_hz)
+            .map_err(|why| ConfigError::new(&name, "run.rate_hz", why))?;
         c.positive("run.ready_timeout_s", file.run.ready_timeout_s)?;
         c.non_negative("run.stop_grace_s", file.run.stop_grace_s)?;
+        // Every wait of `taut up` is bounded, these too.
+        at_most(
+            &c,
+            "run.ready_timeout_s",
+            file.run.ready_timeout_s,
+            MAX_READY_S,
+        )?;
+        at_most(&c, "run.stop_grace_s", file.run.stop_grace_s, MAX_GRACE_S)?;
         if file.process.is_empty() {
             return c.fail("process", "the launch file lists no process");
         }
-        let known = [
-            "{robot}",
-            "{law}",
-            "{trajectory}",
-            "{gains}",
-            "{rate}",
-            "{log}",
-            "{lockstep}",
-            "{standby}",
-        ];
         for (i, p) in file.process.iter().enumerate() {
             let key = |k: &str| format!("process[{i}].{k}");
             if p.name.is_empty()
@@ -210,25 +364,44 @@ impl Launch {
             if p.binary.trim().is_empty() {
                 return c.fail(&key("binary"), "must name an executable");
             }
-            for a in &p.args {
-                if let Some(start) = a.find('{') {
-                    let end = a[start..]
-                        .find('}')
-                        .map(|e| start + e + 1)
-                        .unwrap_or(a.len());
-                    let ph = &a[start..end];
-                    if !known.contains(&ph) {
-                        return c.fail(
-                            &key("args"),
-                            format!("unknown placeholder `{ph}`; known: {}", known.join(" ")),
-                        );
-                    }
+            for a in p.args.iter().chain(&p.restart_args) {
+                if let Some(ph) = placeholders_in(a)
+                    .into_iter()
+                    .find(|ph| !PLACEHOLDERS.contains(ph))
+                {
+                    return c.fail(
+                        &key("args"),
+                        format!(
+                            "unknown placeholder `{ph}`; known: {}",
+                            PLACEHOLDERS.join(" ")
+                        ),
+                    );
                 }
             }
             c.positive(&key("restart_window_s"), p.restart_window_s)?;
             c.non_negative(&key("backoff_s"), p.backoff_s)?;
+            at_most(
+                &c,
+                &key("restart_window_s"),
+                p.restart_window_s,
+                MAX_WINDOW_S,
+            )?;
+            at_most(&c, &key("backoff_s"), p.backoff_s, MAX_BACKOFF_S)?;
         }
         Ok(Self { path, file })
+    }
+
+    /// The required roles no process of the set has.
+    pub fn missing_roles(&self) -> Vec<Role> {
+        Role::REQUIRED
+            .into_iter()
+            .filter(|r| !self.file.process.iter().any(|p| p.role() == Some(*r)))
+            .collect()
+    }
+
+    /// The first process of `role`.
+    pub fn with_role(&self, role: Role) -> Option<&ProcessSpec> {
+        self.file.process.iter().find(|p| p.role() == Some(role))
     }
 
     /// A path from the launch file, resolved against the file's folder.
@@ -244,34 +417,93 @@ impl Launch {
     }
 }
 
+/// The run's files as the logger's MCAP attachments: `PATH` or `builtin:<name>`;
+/// `None` where there is no file (a preset trajectory, the built-in launch file).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Attachments {
+    pub robot: Option<String>,
+    pub gains: Option<String>,
+    pub launch: Option<String>,
+    pub trajectory: Option<String>,
+}
+
 /// Values for the placeholders.
 #[derive(Debug, Clone)]
 pub struct Vars {
-    pub robot: String,
+    /// The robot file; `None` = the built-in robot (each process's default).
+    pub robot: Option<String>,
     pub law: String,
     pub trajectory: String,
     pub gains: String,
     pub rate: String,
     pub log: String,
     pub lockstep: bool,
+    pub attach: Attachments,
 }
 
-/// Expands one process's arguments.
-pub fn expand(args: &[String], v: &Vars) -> Vec<String> {
-    args.iter()
-        .filter_map(|a| {
-            let s = a
-                .replace("{robot}", &v.robot)
-                .replace("{law}", &v.law)
-                .replace("{trajectory}", &v.trajectory)
-                .replace("{gains}", &v.gains)
-                .replace("{rate}", &v.rate)
-                .replace("{log}", &v.log)
-                .replace("{lockstep}", if v.lockstep { "--lockstep" } else { "" })
-                .replace("{standby}", "");
-            (!s.is_empty()).then_some(s)
+impl Vars {
+    /// The value of a placeholder: `Some(None)` for a known one without a value.
+    fn value(&self, ph: &str) -> Option<Option<String>> {
+        let att = |name: &str, v: &Option<String>| v.as_ref().map(|p| format!("{name}={p}"));
+        Some(match ph {
+            "{robot}" => self.robot.clone(),
+            "{law}" => Some(self.law.clone()),
+            "{trajectory}" => Some(self.trajectory.clone()),
+            "{gains}" => Some(self.gains.clone()),
+            "{rate}" => Some(self.rate.clone()),
+            "{log}" => Some(self.log.clone()),
+            "{lockstep}" => Some(if self.lockstep { "--lockstep" } else { "" }.to_string()),
+            "{robot_attach}" => att("robot", &self.attach.robot),
+            "{gains_attach}" => att("gains", &self.attach.gains),
+            "{launch_attach}" => att("launch", &self.attach.launch),
+            "{trajectory_attach}" => att("trajectory", &self.attach.trajectory),
+            _ => return None,
         })
-        .collect()
+    }
+}
+
+/// A literal flag such as `--robot` (no value, no placeholder).
+fn is_literal_flag(a: &str) -> bool {
+    a.starts_with("--") && !a.contains('=') && !a.contains('{')
+}
+
+/// One argument expanded; `None` when a placeholder in it has no value.
+fn expand_arg(a: &str, v: &Vars) -> Option<String> {
+    let mut s = a.to_string();
+    for ph in placeholders_in(a) {
+        // Unknown placeholders were refused when the file was loaded.
+        if let Some(val) = v.value(ph) {
+            s = s.replace(ph, &val?);
+        }
+    }
+    Some(s)
+}
+
+/// Expands one process's arguments (rules in the module docs).
+pub fn expand(args: &[String], v: &Vars) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    let mut prev: Option<&str> = None;
+    for a in args {
+        let alone = placeholders_in(a).len() == 1 && a.starts_with('{') && a.ends_with('}');
+        match expand_arg(a, v) {
+            None => {
+                if alone && prev.is_some_and(is_literal_flag) {
+                    out.pop();
+                }
+            }
+            Some(s) if s.is_empty() => {}
+            Some(s) => {
+                let attach = alone && a.ends_with("_attach}");
+                if attach && prev != Some("--attach") {
+                    out.push(format!("--attach={s}"));
+                } else {
+                    out.push(s);
+                }
+            }
+        }
+        prev = Some(a);
+    }
+    out
 }
 
 #[cfg(test)]
@@ -310,22 +542,74 @@ mod tests {
     }
 
     #[test]
-    fn zero_rate_is_refused() {
-        let e = parse("[run]\nrate_hz = 0.0\n[[process]]\nname = \"a\"\nbinary = \"b\"\n").err();
-        assert_eq!(e.map(|e| e.key), Some("run.rate_hz".into()));
+    fn a_rate_outside_the_design_range_is_refused_with_the_reason() {
+        for rate in ["0.0", "1e9", "1.0"] {
+            let e = parse(&format!(
+                "[run]\nrate_hz = {rate}\n[[process]]\nname = \"a\"\nbinary = \"b\"\n"
+            ))
+            .err();
+            assert_eq!(
+                e.as_ref().map(|e| e.key.as_str()),
+                Some("run.rate_hz"),
+                "{rate}"
+            );
+            assert!(e.is_some_and(|e| e.reason.contains("from 10 to 10000")));
+        }
+    }
+
+    #[test]
+    fn waits_of_the_launcher_are_bounded_in_the_file() {
+        let e =
+            parse("[run]\nstop_grace_s = 1e308\n[[process]]\nname = \"a\"\nbinary = \"b\"\n").err();
+        assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some("run.stop_grace_s"));
+        assert!(e.is_some_and(|e| e.reason.contains("at most 60 s") && e.reason.contains("1e308")));
+    }
+
+    #[test]
+    fn standby_is_no_longer_a_placeholder() {
+        let e = parse("[[process]]\nname = \"a\"\nbinary = \"b\"\nargs = [\"{standby}\"]\n").err();
+        assert!(e.is_some_and(|e| e.reason.contains("unknown placeholder `{standby}`")));
+        let e =
+            parse("[[process]]\nname = \"a\"\nbinary = \"b\"\nargs = [\"x{rate}{bad}\"]\n").err();
+        assert!(
+            e.is_some_and(|e| e.reason.contains("`{bad}`")),
+            "every placeholder is checked"
+        );
+    }
+
+    #[test]
+    fn roles_come_from_the_key_the_binary_or_the_name_and_missing_ones_are_named() {
+        let l = parse(
+            "[[process]]\nname = \"a\"\nbinary = \"/x/taut-planner\"\n\
+             [[process]]\nname = \"logger\"\nbinary = \"my-logger\"\n\
+             [[process]]\nname = \"cam\"\nrole = \"mocap\"\nbinary = \"vrpn\"\n\
+             [[process]]\nname = \"helper\"\nbinary = \"/bin/sh\"\n",
+        );
+        let l = match l {
+            Ok(l) => l,
+            Err(e) => panic!("{e}"),
+        };
+        let roles: Vec<_> = l.file.process.iter().map(|p| p.role()).collect();
+        assert_eq!(
+            roles,
+            vec![
+                Some(Role::Planner),
+                Some(Role::Logger),
+                Some(Role::Mocap),
+                None
+            ]
+        );
+        assert_eq!(
+            l.missing_roles(),
+            vec![Role::Controller, Role::Tension, Role::Driveio]
+        );
+        let shipped = Launch::builtin().map(|l| l.missing_roles());
+        assert_eq!(shipped, Ok(vec![]));
     }
 
     #[test]
     fn placeholders_expand_and_empty_ones_drop() {
-        let v = Vars {
-            robot: "r.toml".into(),
-            law: "pid".into(),
-            trajectory: "triangle".into(),
-            gains: "sim".into(),
-            rate: "500".into(),
-            log: "x.mcap".into(),
-            lockstep: false,
-        };
+        let v = vars();
         let a = expand(
             &[
                 "--law".into(),
@@ -336,5 +620,73 @@ mod tests {
             &v,
         );
         assert_eq!(a, vec!["--law", "pid", "--rate=500"]);
+    }
+
+    fn vars() -> Vars {
+        Vars {
+            robot: Some("r.toml".into()),
+            law: "pid".into(),
+            trajectory: "triangle".into(),
+            gains: "sim".into(),
+            rate: "500".into(),
+            log: "x.mcap".into(),
+            lockstep: false,
+            attach: Attachments {
+                robot: Some("builtin:lab-6c3d".into()),
+                gains: Some("builtin:sim".into()),
+                launch: Some("launch/sim.toml".into()),
+                trajectory: None,
+            },
+        }
+    }
+
+    fn args(a: &[&str]) -> Vec<String> {
+        a.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn the_built_in_robot_drops_the_robot_flag_so_each_process_uses_its_default() {
+        let mut v = vars();
+        v.robot = None;
+        let a = expand(
+            &args(&["--robot", "{robot}", "--rate", "{rate}", "{lockstep}"]),
+            &v,
+        );
+        assert_eq!(a, vec!["--rate", "500"]);
+        v.lockstep = true;
+        let a = expand(
+            &args(&["--rate", "{rate}", "{lockstep}", "--robot={robot}"]),
+            &v,
+        );
+        assert_eq!(a, vec!["--rate", "500", "--lockstep"]);
+    }
+
+    #[test]
+    fn attachments_expand_after_an_attach_flag_or_alone_and_drop_without_a_file() {
+        let v = vars();
+        let a = expand(
+            &args(&[
+                "--out",
+                "{log}",
+                "--attach",
+                "{robot_attach}",
+                "{gains_attach}",
+                "--attach",
+                "{trajectory_attach}",
+                "{launch_attach}",
+            ]),
+            &v,
+        );
+        assert_eq!(
+            a,
+            vec![
+                "--out",
+                "x.mcap",
+                "--attach",
+                "robot=builtin:lab-6c3d",
+                "--attach=gains=builtin:sim",
+                "--attach=launch=launch/sim.toml",
+            ]
+        );
     }
 }

@@ -5,8 +5,12 @@ use clap::{Parser, Subcommand};
 
 mod launchfile;
 mod plot;
+mod preflight;
+mod reactor;
 mod report;
+mod run;
 mod sim;
+mod stop;
 mod supervisor;
 mod up;
 
@@ -14,7 +18,8 @@ mod up;
 ///
 /// `taut up` launches the process set (on the built-in simulated robot by default);
 /// `taut sim` runs the closed loop in one process, faster than real time;
-/// `taut report` recomputes a run's summary from its MCAP log.
+/// `taut report` recomputes a run's summary from its MCAP log;
+/// `taut stop` stops a running `taut up` in order.
 #[derive(Debug, Parser)]
 #[command(name = "taut", version, about, long_about = None)]
 struct Cli {
@@ -30,6 +35,8 @@ enum Cmd {
     Sim(sim::SimArgs),
     /// Summarise a run from its MCAP log: tracking error, tensions, latency, drops.
     Report(report::ReportArgs),
+    /// Stop a running `taut up` in order, as Ctrl-C does, and print its answer.
+    Stop(stop::StopArgs),
 }
 
 fn main() {
@@ -38,6 +45,7 @@ fn main() {
         Cmd::Up(a) => up::run_up(a),
         Cmd::Sim(a) => sim::run_sim(a),
         Cmd::Report(a) => report::run_report(a),
+        Cmd::Stop(a) => stop::run_stop(a),
     };
     if let Err(e) = res {
         eprintln!("taut: error: {e:#}");

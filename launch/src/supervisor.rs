@@ -1,22 +1,163 @@
-//! Starts, watches, restarts and stops the processes of a launch file.
+//! Starts, watches, restarts and stops the processes of a launch file, and those added
+//! while the set runs ([`Supervisor::add`], for hot-swap).
 //!
-//! - Each child runs in its own process group, so a Ctrl-C at the terminal
-//!   reaches only `taut`, which then stops the set in order (FAULTS 7).
-//! - Each child gets `PR_SET_PDEATHSIG = SIGTERM`: if `taut` itself is killed
-//!   (even `kill -9`), every child is told to stop, so no orphan keeps
-//!   commanding motion (FAULTS 4).
-//! - stdout/stderr of each child go to `<run>.<name>.log` beside the MCAP file;
-//!   when a child fails, the tail of that file is shown.
-//! - Restarts follow the process's policy with exponential backoff and a
-//!   budget per window; past the budget the process is given up (FAULTS 6).
+//! - Each child runs in its own process group, so a Ctrl-C at the terminal reaches
+//!   only `taut`, which then stops the set in order (FAULTS 7).
+//! - Each child gets `PR_SET_PDEATHSIG = SIGTERM`: if `taut` itself is killed (even
+//!   `kill -9`), every child is told to stop, so no orphan keeps commanding motion
+//!   (FAULTS 4). Two pitfalls, both handled: the signal fires when the parent *thread*
+//!   that forked exits, not the process, so children are only ever started from the
+//!   thread that made the supervisor (the main thread, which lives as long as `taut`;
+//!   a start from another thread is refused); and the parent may already be gone when
+//!   the child sets it, so the child checks `getppid()` after `prctl` and does not run
+//!   when it was orphaned in between.
+//! - Exits are learnt from one pidfd per child in an epoll set ([`ChildWatch`]), which
+//!   the launcher's WaitSet waits on: no child is polled.
+//! - stdout/stderr of each child go to `<run>.<name>.log` beside the MCAP file; when a
+//!   child fails, the tail of that file is shown.
+//! - Restarts follow the process's policy with exponential backoff and a budget per
+//!   window; past the budget the process is given up (FAULTS 6).
 
 use crate::launchfile::{ProcessSpec, RestartPolicy};
-use anyhow::{bail, Context, Result};
+use crate::reactor::WaitFd;
+use anyhow::{anyhow, bail, Context, Result};
+use rustix::event::{epoll, poll, PollFd, PollFlags, Timespec};
+use rustix::fd::OwnedFd;
+use rustix::process::{Pid, PidfdFlags, Signal};
 use std::fs::File;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::rc::Rc;
 use std::time::{Duration, Instant};
+
+/// How a process ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ended {
+    /// It exited with this code (0: success).
+    Exited { code: i32 },
+    /// A signal ended it.
+    Signaled { signal: i32 },
+    /// It ignored SIGTERM for the whole grace period and was killed (SIGKILL).
+    KilledAfterGrace { grace_s: f64 },
+    /// It could not be started.
+    SpawnFailed { reason: String },
+}
+
+/// A signal's name, for people.
+fn signal_name(sig: i32) -> &'static str {
+    match sig {
+        1 => "SIGHUP",
+        2 => "SIGINT",
+        3 => "SIGQUIT",
+        4 => "SIGILL",
+        6 => "SIGABRT",
+        7 => "SIGBUS",
+        8 => "SIGFPE",
+        9 => "SIGKILL",
+        11 => "SIGSEGV",
+        13 => "SIGPIPE",
+        14 => "SIGALRM",
+        15 => "SIGTERM",
+        _ => "a signal",
+    }
+}
+
+impl Ended {
+    /// From the status `wait` gave.
+    pub fn from_status(s: ExitStatus) -> Self {
+        match (s.code(), s.signal()) {
+            (Some(code), _) => Ended::Exited { code },
+            (None, Some(signal)) => Ended::Signaled { signal },
+            // Neither a code nor a signal: only a stopped/continued status, never an end.
+            _ => Ended::SpawnFailed {
+                reason: format!("unexpected wait status {s:?}"),
+            },
+        }
+    }
+
+    /// Exit code 0.
+    pub fn success(&self) -> bool {
+        matches!(self, Ended::Exited { code: 0 })
+    }
+
+    /// Whether this end asks for a restart under `policy`.
+    fn wants_restart(&self, policy: RestartPolicy) -> bool {
+        match policy {
+            RestartPolicy::Never => false,
+            RestartPolicy::OnFailure => !self.success(),
+            RestartPolicy::Always => true,
+        }
+    }
+}
+
+impl std::fmt::Display for Ended {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Ended::Exited { code } => write!(f, "exit code {code}"),
+            Ended::Signaled { signal } => {
+                write!(f, "killed by signal {signal} ({})", signal_name(*signal))
+            }
+            Ended::KilledAfterGrace { grace_s } => {
+                write!(f, "ignored SIGTERM for {grace_s:.1} s; killed")
+            }
+            Ended::SpawnFailed { reason } => write!(f, "failed to start: {reason}"),
+        }
+    }
+}
+
+/// The restart budget a process used up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Budget {
+    /// Restarts allowed in the window.
+    pub restarts: u32,
+    /// The window, s.
+    pub window_s: f64,
+}
+
+/// What changed in one [`Supervisor::poll`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// The process ended; it will be restarted after the backoff.
+    Exited {
+        name: String,
+        ended: Ended,
+        restart_in_s: f64,
+    },
+    /// The process was restarted.
+    Restarted {
+        name: String,
+        count: usize,
+        pid: u32,
+    },
+    /// The process ended and will not come back: it was not to be restarted, or it
+    /// used up its restart `budget` (a crash loop).
+    Gone {
+        name: String,
+        ended: Ended,
+        budget: Option<Budget>,
+        critical: bool,
+    },
+}
+
+impl Event {
+    /// Why a [`Event::Gone`] process is gone, in a person's words.
+    pub fn why_gone(ended: &Ended, budget: &Option<Budget>) -> String {
+        match budget {
+            Some(b) => format!(
+                "{ended}; restart budget of {} in {:.0} s used up",
+                b.restarts, b.window_s
+            ),
+            None => ended.to_string(),
+        }
+    }
+}
+
+/// A started process: the child and its pidfd (in the [`ChildWatch`]).
+struct Running {
+    child: Child,
+    pidfd: OwnedFd,
+}
 
 /// One supervised process.
 pub struct Proc {
@@ -24,35 +165,80 @@ pub struct Proc {
     pub args: Vec<String>,
     pub exe: PathBuf,
     pub log: PathBuf,
-    child: Option<Child>,
+    running: Option<Running>,
     restarts: Vec<Instant>,
     next_start: Option<Instant>,
-    /// Given up on: exited and will not be restarted.
-    pub gone: Option<String>,
+    /// Given up on: ended and will not be restarted.
+    pub gone: Option<Ended>,
 }
 
-/// What changed in one [`Supervisor::poll`].
-#[derive(Debug, Clone, PartialEq)]
-pub enum Event {
-    /// The process exited; it will be restarted after the backoff.
-    Exited {
-        name: String,
-        status: String,
-        restart_in_s: f64,
-    },
-    /// The process was restarted.
-    Restarted { name: String, count: usize },
-    /// The process exited and will not come back.
-    Gone {
-        name: String,
-        status: String,
-        critical: bool,
-    },
+impl Proc {
+    /// The process id while it runs (for `taut status`, issue 8).
+    #[allow(dead_code)]
+    pub fn pid(&self) -> Option<u32> {
+        self.running.as_ref().map(|r| r.child.id())
+    }
 }
 
+/// The pidfds of the running children in one epoll set, attachable to a WaitSet.
+pub struct ChildWatch {
+    epoll: WaitFd,
+}
+
+impl ChildWatch {
+    fn new() -> Result<Self> {
+        let fd = epoll::create(epoll::CreateFlags::CLOEXEC).context("epoll_create")?;
+        Ok(Self {
+            epoll: WaitFd::new(fd, "the child-exit epoll set")?,
+        })
+    }
+
+    /// The fd that is readable when a child has ended.
+    pub fn fd(&self) -> &WaitFd {
+        &self.epoll
+    }
+
+    fn add(&self, pidfd: &OwnedFd, key: usize) -> Result<()> {
+        epoll::add(
+            &self.epoll,
+            pidfd,
+            epoll::EventData::new_u64(key as u64),
+            epoll::EventFlags::IN,
+        )
+        .context("epoll_ctl(ADD) of a pidfd")
+    }
+
+    fn remove(&self, pidfd: &OwnedFd) {
+        // Closing the pidfd removes it too; this only makes it immediate.
+        let _ = epoll::delete(&self.epoll, pidfd);
+    }
+
+    /// Keys of the children that have ended (without blocking).
+    fn ended(&self) -> Vec<usize> {
+        let mut events: Vec<epoll::Event> = Vec::with_capacity(32);
+        let zero = Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        match epoll::wait(
+            &self.epoll,
+            rustix::buffer::spare_capacity(&mut events),
+            Some(&zero),
+        ) {
+            Ok(_) => events.iter().map(|e| e.data.u64() as usize).collect(),
+            Err(_) => Vec::new(),
+        }
+    }
+}
+
+/// The processes of the set.
 pub struct Supervisor {
     pub procs: Vec<Proc>,
     prefix: String,
+    log_stem: PathBuf,
+    watch: Rc<ChildWatch>,
+    /// The thread that starts children (PR_SET_PDEATHSIG is tied to it).
+    owner: std::thread::ThreadId,
 }
 
 /// Finds an executable: beside the running `taut` first, then on PATH.
@@ -90,19 +276,38 @@ pub fn find_binary(name: &str) -> Result<PathBuf> {
     )
 }
 
-fn describe(s: ExitStatus) -> String {
-    match (s.code(), s.signal()) {
-        (Some(c), _) => format!("exit code {c}"),
-        (None, Some(sig)) => format!("killed by signal {sig}"),
-        _ => "unknown status".into(),
-    }
-}
-
 /// The last `n` lines of a file, for error messages.
 pub fn tail(path: &Path, n: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let lines: Vec<&str> = text.lines().collect();
     lines[lines.len().saturating_sub(n)..].join("\n")
+}
+
+/// Sends `sig` to a child that has not been reaped yet (so its pid is still its own).
+fn send(child: &Child, sig: Signal) {
+    if let Some(pid) = i32::try_from(child.id()).ok().and_then(Pid::from_raw) {
+        let _ = rustix::process::kill_process(pid, sig);
+    }
+}
+
+/// Blocks until `pidfd` says its process ended, at most `limit`; true if it did.
+fn wait_ended(pidfd: &OwnedFd, limit: Duration) -> bool {
+    let deadline = Instant::now() + limit;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let ts = Timespec::try_from(left).unwrap_or(Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        });
+        let mut fds = [PollFd::new(pidfd, PollFlags::IN)];
+        match poll(&mut fds, Some(&ts)) {
+            Ok(n) if n > 0 => return true,
+            Ok(_) => return false,
+            // EINTR (a signal): wait again for what is left.
+            Err(_) if !left.is_zero() => {}
+            Err(_) => return false,
+        }
+    }
 }
 
 impl Supervisor {
@@ -112,29 +317,48 @@ impl Supervisor {
         log_stem: &Path,
         prefix: &str,
     ) -> Result<Self> {
-        let mut procs = Vec::new();
-        for (spec, args) in specs {
-            let exe =
-                find_binary(&spec.binary).with_context(|| format!("process `{}`", spec.name))?;
-            let log = PathBuf::from(format!("{}.{}.log", log_stem.display(), spec.name));
-            procs.push(Proc {
-                spec,
-                args,
-                exe,
-                log,
-                child: None,
-                restarts: Vec::new(),
-                next_start: None,
-                gone: None,
-            });
-        }
-        Ok(Self {
-            procs,
+        let mut s = Self {
+            procs: Vec::new(),
             prefix: prefix.to_string(),
+            log_stem: log_stem.to_path_buf(),
+            watch: Rc::new(ChildWatch::new()?),
+            owner: std::thread::current().id(),
+        };
+        for (spec, args) in specs {
+            let p = s.resolve(spec, args)?;
+            s.procs.push(p);
+        }
+        Ok(s)
+    }
+
+    fn resolve(&self, spec: ProcessSpec, args: Vec<String>) -> Result<Proc> {
+        if self.procs.iter().any(|p| p.spec.name == spec.name) {
+            bail!("a process named `{}` is already supervised", spec.name);
+        }
+        let exe = find_binary(&spec.binary).with_context(|| format!("process `{}`", spec.name))?;
+        let log = PathBuf::from(format!("{}.{}.log", self.log_stem.display(), spec.name));
+        Ok(Proc {
+            spec,
+            args,
+            exe,
+            log,
+            running: None,
+            restarts: Vec::new(),
+            next_start: None,
+            gone: None,
         })
     }
 
-    fn spawn(&self, p: &Proc, extra: &[&str]) -> Result<Child> {
+    /// The child-exit fd to attach to the launcher's WaitSet.
+    pub fn watch(&self) -> Rc<ChildWatch> {
+        self.watch.clone()
+    }
+
+    fn spawn(&self, i: usize, extra: &[String]) -> Result<Running> {
+        if std::thread::current().id() != self.owner {
+            bail!("children are started only from the supervisor's own thread (PR_SET_PDEATHSIG fires when the thread that forked exits)");
+        }
+        let p = &self.procs[i];
         let out = File::options()
             .create(true)
             .append(true)
@@ -150,65 +374,120 @@ impl Supervisor {
             .stdout(out)
             .stderr(err)
             .process_group(0);
-        // SAFETY: prctl is async-signal-safe and touches no memory of the parent; it
-        // only asks the kernel to send SIGTERM to the child when `taut` dies.
+        let parent = rustix::process::getpid();
+        // SAFETY: between fork and exec only async-signal-safe calls: prctl(2) and
+        // getppid(2) (raw syscalls through rustix, no allocation, no lock), and an
+        // io::Error built from a raw errno (no allocation).
         #[allow(unsafe_code)]
         unsafe {
-            cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            cmd.pre_exec(move || {
+                rustix::process::set_parent_process_death_signal(Some(Signal::TERM))?;
+                // The parent may have died before prctl: then no signal will ever come.
+                if rustix::process::getppid() != Some(parent) {
+                    return Err(std::io::Error::from_raw_os_error(libc_esrch()));
+                }
                 Ok(())
             });
         }
-        cmd.spawn()
-            .with_context(|| format!("cannot start `{}` ({})", p.spec.name, p.exe.display()))
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("cannot start `{}` ({})", p.spec.name, p.exe.display()))?;
+        let pid = i32::try_from(child.id())
+            .ok()
+            .and_then(Pid::from_raw)
+            .ok_or_else(|| anyhow!("`{}`: bad pid {}", p.spec.name, child.id()))?;
+        let pidfd = match rustix::process::pidfd_open(pid, PidfdFlags::empty()) {
+            Ok(fd) => fd,
+            Err(e) => {
+                let mut child = child;
+                let _ = child.kill();
+                let _ = child.wait();
+                bail!("`{}`: pidfd_open: {e}", p.spec.name);
+            }
+        };
+        self.watch.add(&pidfd, i)?;
+        Ok(Running { child, pidfd })
     }
 
     /// Starts the process at `i`.
-    pub fn start(&mut self, i: usize) -> Result<()> {
-        let child = self.spawn(&self.procs[i], &[])?;
-        self.procs[i].child = Some(child);
-        Ok(())
+    pub fn start(&mut self, i: usize) -> Result<u32> {
+        let r = self.spawn(i, &[])?;
+        let pid = r.child.id();
+        self.procs[i].running = Some(r);
+        Ok(pid)
     }
 
-    /// Reaps exits and performs due restarts (with the process's `restart_args`:
-    /// a restarted controller comes back in standby, never in control).
+    /// Adds a process while the set runs and starts it: from then on it is supervised
+    /// like any other (restart policy, budget, ordered stop). Returns its index. The
+    /// seam for hot-swap (`taut swap`, issue 8), which starts a controller mid-run.
+    #[allow(dead_code)]
+    pub fn add(&mut self, spec: ProcessSpec, args: Vec<String>) -> Result<usize> {
+        let p = self.resolve(spec, args)?;
+        self.procs.push(p);
+        let i = self.procs.len() - 1;
+        if let Err(e) = self.start(i) {
+            let name = self.procs[i].spec.name.clone();
+            self.procs.pop();
+            return Err(e.context(format!("adding `{name}`")));
+        }
+        Ok(i)
+    }
+
+    /// When the next restart is due, if one is pending.
+    pub fn next_restart(&self) -> Option<Instant> {
+        self.procs.iter().filter_map(|p| p.next_start).min()
+    }
+
+    /// Reaps the children that ended and performs the restarts that are due (with the
+    /// process's `restart_args`: a restarted controller comes back in standby, never in
+    /// control). Cheap: one `epoll_wait` that does not block, and a `wait` only for the
+    /// children that ended.
     pub fn poll(&mut self) -> Vec<Event> {
         let mut events = Vec::new();
         let now = Instant::now();
-        for i in 0..self.procs.len() {
-            let exited = match self.procs[i].child.as_mut().map(|c| c.try_wait()) {
-                Some(Ok(Some(st))) => Some(st),
-                _ => None,
+        for i in self.watch.ended() {
+            let ended = match self.procs.get_mut(i).and_then(|p| p.running.as_mut()) {
+                Some(r) => match r.child.try_wait() {
+                    Ok(Some(st)) => Ended::from_status(st),
+                    Ok(None) => continue,
+                    Err(e) => Ended::SpawnFailed {
+                        reason: format!("wait: {e}"),
+                    },
+                },
+                None => continue,
             };
-            if let Some(st) = exited {
-                self.procs[i].child = None;
-                events.push(self.on_exit(i, st, now));
+            if let Some(r) = self.procs[i].running.take() {
+                self.watch.remove(&r.pidfd);
             }
-            let due = self.procs[i].next_start.is_some_and(|t| now >= t);
-            if due {
+            events.push(self.on_exit(i, ended, now));
+        }
+        for i in 0..self.procs.len() {
+            if self.procs[i].next_start.is_some_and(|t| now >= t) {
                 self.procs[i].next_start = None;
-                let extra: Vec<&str> = self.procs[i]
-                    .spec
-                    .restart_args
-                    .iter()
-                    .map(String::as_str)
-                    .collect();
-                match self.spawn(&self.procs[i], &extra) {
-                    Ok(c) => {
-                        self.procs[i].child = Some(c);
-                        self.procs[i].restarts.push(now);
-                        let count = self.procs[i].restarts.len();
+                let extra = self.procs[i].spec.restart_args.clone();
+                let name = self.procs[i].spec.name.clone();
+                match self.spawn(i, &extra) {
+                    Ok(r) => {
+                        let pid = r.child.id();
+                        let p = &mut self.procs[i];
+                        p.running = Some(r);
+                        p.restarts.push(now);
                         events.push(Event::Restarted {
-                            name: self.procs[i].spec.name.clone(),
-                            count,
+                            name,
+                            count: p.restarts.len(),
+                            pid,
                         });
                     }
                     Err(e) => {
+                        let ended = Ended::SpawnFailed {
+                            reason: format!("{e:#}"),
+                        };
                         let p = &mut self.procs[i];
-                        p.gone = Some(format!("{e:#}"));
+                        p.gone = Some(ended.clone());
                         events.push(Event::Gone {
-                            name: p.spec.name.clone(),
-                            status: format!("{e:#}"),
+                            name,
+                            ended,
+                            budget: None,
                             critical: p.spec.critical,
                         });
                     }
@@ -218,14 +497,10 @@ impl Supervisor {
         events
     }
 
-    fn on_exit(&mut self, i: usize, st: ExitStatus, now: Instant) -> Event {
+    fn on_exit(&mut self, i: usize, ended: Ended, now: Instant) -> Event {
         let p = &mut self.procs[i];
-        let status = describe(st);
-        let wants = match p.spec.restart {
-            RestartPolicy::Never => false,
-            RestartPolicy::OnFailure => !st.success(),
-            RestartPolicy::Always => true,
-        };
+        let name = p.spec.name.clone();
+        let wants = ended.wants_restart(p.spec.restart);
         let window = Duration::from_secs_f64(p.spec.restart_window_s);
         p.restarts.retain(|t| now.duration_since(*t) <= window);
         let n = p.restarts.len() as u32;
@@ -233,76 +508,230 @@ impl Supervisor {
             let delay = p.spec.backoff_s * 2f64.powi(n as i32);
             p.next_start = Some(now + Duration::from_secs_f64(delay));
             return Event::Exited {
-                name: p.spec.name.clone(),
-                status,
+                name,
+                ended,
                 restart_in_s: delay,
             };
         }
-        let why = if wants {
-            format!(
-                "{status}; restart budget of {} in {:.0} s used up",
-                p.spec.max_restarts, p.spec.restart_window_s
-            )
-        } else {
-            status
-        };
-        p.gone = Some(why.clone());
+        let budget = wants.then_some(Budget {
+            restarts: p.spec.max_restarts,
+            window_s: p.spec.restart_window_s,
+        });
+        p.gone = Some(ended.clone());
         Event::Gone {
-            name: p.spec.name.clone(),
-            status: why,
+            name,
+            ended,
+            budget,
             critical: p.spec.critical,
         }
     }
 
     /// Stops every process in reverse start order: SIGTERM, then SIGKILL after
-    /// `grace`. Returns (name, how it ended) for each process that was running.
-    pub fn stop_all(&mut self, grace: Duration) -> Vec<(String, String)> {
+    /// `grace`, blocking on each one's pidfd (no polling). Returns (name, how it
+    /// ended) for each process that was running.
+    pub fn stop_all(&mut self, grace: Duration) -> Vec<(String, Ended)> {
         let mut ended = Vec::new();
         for i in (0..self.procs.len()).rev() {
             self.procs[i].next_start = None;
-            let Some(mut child) = self.procs[i].child.take() else {
+            let Some(mut r) = self.procs[i].running.take() else {
                 continue;
             };
-            let name = self.procs[i].spec.name.clone();
-            signal(child.id(), libc::SIGTERM);
-            let t0 = Instant::now();
-            let how = loop {
-                match child.try_wait() {
-                    Ok(Some(st)) => break describe(st),
-                    Ok(None) if t0.elapsed() < grace => {
-                        std::thread::sleep(Duration::from_millis(10))
-                    }
-                    _ => {
-                        let _ = child.kill();
-                        let _ = child.wait();
-                        break format!("ignored SIGTERM for {:.1} s; killed", grace.as_secs_f64());
-                    }
+            self.watch.remove(&r.pidfd);
+            send(&r.child, Signal::TERM);
+            let how = if wait_ended(&r.pidfd, grace) {
+                match r.child.wait() {
+                    Ok(st) => Ended::from_status(st),
+                    Err(e) => Ended::SpawnFailed {
+                        reason: format!("wait: {e}"),
+                    },
+                }
+            } else {
+                send(&r.child, Signal::KILL);
+                let _ = r.child.wait();
+                Ended::KilledAfterGrace {
+                    grace_s: grace.as_secs_f64(),
                 }
             };
-            ended.push((name, how));
+            ended.push((self.procs[i].spec.name.clone(), how));
         }
         ended
     }
 }
 
-/// Sends a signal to a process id.
-pub fn signal(pid: u32, sig: i32) {
-    if let Ok(p) = i32::try_from(pid) {
-        // SAFETY: kill(2) with a pid we spawned; no memory is involved.
-        #[allow(unsafe_code)]
-        unsafe {
-            libc::kill(p, sig);
-        }
-    }
+/// ESRCH: "no such process", the parent that is gone.
+fn libc_esrch() -> i32 {
+    rustix::io::Errno::SRCH.raw_os_error()
 }
 
 impl Drop for Supervisor {
     fn drop(&mut self) {
         for p in &mut self.procs {
-            if let Some(mut c) = p.child.take() {
-                let _ = c.kill();
-                let _ = c.wait();
+            if let Some(mut r) = p.running.take() {
+                send(&r.child, Signal::KILL);
+                let _ = r.child.wait();
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(name: &str, script: &str, restart: RestartPolicy) -> (ProcessSpec, Vec<String>) {
+        let mut s: ProcessSpec = match toml::from_str(&format!(
+            "name = \"{name}\"\nbinary = \"/bin/sh\"\nwait_ready = false\n"
+        )) {
+            Ok(s) => s,
+            Err(e) => panic!("{e}"),
+        };
+        s.restart = restart;
+        s.backoff_s = 0.05;
+        s.max_restarts = 2;
+        (s, vec!["-c".into(), script.into()])
+    }
+
+    fn scratch(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("taut-sup-{}-{tag}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        let _ = std::fs::create_dir_all(&d);
+        d.join("run")
+    }
+
+    /// Waits on the child-exit fd (as the launcher's WaitSet does) and polls once.
+    fn next_events(s: &mut Supervisor) -> Vec<Event> {
+        for _ in 0..200 {
+            let due = s
+                .next_restart()
+                .map(|t| t.saturating_duration_since(Instant::now()))
+                .unwrap_or(Duration::from_millis(100));
+            let mut fds = [PollFd::new(s.watch.fd(), PollFlags::IN)];
+            let ts = Timespec::try_from(due).unwrap_or(Timespec {
+                tv_sec: 0,
+                tv_nsec: 0,
+            });
+            let _ = poll(&mut fds, Some(&ts));
+            let ev = s.poll();
+            if !ev.is_empty() {
+                return ev;
+            }
+        }
+        Vec::new()
+    }
+
+    #[test]
+    fn exit_codes_and_signals_are_told_apart() -> Result<()> {
+        let stem = scratch("ended");
+        let mut s = Supervisor::new(
+            vec![
+                spec("three", "exit 3", RestartPolicy::Never),
+                spec("segv", "kill -SEGV $$", RestartPolicy::Never),
+            ],
+            &stem,
+            "supended",
+        )?;
+        s.start(0)?;
+        s.start(1)?;
+        let mut seen = Vec::new();
+        while seen.len() < 2 {
+            let ev = next_events(&mut s);
+            assert!(!ev.is_empty(), "no exit seen; so far {seen:?}");
+            seen.extend(ev);
+        }
+        assert!(seen.contains(&Event::Gone {
+            name: "three".into(),
+            ended: Ended::Exited { code: 3 },
+            budget: None,
+            critical: true
+        }));
+        assert!(seen.contains(&Event::Gone {
+            name: "segv".into(),
+            ended: Ended::Signaled { signal: 11 },
+            budget: None,
+            critical: true
+        }));
+        assert_eq!(
+            Ended::Signaled { signal: 11 }.to_string(),
+            "killed by signal 11 (SIGSEGV)"
+        );
+        Ok(())
+    }
+
+    #[test]
+    fn a_crash_loop_backs_off_then_uses_up_its_budget() -> Result<()> {
+        let stem = scratch("loop");
+        let mut s = Supervisor::new(
+            vec![spec("crash", "exit 1", RestartPolicy::OnFailure)],
+            &stem,
+            "suploop",
+        )?;
+        s.start(0)?;
+        let mut all = Vec::new();
+        while !all.iter().any(|e| matches!(e, Event::Gone { .. })) {
+            let ev = next_events(&mut s);
+            assert!(!ev.is_empty(), "stalled after {all:?}");
+            all.extend(ev);
+        }
+        let delays: Vec<f64> = all
+            .iter()
+            .filter_map(|e| match e {
+                Event::Exited { restart_in_s, .. } => Some(*restart_in_s),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(delays, vec![0.05, 0.1]);
+        let gone = all.last().cloned();
+        let Some(Event::Gone { ended, budget, .. }) = gone else {
+            panic!("{all:?}")
+        };
+        assert_eq!(ended, Ended::Exited { code: 1 });
+        let why = Event::why_gone(&ended, &budget);
+        assert_eq!(why, "exit code 1; restart budget of 2 in 60 s used up");
+        Ok(())
+    }
+
+    #[test]
+    fn a_process_added_later_is_supervised_and_stopped_like_the_others() -> Result<()> {
+        let stem = scratch("add");
+        let mut s = Supervisor::new(
+            vec![spec("first", "exec sleep 30", RestartPolicy::Never)],
+            &stem,
+            "supadd",
+        )?;
+        s.start(0)?;
+        let (sp, args) = spec("late", "exit 2", RestartPolicy::Never);
+        let i = s.add(sp.clone(), args.clone())?;
+        assert_eq!(i, 1);
+        assert!(s.add(sp, args).is_err(), "a second `late` was accepted");
+        let ev = next_events(&mut s);
+        assert_eq!(
+            ev,
+            vec![Event::Gone {
+                name: "late".into(),
+                ended: Ended::Exited { code: 2 },
+                budget: None,
+                critical: true
+            }]
+        );
+        let (stubborn, sargs) = spec(
+            "stubborn",
+            "trap '' TERM; exec sleep 30",
+            RestartPolicy::Never,
+        );
+        s.add(stubborn, sargs)?;
+        // Let the shell install its trap before the stop.
+        std::thread::sleep(Duration::from_millis(300));
+        let ended = s.stop_all(Duration::from_millis(300));
+        assert_eq!(
+            ended,
+            vec![
+                (
+                    "stubborn".to_string(),
+                    Ended::KilledAfterGrace { grace_s: 0.3 }
+                ),
+                ("first".to_string(), Ended::Signaled { signal: 15 }),
+            ]
+        );
+        Ok(())
     }
 }

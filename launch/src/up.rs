@@ -1,26 +1,30 @@
-//! `taut up`: launch the process set, arm, run the trajectory, stop in order,
-//! and print the run's summary from its MCAP log.
+//! `taut up`: launch the process set, arm, run the trajectory, stop in order, and
+//! print the run's summary from its MCAP log.
+//!
+//! Bounded everywhere: every check runs before anything starts (the feasibility walk
+//! within [`timing::STARTUP_CHECK_S`]), the start-up within `run.ready_timeout_s`, the
+//! run within `--duration` (counted from the Arm, when motion may start), the first
+//! control tick within [`timing::FIRST_TICK_TIMEOUT_S`] of the Arm, and the ordered stop
+//! within the settle time plus each process's grace. A latched fault anywhere ends the
+//! run non-zero (FAULTS 21); Ctrl-C, `taut stop` and `--duration` do not.
 
-use crate::launchfile::{expand, Launch, Vars};
+use crate::launchfile::{expand, Launch, Role, Vars};
+use crate::preflight;
+use crate::reactor::{Interrupt, Reactor, Sources};
 use crate::report;
+use crate::run::{End, Ports, Run, RunSettings};
 use crate::sim::load_robot;
-use crate::supervisor::{tail, Event, Supervisor};
-use anyhow::{bail, Context, Result};
+use crate::supervisor::{Ended, Supervisor};
+use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
-use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use taut::control::{Gains, LawKind};
-use taut::msg::{Command, Health, NodeState, PlanPhase, SystemCommand};
-use taut::node::{NodeBuilder, NodeError, Publisher, Subscriber, TautNode};
-use taut::topics;
+use taut::timing;
 use taut::trajectory::{check_feasible, Trajectory};
 
-/// Launch the process set (sim robot by default), run a trajectory, stop in
-/// order, and print the summary: RMSE, tensions, deadline misses, latency.
+/// Launch the process set (sim robot by default), run a trajectory, stop in order, and
+/// print the summary: RMSE, tensions, deadline misses, latency.
 #[derive(Debug, Args)]
 pub struct UpArgs {
     /// Launch file. Default: launch/sim.toml if it exists here, else the built-in copy.
@@ -34,7 +38,7 @@ pub struct UpArgs {
     /// Gains: sim, exp or a file (overrides the launch file).
     #[arg(long)]
     pub gains: Option<String>,
-    /// Control rate, Hz (overrides the launch file).
+    /// Control rate, Hz, from 10 to 10000 (overrides the launch file).
     #[arg(long)]
     pub rate: Option<f64>,
     /// Robot file (overrides the launch file).
@@ -44,10 +48,12 @@ pub struct UpArgs {
     /// deterministic and as fast as the chain allows.
     #[arg(long)]
     pub lockstep: bool,
-    /// Stop after this many seconds of wall time, even if the trajectory has not ended.
+    /// Stop after this many seconds from the Arm (when motion may start), even if the
+    /// trajectory has not ended. Start-up before the Arm is bounded on its own
+    /// (`run.ready_timeout_s`).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// MCAP log to write. Default: logs/<UTC timestamp>.mcap.
+    /// MCAP log to write (must not exist). Default: logs/<UTC timestamp>.mcap.
     #[arg(long)]
     pub log: Option<PathBuf>,
     /// Topic prefix; runs with different prefixes never touch each other.
@@ -62,36 +68,55 @@ pub struct UpArgs {
     pub quiet: bool,
 }
 
-/// Everything resolved before a single process starts.
+/// Everything resolved and checked before a single process starts.
 struct Plan {
     launch: Launch,
     vars: Vars,
     log: PathBuf,
     prefix: String,
     traj_duration_s: f64,
+    rate_hz: f64,
+    duration: Option<Duration>,
+}
+
+/// A launch-file duration as a `Duration` (validated finite and bounded there).
+fn secs(s: f64) -> Duration {
+    Duration::try_from_secs_f64(s).unwrap_or(Duration::MAX)
 }
 
 fn plan(a: &UpArgs) -> Result<Plan> {
-    let launch = match &a.launch_file {
-        Some(p) => Launch::load(p)?,
+    let prefix = preflight::resolve_prefix(a.prefix.as_deref())?;
+    let (launch, builtin_launch) = match &a.launch_file {
+        Some(p) => (Launch::load(p)?, false),
         None if Path::new("launch/sim.toml").is_file() => {
-            Launch::load(Path::new("launch/sim.toml"))?
+            (Launch::load(Path::new("launch/sim.toml"))?, false)
         }
-        None => Launch::builtin()?,
+        None => (Launch::builtin()?, true),
     };
     let run = &launch.file.run;
     let law = a.law.clone().unwrap_or_else(|| run.law.clone());
-    law.parse::<LawKind>()
-        .map_err(|e| anyhow::anyhow!("--law: {e}"))?;
+    law.parse::<LawKind>().map_err(|e| anyhow!("--law: {e}"))?;
     let gains = a.gains.clone().unwrap_or_else(|| run.gains.clone());
     Gains::from_arg(&gains)?;
-    let rate = a.rate.unwrap_or(run.rate_hz);
-    if !(rate.is_finite() && rate > 0.0) {
-        bail!("--rate: must be a positive number of Hz, got {rate}");
-    }
-    if let Some(d) = a.duration.filter(|d| !(d.is_finite() && *d > 0.0)) {
-        bail!("--duration: must be a positive number of seconds, got {d}");
-    }
+    let rate_hz = match a.rate {
+        Some(r) => taut::service::check_rate(r).map_err(|why| anyhow!("--rate: {why}"))?,
+        None => run.rate_hz,
+    };
+    let duration = match a.duration {
+        None => None,
+        Some(d) if d.is_finite() && d > 0.0 => {
+            Some(Duration::try_from_secs_f64(d).map_err(|_| {
+                anyhow!(
+                    "--duration: {} s is too long",
+                    taut::service::human_number(d)
+                )
+            })?)
+        }
+        Some(d) => bail!(
+            "--duration: must be a positive number of seconds, got {}",
+            taut::service::human_number(d)
+        ),
+    };
     let robot_path = a
         .robot
         .clone()
@@ -102,45 +127,38 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         .clone()
         .unwrap_or_else(|| run.trajectory.clone());
     let traj = Trajectory::from_arg(&trajectory, &robot)?;
-    check_feasible(&robot, &traj, 1.0 / rate.min(100.0)).context("refusing to start")?;
+    let traj_duration_s = traj.duration_s();
+    let dt = 1.0 / rate_hz.min(100.0);
+    preflight::within(
+        "the trajectory's feasibility check",
+        secs(timing::STARTUP_CHECK_S),
+        move || check_feasible(&robot, &traj, dt).map_err(|e| anyhow!(e)),
+    )?
+    .context("refusing to start")?;
     let log = match &a.log {
         Some(p) => p.clone(),
         None => PathBuf::from("logs").join(format!("{}.mcap", utc_stamp())),
     };
-    if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create log directory {}", dir.display()))?;
-    }
-    // Every run records the exact robot it ran: the built-in one is written beside the log.
-    let robot_file = match robot_path {
-        Some(p) => p,
-        None => {
-            let p = PathBuf::from(format!("{}.robot.toml", stem(&log).display()));
-            std::fs::write(&p, taut::robot::LAB_6C3D)
-                .with_context(|| format!("{}", p.display()))?;
-            p
-        }
-    };
-    let prefix = a
-        .prefix
-        .clone()
-        .or_else(|| std::env::var(taut::node::PREFIX_ENV).ok())
-        .unwrap_or_else(|| taut::node::DEFAULT_PREFIX.to_string());
+    preflight::check_log_path(&log)?;
+    let attach = preflight::attachments(&launch, builtin_launch, &robot_path, &gains, &trajectory);
     let vars = Vars {
-        robot: robot_file.display().to_string(),
+        robot: robot_path.map(|p| p.display().to_string()),
         law,
         trajectory,
         gains,
-        rate: format!("{rate}"),
+        rate: format!("{rate_hz}"),
         log: log.display().to_string(),
         lockstep: a.lockstep || run.lockstep,
+        attach,
     };
     Ok(Plan {
         launch,
         vars,
         log,
         prefix,
-        traj_duration_s: traj.duration_s(),
+        traj_duration_s,
+        rate_hz,
+        duration,
     })
 }
 
@@ -173,110 +191,72 @@ fn utc_stamp() -> String {
     )
 }
 
-/// How many camera ticks ahead of the newest one an Arm takes effect.
-const ARM_LEAD_TICKS: u64 = 3;
-
-/// The launcher's own ports.
-struct Ports {
-    node: TautNode,
-    command: Publisher<SystemCommand>,
-    health: Subscriber<Health>,
-    reference: Subscriber<taut::msg::Reference>,
-    camera: Subscriber<taut::msg::CameraFrame>,
-    /// Newest camera tick seen (the sim's clock).
-    last_tick: u64,
-    epoch: u64,
-    beats: BTreeMap<String, Health>,
-}
-
-impl Ports {
-    fn open(prefix: &str) -> Result<Self> {
-        let node = NodeBuilder::new("launcher")
-            .prefix(prefix)
-            .handle_signals(false)
-            .create()?;
-        let command = match node.publisher(&topics::SYSTEM_COMMAND) {
-            Err(NodeError::PublisherRefused { .. }) => bail!(
-                "another `taut up` is already running on prefix `{prefix}` (system/command has its one publisher); \
-                 stop it, or give this run its own --prefix"
-            ),
-            other => other?,
-        };
-        let health = node.subscriber_with_buffer(&topics::HEALTH, 64)?;
-        let reference = node.subscriber(&topics::REFERENCE)?;
-        let camera = node.subscriber(&topics::CAMERA)?;
-        Ok(Self {
-            node,
-            command,
-            health,
-            reference,
-            camera,
-            last_tick: 0,
-            epoch: 0,
-            beats: BTreeMap::new(),
-        })
-    }
-
-    fn send(&mut self, c: Command) -> Result<()> {
-        self.epoch += 1;
-        // Arm takes effect a few idle frames ahead (the sim idles at 10 Hz before Arm:
-        // 300 ms), at one tick for every process.
-        if let Some(f) = self.camera.latest()? {
-            self.last_tick = f.header.tick;
-        }
-        let at_tick = if c == Command::Arm {
-            self.last_tick + ARM_LEAD_TICKS
-        } else {
-            0
-        };
-        let s = SystemCommand {
-            command: c as u32,
-            active_slot: 0,
-            epoch: self.epoch,
-            at_tick,
-            ..Default::default()
-        };
-        self.command.publish(s)?;
-        Ok(())
-    }
-
-    /// Reads every pending heartbeat into `beats`.
-    fn read_health(&mut self) -> Result<()> {
-        while let Some(h) = self.health.receive()? {
-            self.beats.insert(h.name_str(), h);
-        }
-        Ok(())
-    }
-
-    fn is_ready(&self, name: &str) -> bool {
-        self.beats.get(name).is_some_and(|h| {
-            matches!(
-                NodeState::from_u32(h.state),
-                Some(NodeState::Ready | NodeState::Running | NodeState::Holding)
-            )
-        })
-    }
+fn settings(a: &UpArgs, plan: &Plan) -> Result<RunSettings> {
+    let file = &plan.launch.file;
+    let driveio = plan
+        .launch
+        .with_role(Role::Driveio)
+        .map(|p| p.node_name().to_string())
+        .ok_or_else(|| anyhow!("no driveio"))?;
+    let n = file.process.len() as f64;
+    Ok(RunSettings {
+        rate_hz: plan.rate_hz,
+        lockstep: plan.vars.lockstep,
+        duration: plan.duration,
+        ready_timeout: secs(file.run.ready_timeout_s),
+        traj_duration_s: plan.traj_duration_s,
+        wait_for: file
+            .process
+            .iter()
+            .filter(|p| p.wait_ready)
+            .map(|p| (p.name.clone(), p.node_name().to_string()))
+            .collect(),
+        driveio,
+        stop_bound_s: 2.0 * timing::STOP_SETTLE_S
+            + n * file.run.stop_grace_s
+            + timing::REQUEST_ANSWER_S,
+        progress: !a.quiet && !a.json,
+    })
 }
 
 pub fn run_up(a: UpArgs) -> Result<()> {
     let plan = plan(&a)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .context("cannot install the Ctrl-C handler")?;
     let specs = plan
         .launch
         .file
         .process
         .iter()
-        .map(|p| (p.clone(), expand(&p.args, &plan.vars)))
+        .map(|p| {
+            let mut spec = p.clone();
+            spec.restart_args = expand(&p.restart_args, &plan.vars);
+            (spec, expand(&p.args, &plan.vars))
+        })
         .collect();
     let stem = stem(&plan.log);
     let mut sup = Supervisor::new(specs, &stem, &plan.prefix)?;
-    let mut ports = Ports::open(&plan.prefix)?;
-    ports.send(Command::Standby)?;
-    let progress = !a.quiet && !a.json;
-    if progress {
+    preflight::check_complete(&plan.launch)?;
+    let settings = settings(&a, &plan)?;
+    let interrupt = Interrupt::install()?;
+    let ports = Ports::open(&plan.prefix)?;
+    if let Some(dir) = plan.log.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("log {}: cannot create its folder", plan.log.display()))?;
+    }
+    let watch = sup.watch();
+    let ws = ports.node.waitset()?;
+    let reactor = Reactor::new(
+        &ws,
+        Sources {
+            health: taut::node::Input::listener(&ports.health),
+            requests: ports.requests.listener(),
+            interrupt: interrupt.fd(),
+            children: watch.fd(),
+            interval: secs(timing::PROGRESS_PERIOD_S),
+        },
+    )?;
+    let mut run = Run::new(&settings, &ports, &reactor, &interrupt);
+    run.send(taut::msg::Command::Standby)?;
+    if settings.progress {
         eprintln!(
             "taut up: {} on {} at {} Hz{}, prefix `{}`, log {}",
             plan.vars.law,
@@ -291,226 +271,115 @@ pub fn run_up(a: UpArgs) -> Result<()> {
             plan.log.display()
         );
     }
-    let outcome = drive_run(&a, &plan, &mut sup, &mut ports, &stop, progress);
-    // Ordered stop: planner stops, controller holds, drives go safe; then the processes
-    // end in reverse start order, the logger last so its file is complete.
-    let _ = ports.send(Command::Stop);
-    settle(&mut ports, Duration::from_secs(3));
-    let _ = ports.send(Command::Shutdown);
-    let grace = Duration::from_secs_f64(plan.launch.file.run.stop_grace_s);
-    let ended = sup.stop_all(grace);
-    let mut failures = match &outcome {
-        Ok(f) => f.clone(),
-        Err(e) => vec![format!("{e:#}")],
+    let started = start(&mut run, &mut sup, &stem);
+    let end = match &started {
+        Ok(None) => run.run(&mut sup),
+        Ok(Some(end)) => Ok(end.clone()),
+        Err(e) => Err(anyhow!("{e:#}")),
     };
-    for (name, how) in &ended {
-        if how.contains("killed") && !how.contains("signal 15") {
-            failures.push(format!("`{name}` {how}"));
+    let end_for_stop = end.as_ref().cloned().unwrap_or(End::Failed(String::new()));
+    let grace = secs(plan.launch.file.run.stop_grace_s);
+    let ended = run.ordered_stop(&mut sup, &end_for_stop, grace);
+    let end = match (started, end) {
+        // A failed start prints its error alone, with no summary.
+        (Err(e), _) => {
+            run.answer_stops(&format!("the start failed: {e:#}"), 1);
+            return Err(e);
         }
-    }
-    finish(&a, &plan, &failures)
+        (_, Err(e)) => {
+            run.answer_stops(&format!("the run failed: {e:#}"), 1);
+            return Err(e);
+        }
+        (_, Ok(end)) => end,
+    };
+    finish(&a, &plan, &mut run, &end, &ended)
 }
 
-/// Starts everything, waits until ready, arms, runs. Returns the failures seen
-/// during the run (a critical process gone for good ends it early).
-fn drive_run(
-    a: &UpArgs,
-    plan: &Plan,
-    sup: &mut Supervisor,
-    ports: &mut Ports,
-    stop: &AtomicBool,
-    progress: bool,
-) -> Result<Vec<String>> {
+/// Starts every process, waits until they are ready, arms. `Some(end)` when Ctrl-C or
+/// `taut stop` came before the Arm.
+fn start(run: &mut Run, sup: &mut Supervisor, stem: &Path) -> Result<Option<End>> {
     for i in 0..sup.procs.len() {
         sup.start(i)?;
     }
-    wait_ready(plan, sup, ports, stop)?;
-    ports.send(Command::Arm)?;
-    let t0 = Instant::now();
-    let mut last_print = Instant::now();
-    let mut seen_running = false;
-    let mut phase: Option<(Option<PlanPhase>, f64)> = None;
-    let mut at_rest = false;
-    let mut last_ticks = (0u64, Instant::now());
-    let mut failures = Vec::new();
-    let tty = std::io::stderr().is_terminal();
-    let ws = ports.node.waitset()?;
-    loop {
-        {
-            let mut w = ports.node.waiter(&ws, &[&ports.health])?;
-            let _ = w.wait(Duration::from_millis(100))?;
-        }
-        ports.read_health()?;
-        for ev in sup.poll() {
-            match ev {
-                Event::Exited {
-                    name,
-                    status,
-                    restart_in_s,
-                } => {
-                    eprintln!(
-                        "\ntaut up: `{name}` exited ({status}); restarting in {restart_in_s:.1} s"
-                    );
-                }
-                Event::Restarted { name, count } => {
-                    eprintln!("taut up: `{name}` restarted ({count})")
-                }
-                Event::Gone {
-                    name,
-                    status,
-                    critical,
-                } => {
-                    let log = sup
-                        .procs
-                        .iter()
-                        .find(|p| p.spec.name == name)
-                        .map(|p| p.log.clone());
-                    let t = log.as_deref().map(|l| tail(l, 8)).unwrap_or_default();
-                    let msg = format!(
-                        "process `{name}` died during the run ({status}); its last output:\n{t}"
-                    );
-                    if critical {
-                        failures.push(msg);
-                        return Ok(failures);
-                    }
-                    eprintln!("\ntaut up: warning: {msg}");
-                }
-            }
-        }
-        if let Some(r) = ports.reference.latest()? {
-            phase = Some((PlanPhase::from_u32(r.phase), r.t_traj_s));
-            at_rest = r.velocity_mps.iter().all(|v| *v == 0.0);
-        }
-        if let Some((Some(PlanPhase::Running), _)) = phase {
-            seen_running = true;
-        }
-        // The trajectory has ended and its controlled stop has brought the reference to rest.
-        if seen_running && at_rest && matches!(phase, Some((Some(PlanPhase::Finished), _))) {
-            break;
-        }
-        if stop.load(Ordering::SeqCst) {
-            eprintln!("\ntaut up: Ctrl-C: stopping in order");
-            break;
-        }
-        if a.duration.is_some_and(|d| t0.elapsed().as_secs_f64() >= d) {
-            break;
-        }
-        if progress && last_print.elapsed() >= Duration::from_secs(1) {
-            last_print = Instant::now();
-            let ticks = ports.beats.get("sim").map(|h| h.ticks).unwrap_or(0);
-            let rate = (ticks.saturating_sub(last_ticks.0)) as f64
-                / last_ticks.1.elapsed().as_secs_f64().max(1e-3);
-            last_ticks = (ticks, Instant::now());
-            // Setpoints that reached the drives later than one period (as the summary counts).
-            let misses = ports
-                .beats
-                .get("driveio")
-                .map(|h| h.deadline_misses)
-                .unwrap_or(0);
-            let t_traj = phase.map(|p| p.1).unwrap_or(0.0);
-            let line = format!(
-                "[{:6.1} s] trajectory {:6.1}/{:.1} s  ticks {ticks:>8}  {rate:7.0} Hz  deadline misses {misses}",
-                t0.elapsed().as_secs_f64(),
-                t_traj,
-                plan.traj_duration_s
-            );
-            if tty {
-                eprint!("\r{line}");
-            } else {
-                eprintln!("{line}");
-            }
-        }
+    if let Some(end) = run.wait_ready(sup, &stem.display().to_string())? {
+        return Ok(Some(end));
     }
-    if progress && tty {
-        eprintln!();
-    }
-    Ok(failures)
+    run.arm()?;
+    Ok(None)
 }
 
-fn wait_ready(
+/// The run's failures, the first latched fault first.
+fn failures(run: &Run, end: &End, ended: &[(String, Ended)]) -> Vec<String> {
+    let mut f: Vec<String> = run
+        .fault
+        .iter()
+        .map(|l| format!("fault: {}", l.line(run.arm_ns())))
+        .collect();
+    if let End::Failed(why) = end {
+        f.push(why.clone());
+    }
+    for (name, how) in ended {
+        if matches!(how, Ended::KilledAfterGrace { .. }) {
+            f.push(format!("`{name}` {how}"));
+        }
+    }
+    f
+}
+
+/// Prints the summary from the log (with the latched fault at the top), answers
+/// `taut stop`, and fails if the run did.
+fn finish(
+    a: &UpArgs,
     plan: &Plan,
-    sup: &mut Supervisor,
-    ports: &mut Ports,
-    stop: &AtomicBool,
+    run: &mut Run,
+    end: &End,
+    ended: &[(String, Ended)],
 ) -> Result<()> {
-    let timeout = Duration::from_secs_f64(plan.launch.file.run.ready_timeout_s);
-    let t0 = Instant::now();
-    let ws = ports.node.waitset()?;
-    loop {
-        for ev in sup.poll() {
-            if let Event::Exited { name, status, .. } | Event::Gone { name, status, .. } = ev {
-                let log = sup
-                    .procs
-                    .iter()
-                    .find(|p| p.spec.name == name)
-                    .map(|p| p.log.clone());
-                let t = log.as_deref().map(|l| tail(l, 12)).unwrap_or_default();
-                bail!("process `{name}` failed to start ({status}); its output:\n{t}");
-            }
+    let failures = failures(run, end, ended);
+    let code = i32::from(!failures.is_empty());
+    if run.armed.is_none() {
+        // Stopped before the Arm: nothing moved, there is nothing to summarise.
+        let msg = format!(
+            "stopped before the set armed ({}); nothing moved",
+            end.key()
+        );
+        if a.json {
+            let v = serde_json::json!({
+                "log": plan.log.display().to_string(),
+                "ended_by": end.key(),
+                "armed": false,
+                "failures": failures,
+            });
+            println!("{}", serde_json::to_string_pretty(&v)?);
+        } else {
+            eprintln!("taut up: {msg}");
         }
-        ports.read_health()?;
-        let missing: Vec<&str> = sup
-            .procs
-            .iter()
-            .filter(|p| p.spec.wait_ready && !ports.is_ready(p.spec.node_name()))
-            .map(|p| p.spec.name.as_str())
-            .collect();
-        if missing.is_empty() {
-            return Ok(());
-        }
-        if stop.load(Ordering::SeqCst) {
-            bail!("interrupted while starting");
-        }
-        if t0.elapsed() > timeout {
-            bail!(
-                "not ready after {:.0} s: {} (see {}.<name>.log)",
-                timeout.as_secs_f64(),
-                missing.join(", "),
-                stem(&plan.log).display()
-            );
-        }
-        let mut w = ports.node.waiter(&ws, &[&ports.health])?;
-        let _ = w.wait(Duration::from_millis(100))?;
-    }
-}
-
-/// After Stop: waits (at most `limit`) until the planner's controlled stop has
-/// brought the reference to rest, so the drives go safe with the platform still.
-fn settle(ports: &mut Ports, limit: Duration) {
-    let t0 = Instant::now();
-    let Ok(ws) = ports.node.waitset() else { return };
-    while t0.elapsed() < limit {
-        match ports.reference.latest() {
-            Ok(Some(r)) if PlanPhase::from_u32(r.phase) == Some(PlanPhase::Stopped) => {
-                if r.velocity_mps.iter().all(|v| *v == 0.0) {
-                    return;
-                }
-            }
-            Ok(_) => {}
-            Err(_) => return,
-        }
-        let Ok(mut w) = ports.node.waiter(&ws, &[&ports.reference]) else {
-            return;
+        run.answer_stops(&msg, code);
+        return match failures.first() {
+            Some(f) => Err(anyhow!("{f}")),
+            None => Ok(()),
         };
-        if w.wait(Duration::from_millis(20)).is_err() {
-            return;
-        }
     }
-}
-
-/// Prints the summary from the log, and fails if the run did.
-fn finish(a: &UpArgs, plan: &Plan, failures: &[String]) -> Result<()> {
-    let summary = if plan.log.is_file() {
-        match report::summarize(&plan.log) {
-            Ok(s) => Some(s),
-            Err(e) => {
-                eprintln!("taut up: cannot read the log {}: {e:#}", plan.log.display());
-                None
-            }
+    let summary = match report::summarize(&plan.log) {
+        Ok(s) => Some(s),
+        Err(e) => {
+            eprintln!(
+                "taut up: cannot summarise the log {}: {e:#}",
+                plan.log.display()
+            );
+            None
         }
-    } else {
-        None
     };
+    let fault = run.fault.as_ref().map(|l| {
+        serde_json::json!({
+            "node": l.node,
+            "kind": l.kind,
+            "tick": l.tick,
+            "time_after_arm_s": run.arm_ns().map(|a| l.time_ns.saturating_sub(a) as f64 * 1e-9),
+            "value": l.value,
+            "why": l.why(),
+        })
+    });
     if a.json {
         let mut v = summary
             .as_ref()
@@ -520,12 +389,30 @@ fn finish(a: &UpArgs, plan: &Plan, failures: &[String]) -> Result<()> {
         v["log"] = serde_json::json!(plan.log.display().to_string());
         v["failures"] = serde_json::json!(failures);
         v["lockstep"] = serde_json::json!(plan.vars.lockstep);
+        v["ended_by"] = serde_json::json!(end.key());
+        v["fault"] = fault.unwrap_or(serde_json::Value::Null);
         println!("{}", serde_json::to_string_pretty(&v)?);
-    } else if let Some(s) = &summary {
-        report::print_summary(s);
+    } else {
+        if let Some(l) = &run.fault {
+            println!("FAULT          {}", l.line(run.arm_ns()));
+        }
+        if let Some(s) = &summary {
+            report::print_summary(s);
+        }
     }
-    if let Some(f) = failures.first() {
-        bail!("{f}");
+    let how = match &run.fault {
+        Some(l) => format!("after a latched fault: {}", l.line(run.arm_ns())),
+        None => format!("ended by {}", end.key()),
+    };
+    run.answer_stops(
+        &format!(
+            "stopped in order {how}; exit status {code}; log {}",
+            plan.log.display()
+        ),
+        code,
+    );
+    match failures.first() {
+        Some(f) => bail!("{f}"),
+        None => Ok(()),
     }
-    Ok(())
 }

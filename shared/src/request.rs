@@ -241,6 +241,24 @@ impl Server {
         }
     }
 
+    /// Waits, at most `timeout`, until the client of `to` has let go of it (it read its
+    /// last answer): the launcher calls this before it exits, so a final answer is
+    /// never lost with the launcher's memory. True if the client let go.
+    pub fn linger(&self, to: &Incoming, timeout: Duration) -> bool {
+        let t0 = Instant::now();
+        while to.active.is_connected() {
+            let left = timeout.saturating_sub(t0.elapsed());
+            if left.is_zero() {
+                return false;
+            }
+            // The client wakes us when it lets go ([`Client::done`]).
+            if self.wake_me.timed_wait(|_| {}, left).is_err() {
+                return false;
+            }
+        }
+        true
+    }
+
     /// Sends `response` to the client of `to` and wakes it.
     pub fn respond(&self, to: &Incoming, response: Resp) -> Result<(), RequestError> {
         to.active
@@ -370,12 +388,23 @@ impl Client {
     }
 }
 
+impl Client {
+    /// Lets go of a request once its last answer is read, and tells the launcher (which
+    /// may be waiting for that before it exits, [`Server::linger`]).
+    pub fn done(&self, pending: Pending) {
+        drop(pending);
+        let _ = self.wake_server.notify();
+    }
+}
+
 /// Sends `request` to the `taut up` on `prefix` and returns its first answer, waiting
 /// at most `timeout`.
 pub fn ask(prefix: &str, request: Req, timeout: Duration) -> Result<Resp, RequestError> {
     let client = Client::open(prefix)?;
     let pending = client.send(request)?;
-    client.wait(&pending, timeout)
+    let answer = client.wait(&pending, timeout);
+    client.done(pending);
+    answer
 }
 
 #[cfg(test)]

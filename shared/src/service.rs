@@ -30,7 +30,7 @@ pub fn check_rate(rate_hz: f64) -> Result<f64, String> {
         "below it the loop is too slow to hold the platform (the paper ran at 25 and 40 Hz)"
     };
     Err(format!(
-        "must be a number of Hz from {} to {}, got {}: {why}",
+        "must be a positive number of Hz from {} to {}, got {}: {why}",
         human_number(MIN_RATE_HZ),
         human_number(MAX_RATE_HZ),
         human_number(rate_hz)
