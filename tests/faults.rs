@@ -315,11 +315,28 @@ fn killed_logger_leaves_control_running_and_the_run_ends_normally() -> Result<()
     Ok(())
 }
 
+/// FAULTS 21: a run whose drives latched a fault ends non-zero, and its first failure
+/// (the summary's top line) names driveio's latched fault.
+fn assert_failed_on_drive_fault(out: &harness::Outcome) {
+    assert!(
+        !out.status.success(),
+        "a latched drive fault did not fail the run:\n{}",
+        out.stderr
+    );
+    let first = out.failures().first().cloned().unwrap_or_default();
+    assert!(
+        first.contains("`driveio` latched a fault"),
+        "first failure: {first}\n{}",
+        out.stderr
+    );
+}
+
 /// FAULTS 3 (mocap). Contract: when mocap is killed (`kill -9`), the stages downstream
 /// notice: the controller stops commanding (no pose), driveio's watchdog (a deadline)
 /// latches Fault and holds; when the restarted mocap delivers fresh poses again, the
-/// drives stay Fault (fresh data does not resume motion without re-arm). A regression
-/// looks like: drives that stay Armed with no pose, or re-arm when poses return.
+/// drives stay Fault (fresh data does not resume motion without re-arm); the run ends
+/// non-zero naming the drive fault (FAULTS 21). A regression looks like: drives that
+/// stay Armed with no pose, re-arm when poses return, or a faulted run that exits 0.
 #[test]
 fn killed_mocap_trips_the_drive_watchdog_and_fresh_poses_do_not_resume_motion() -> Result<(), String>
 {
@@ -335,12 +352,7 @@ fn killed_mocap_trips_the_drive_watchdog_and_fresh_poses_do_not_resume_motion() 
         o.pid("mocap").is_some_and(|p| p != pid) && o.state("driveio") == Some(NodeState::Fault)
     })?;
     let out = run.wait(RUN_TIMEOUT)?;
-    assert!(
-        out.status.success(),
-        "taut up failed: {}\n{}",
-        out.status,
-        out.stderr
-    );
+    assert_failed_on_drive_fault(&out);
     let data = log(&out.log)?;
     let cmds = published_after(&data, "drive/command", killed_at);
     let first_fault = cmds
@@ -433,11 +445,12 @@ fn lost_tracking_holds_then_stops_and_fresh_frames_do_not_resume_motion() -> Res
 
 /// FAULTS 5. Contract: mocap frozen with SIGSTOP for ~300 ms, then SIGCONT: the freeze is
 /// caught by deadlines (driveio's watchdog latches Fault), not by dead-node detection
-/// (mocap is not restarted, its pid is unchanged, the run does not fail); after SIGCONT
+/// (mocap is not restarted, its pid is unchanged); after SIGCONT
 /// no tension setpoint or drive command carries a measurement from before the freeze
-/// (old samples are refused by tick/age), and the drives do not re-arm. A regression
-/// looks like: a supervisor restart of a merely frozen process, or pre-freeze data
-/// reaching the drives after it.
+/// (old samples are refused by tick/age), and the drives do not re-arm; the run ends
+/// non-zero naming the drive fault (FAULTS 21). A regression looks like: a supervisor
+/// restart of a merely frozen process, pre-freeze data reaching the drives after it, or
+/// a faulted run that exits 0.
 #[test]
 fn frozen_mocap_is_caught_by_deadlines_and_old_samples_are_refused_after_sigcont(
 ) -> Result<(), String> {
@@ -461,12 +474,7 @@ fn frozen_mocap_is_caught_by_deadlines_and_old_samples_are_refused_after_sigcont
     obs.pump();
     assert_eq!(obs.pid("mocap"), Some(pid), "a frozen mocap was replaced");
     let out = run.wait(RUN_TIMEOUT)?;
-    assert!(
-        out.status.success(),
-        "taut up failed: {}\n{}",
-        out.status,
-        out.stderr
-    );
+    assert_failed_on_drive_fault(&out);
     assert!(!out.stderr.contains("`mocap` exited"), "{}", out.stderr);
     let data = log(&out.log)?;
     for name in ["wrench/a", "tension", "drive/command"] {

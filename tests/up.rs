@@ -621,7 +621,8 @@ fn second_launcher_on_a_busy_prefix_is_refused_and_the_first_run_is_untouched() 
 
 /// Contract: `taut report LOG --json` on a lockstep log recomputes exactly the
 /// summary `taut up --json` printed at the end of that run (RMSE, tensions,
-/// latency, seq, everything but the launcher's own `failures`/`lockstep`), and
+/// latency, seq, everything but the launcher's own `failures`, `lockstep`, `ended_by`
+/// and `fault`), and
 /// `--plot DIR` writes the three SVGs. A regression: the launcher summarising
 /// before the logger flushed, or report and launcher drifting apart.
 #[test]
@@ -638,6 +639,8 @@ fn report_of_a_lockstep_log_reproduces_the_up_summary_and_plots_three_svgs() -> 
         if let Some(o) = v.as_object_mut() {
             o.remove("failures");
             o.remove("lockstep");
+            o.remove("ended_by");
+            o.remove("fault");
         }
     }
     for key in [

@@ -74,16 +74,19 @@ pub struct Latched {
     pub value: f64,
     /// What it is about, when the launcher latched it (the process given up on).
     pub about: Option<String>,
+    /// The beat gave no tick: `tick` is the newest tick when the launcher saw it.
+    pub seen: bool,
 }
 
 impl Latched {
-    /// From a beat: its latched fault, or a Fault state without a kind.
-    fn from_beat(h: &Health) -> Option<Self> {
+    /// From a beat: its latched fault, or a Fault state without a kind (then `newest`,
+    /// the newest tick, stands for when it was seen).
+    fn from_beat(h: &Health, newest: u64) -> Option<Self> {
         let (kind, tick, value) = match h.latched_fault() {
             // An echo of the launcher's own relay, not a new fault.
             Some((FaultKind::Relayed, ..)) => return None,
             Some((k, tick, value)) => (Some(k), tick, value),
-            None if h.state() == Ok(NodeState::Fault) => (None, 0, 0.0),
+            None if h.state() == Ok(NodeState::Fault) => (None, newest, 0.0),
             None => return None,
         };
         Some(Self {
@@ -97,6 +100,7 @@ impl Latched {
             },
             value,
             about: None,
+            seen: kind.is_none(),
         })
     }
 
@@ -104,7 +108,7 @@ impl Latched {
     pub fn why(&self) -> String {
         let base = match self.kind {
             Some(k) => k.describe(self.value),
-            None => "a latched fault (its heartbeat names no kind)".into(),
+            None => "state Fault (its heartbeat names no kind)".into(),
         };
         match &self.about {
             Some(a) => format!("{base}: {a}"),
@@ -114,13 +118,14 @@ impl Latched {
 
     /// The whole line: what, where, at which tick and time, why.
     pub fn line(&self, arm_ns: Option<u64>) -> String {
-        let when = match (self.tick, arm_ns) {
-            (0, _) if self.kind.is_none() => String::new(),
-            (t, Some(a)) => format!(
-                " at tick {t} ({:.2} s after Arm)",
+        let at = if self.seen { "seen at" } else { "at" };
+        let when = match arm_ns {
+            Some(a) => format!(
+                " {at} tick {} ({:.2} s after Arm)",
+                self.tick,
                 self.time_ns.saturating_sub(a) as f64 * 1e-9
             ),
-            (t, None) => format!(" at tick {t} (before Arm)"),
+            None => format!(" {at} tick {} (before Arm)", self.tick),
         };
         format!("`{}` latched a fault{when}: {}", self.node, self.why())
     }
@@ -209,6 +214,18 @@ pub enum End {
 }
 
 impl End {
+    /// What ended the run, in a person's words.
+    pub fn describe(&self) -> String {
+        match self {
+            End::Finished => "at the trajectory's end".into(),
+            End::Duration => "after --duration".into(),
+            End::Interrupted => "after Ctrl-C".into(),
+            End::StopRequested => "after `taut stop`".into(),
+            End::Fault => "after a latched fault".into(),
+            End::Failed(why) => format!("after a failure: {why}"),
+        }
+    }
+
     /// The key of the JSON summary's `ended_by`.
     pub fn key(&self) -> &'static str {
         match self {
@@ -331,7 +348,10 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
     /// Broadcasts `c` on `system/command`. Each is scheduled `at_tick` = the newest
     /// tick + [`timing::command_lead_ticks`] of the rate ticks come at, so every
     /// process applies it at the same tick; a relayed Fault and Shutdown take effect at
-    /// once (0). Returns the tick.
+    /// once (0). The newest tick counts the one that may be in flight: the camera may
+    /// have published the tick after the newest one read here, and the planner makes
+    /// the reference of tick k + 1 from the pose of tick k, so it must have the command
+    /// before that in-flight tick reaches it. Returns the tick.
     pub fn send(&mut self, c: Command) -> Result<u64> {
         self.read_camera()?;
         self.epoch += 1;
@@ -344,7 +364,7 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
                     self.s.rate_hz,
                     self.clock.rate_hz(),
                 );
-                self.clock.newest() + timing::command_lead_ticks(rate)
+                self.clock.newest() + 1 + timing::command_lead_ticks(rate)
             }
         };
         self.ports.command.publish(SystemCommand {
@@ -383,7 +403,7 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             if name == LAUNCHER {
                 continue;
             }
-            if let Some(l) = Latched::from_beat(&h) {
+            if let Some(l) = Latched::from_beat(&h, self.clock.newest()) {
                 if self.note_fault(l) {
                     notes.push(Note::Fault);
                 }
@@ -450,6 +470,7 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             time_ns: now,
             value,
             about: Some(about),
+            seen: false,
         };
         let mut h = Health {
             pid: std::process::id(),
@@ -639,6 +660,10 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
                 return Ok(End::Failed(self.no_tick_reason(&a)));
             }
             if self.s.duration.is_some_and(|d| a.sent.elapsed() >= d) {
+                // A run that never ticked is no run, however short it was asked to be.
+                if !a.ticked {
+                    return Ok(End::Failed(self.no_tick_reason(&a)));
+                }
                 return Ok(End::Duration);
             }
             let finished =
@@ -880,18 +905,22 @@ mod tests {
             ..Health::default()
         };
         h.set_name("driveio");
-        let l = Latched::from_beat(&h);
+        let l = Latched::from_beat(&h, 99);
         let line = l.as_ref().map(|l| l.line(Some(1_000_000_000)));
         assert_eq!(
             line.as_deref(),
             Some("`driveio` latched a fault at tick 4712 (4.71 s after Arm): drive watchdog: no setpoint for 52 ms")
         );
         h.fault = FaultKind::Relayed.wire();
-        assert_eq!(Latched::from_beat(&h), None, "an echo of the relay");
+        assert_eq!(Latched::from_beat(&h, 99), None, "an echo of the relay");
         h.fault = FaultKind::None.wire();
-        let l = Latched::from_beat(&h);
-        assert_eq!(l.as_ref().map(|l| l.kind), Some(None));
+        h.header.t_meas_ns = 2_500_000_000;
+        let l = Latched::from_beat(&h, 1499);
+        assert_eq!(
+            l.map(|l| l.line(Some(1_000_000_000))).as_deref(),
+            Some("`driveio` latched a fault seen at tick 1499 (1.50 s after Arm): state Fault (its heartbeat names no kind)")
+        );
         h.state = NodeState::Running.wire();
-        assert_eq!(Latched::from_beat(&h), None);
+        assert_eq!(Latched::from_beat(&h, 99), None);
     }
 }

@@ -402,7 +402,7 @@ fn finish(
     }
     let how = match &run.fault {
         Some(l) => format!("after a latched fault: {}", l.line(run.arm_ns())),
-        None => format!("ended by {}", end.key()),
+        None => end.describe(),
     };
     run.answer_stops(
         &format!(

@@ -23,7 +23,9 @@ pub fn check_rate(rate_hz: f64) -> Result<f64, String> {
     if rate_hz.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate_hz) {
         return Ok(rate_hz);
     }
-    let why = if rate_hz.is_finite() && rate_hz > MAX_RATE_HZ {
+    let why = if !rate_hz.is_finite() {
+        "a rate is a finite number"
+    } else if rate_hz > MAX_RATE_HZ {
         "above it a period cannot hold one tick of the process chain, whose hops cost \
          tens of µs each"
     } else {

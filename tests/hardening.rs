@@ -1,0 +1,412 @@
+//! Bad input and broken sets through the real `taut` binary (issue 7, the launcher's
+//! part): each test drives one class, asserts the exit status and the words of the
+//! message, and that a refused run leaves nothing behind. Most are refused before
+//! anything starts; the ones about hanging rely on the harness's hang guard (a limit,
+//! not a timing assert).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Mutex, MutexGuard};
+use taut_tests::{ensure_built, run_taut, unique_prefix, up_args, Scratch, TautRun};
+
+fn heavy() -> MutexGuard<'static, ()> {
+    static HEAVY: Mutex<()> = Mutex::new(());
+    HEAVY.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn shipped_launch() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/sim.toml")
+}
+
+/// The shipped launch file with the `[[process]]` tables named in `drop` removed and
+/// `extra` appended, written into the scratch folder.
+fn launch_without(dir: &Scratch, name: &str, drop: &[&str], extra: &str) -> Result<String, String> {
+    let text = std::fs::read_to_string(shipped_launch()).map_err(|e| e.to_string())?;
+    let mut parts: Vec<&str> = text.split("[[process]]").collect();
+    let head = parts.remove(0).to_string();
+    let kept: Vec<&str> = parts
+        .into_iter()
+        .filter(|p| {
+            !drop
+                .iter()
+                .any(|d| p.contains(&format!("name = \"{d}\"\n")))
+        })
+        .collect();
+    let mut body = head;
+    for p in kept {
+        body.push_str("[[process]]");
+        body.push_str(p);
+    }
+    body.push('\n');
+    body.push_str(extra);
+    let path = dir.path(name);
+    std::fs::write(&path, body).map_err(|e| e.to_string())?;
+    Ok(path.display().to_string())
+}
+
+/// Files in the scratch folder, sorted.
+fn files(dir: &Scratch) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(&dir.dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// `taut up ARGS` (own prefix and log) expecting a refusal before anything starts:
+/// non-zero, every `want` in stderr, nothing on stdout (the error alone, no summary),
+/// no file left but those given in `keep`.
+fn refused(
+    dir: &Scratch,
+    tag: &str,
+    extra: &[&str],
+    want: &[&str],
+    keep: &[&str],
+) -> Result<TautRun, String> {
+    let mut args = up_args(&unique_prefix(tag), &dir.path(&format!("{tag}.mcap")), &[]);
+    args.extend(extra.iter().map(|x| x.to_string()));
+    let r = run_taut(&args, &dir.dir)?;
+    assert!(!r.status.success(), "{tag}: accepted:\n{r}");
+    for w in want {
+        assert!(r.stderr.contains(w), "{tag}: stderr lacks `{w}`:\n{r}");
+    }
+    assert!(
+        r.stdout.trim().is_empty(),
+        "{tag}: printed more than the error:\n{r}"
+    );
+    let mut expected: Vec<String> = keep.iter().map(|k| k.to_string()).collect();
+    expected.sort();
+    assert_eq!(files(dir), expected, "{tag}: files left behind");
+    eprintln!("{tag}: {}", r.stderr.trim());
+    Ok(r)
+}
+
+/// Contract (issue 7 §2): a process set without one of the roles every run needs is
+/// refused before anything starts, naming what is missing and why it matters: no
+/// camera source (mocap), and no logger ("nothing is recorded and no summary can be
+/// made"). A regression: a set without mocap that runs for ever with 0 ticks; a run
+/// without a logger that exits 0 with no record.
+#[test]
+fn an_incomplete_process_set_is_refused_naming_what_is_missing() -> Result<(), String> {
+    let dir = Scratch::new("hard-roles")?;
+    let no_mocap = launch_without(&dir, "no-mocap.toml", &["mocap"], "")?;
+    refused(
+        &dir,
+        "nomocap",
+        &[&no_mocap],
+        &[
+            "the process set is incomplete",
+            "no mocap (the camera source",
+        ],
+        &["no-mocap.toml"],
+    )?;
+    let no_logger = launch_without(&dir, "no-logger.toml", &["logger"], "")?;
+    refused(
+        &dir,
+        "nologger",
+        &[&no_logger],
+        &[
+            "no logger",
+            "nothing is recorded and no summary can be made",
+        ],
+        &["no-mocap.toml", "no-logger.toml"],
+    )?;
+    // A process may say its role itself: a camera source under another name counts.
+    let renamed = launch_without(
+        &dir,
+        "renamed.toml",
+        &["mocap", "logger"],
+        "[[process]]\nname = \"camera\"\nrole = \"mocap\"\nbinary = \"taut-mocap\"\n",
+    )?;
+    let r = refused(
+        &dir,
+        "renamed",
+        &[&renamed],
+        &["no logger"],
+        &["no-mocap.toml", "no-logger.toml", "renamed.toml"],
+    )?;
+    assert!(!r.stderr.contains("no mocap"), "{r}");
+    Ok(())
+}
+
+/// Contract (issue 7 §2): the control rate is bounded to 10 Hz ..= 10 kHz, on the
+/// command line, in a launch file and in every service's own flags, and the refusal
+/// says why. A regression: `--rate 1e9` accepted (it hung `taut up` for 20 s and then
+/// blamed the planner), `--rate 1` accepted (333 mm of error).
+#[test]
+fn a_rate_outside_the_design_range_is_refused_with_the_reason() -> Result<(), String> {
+    let dir = Scratch::new("hard-rate")?;
+    for rate in ["1e9", "1", "0", "nan"] {
+        refused(
+            &dir,
+            "rate",
+            &["--rate", rate],
+            &["--rate", "from 10 to 10000"],
+            &[],
+        )?;
+    }
+    let r = refused(
+        &dir,
+        "ratehigh",
+        &["--rate", "1e9"],
+        &["1e9", "period"],
+        &[],
+    )?;
+    assert!(!r.stderr.contains("not ready"), "{r}");
+    let file = dir.path("fast.toml");
+    let text = std::fs::read_to_string(shipped_launch()).map_err(|e| e.to_string())?;
+    let text = text.replacen("rate_hz = 1000.0", "rate_hz = 50000.0", 1);
+    std::fs::write(&file, text).map_err(|e| e.to_string())?;
+    refused(
+        &dir,
+        "ratefile",
+        &[&file.display().to_string()],
+        &["fast.toml", "run.rate_hz", "from 10 to 10000"],
+        &["fast.toml"],
+    )?;
+    // A service started by hand refuses it the same way (its common flags).
+    let bin = ensure_built()?.join("taut-planner");
+    let out = Command::new(&bin)
+        .args(["--rate", "1e9"])
+        .env("TAUT_PREFIX", unique_prefix("planrate"))
+        .output()
+        .map_err(|e| format!("{}: {e}", bin.display()))?;
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "taut-planner --rate 1e9 ran: {err}");
+    assert!(
+        err.contains("--rate") && err.contains("from 10 to 10000"),
+        "{err}"
+    );
+    Ok(())
+}
+
+/// Contract (issue 7 §3): the log path is checked before anything starts, and the
+/// refusal names the log path itself: a directory, a path under a regular file, a
+/// place that cannot be written, an existing (or immutable) file (a run's log is never
+/// overwritten). Nothing is left behind: no process output, no side copy of the robot.
+/// A regression: `--log DIR` running a whole run that records nothing and exits 0.
+#[test]
+fn a_bad_log_path_is_refused_naming_it_and_nothing_is_left_behind() -> Result<(), String> {
+    let dir = Scratch::new("hard-log")?;
+    let sub = dir.path("adir");
+    std::fs::create_dir_all(&sub).map_err(|e| e.to_string())?;
+    let sub_s = sub.display().to_string();
+    let run = |tag: &str, log: &str, want: &[&str], keep: &[&str]| -> Result<(), String> {
+        let mut args = up_args(&unique_prefix(tag), Path::new(log), &[]);
+        args.push("--quiet".into());
+        let r = run_taut(&args, &dir.dir)?;
+        assert!(!r.status.success(), "{tag}: accepted:\n{r}");
+        for w in want {
+            assert!(r.stderr.contains(w), "{tag}: stderr lacks `{w}`:\n{r}");
+        }
+        assert!(r.stdout.trim().is_empty(), "{tag}:\n{r}");
+        let mut k: Vec<String> = keep.iter().map(|x| x.to_string()).collect();
+        k.sort();
+        assert_eq!(files(&dir), k, "{tag}: files left behind");
+        eprintln!("{tag}: {}", r.stderr.trim());
+        Ok(())
+    };
+    run("logdir", &sub_s, &[&sub_s, "is a directory"], &["adir"])?;
+    let old = dir.path("old.mcap");
+    std::fs::write(&old, b"an earlier run").map_err(|e| e.to_string())?;
+    let old_s = old.display().to_string();
+    run(
+        "logold",
+        &old_s,
+        &[&old_s, "already exists"],
+        &["adir", "old.mcap"],
+    )?;
+    let under = format!("{old_s}/run.mcap");
+    run(
+        "logunder",
+        &under,
+        &[&under, "not a directory"],
+        &["adir", "old.mcap"],
+    )?;
+    run(
+        "logproc",
+        "/proc/taut-run.mcap",
+        &["/proc/taut-run.mcap", "cannot be written"],
+        &["adir", "old.mcap"],
+    )?;
+    assert_eq!(
+        std::fs::read(&old).map_err(|e| e.to_string())?,
+        b"an earlier run",
+        "the earlier log was touched"
+    );
+    // An immutable file, where the file system and our rights allow making one.
+    let frozen = dir.path("frozen.mcap");
+    std::fs::write(&frozen, b"x").map_err(|e| e.to_string())?;
+    let made = Command::new("chattr")
+        .args(["+i", &frozen.display().to_string()])
+        .status()
+        .is_ok_and(|s| s.success());
+    if made {
+        let f = frozen.display().to_string();
+        let r = run(
+            "logimmutable",
+            &f,
+            &[&f, "already exists"],
+            &["adir", "frozen.mcap", "old.mcap"],
+        );
+        let _ = Command::new("chattr").args(["-i", &f]).status();
+        r?;
+    } else {
+        eprintln!("chattr +i not possible here: the immutable case is not exercised");
+        let _ = std::fs::remove_file(&frozen);
+    }
+    Ok(())
+}
+
+/// Contract (issue 7 §5, §2): `--prefix` errors name the flag when it was given, and
+/// `$TAUT_PREFIX` when it came from there; `--duration` must be a positive number of
+/// seconds that a clock can hold; the `{standby}` placeholder (it always expanded to
+/// nothing) is refused. Nothing starts.
+#[test]
+fn bad_arguments_are_refused_naming_their_source() -> Result<(), String> {
+    let dir = Scratch::new("hard-args")?;
+    let r = refused(
+        &dir,
+        "prefix",
+        &["--prefix", "bad/one"],
+        &["--prefix", "bad/one"],
+        &[],
+    )?;
+    assert!(!r.stderr.contains("TAUT_PREFIX"), "{r}");
+    let bin = ensure_built()?.join("taut");
+    let out = Command::new(&bin)
+        .args(["up", "--log", &dir.path("env.mcap").display().to_string()])
+        .env("TAUT_PREFIX", "bad/env")
+        .current_dir(&dir.dir)
+        .output()
+        .map_err(|e| e.to_string())?;
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("$TAUT_PREFIX") && err.contains("bad/env"),
+        "{err}"
+    );
+    let stop = run_taut(&["stop", "--prefix", "bad/one"].map(String::from), &dir.dir)?;
+    assert!(
+        !stop.status.success() && stop.stderr.contains("--prefix"),
+        "{stop}"
+    );
+    for d in ["0", "-1", "nan", "1e308"] {
+        refused(&dir, "duration", &["--duration", d], &["--duration"], &[])?;
+    }
+    let text = std::fs::read_to_string(shipped_launch()).map_err(|e| e.to_string())?;
+    let file = dir.path("standby.toml");
+    let text = text.replacen("\"--slot\", \"a\"]", "\"--slot\", \"a\", \"{standby}\"]", 1);
+    std::fs::write(&file, text).map_err(|e| e.to_string())?;
+    refused(
+        &dir,
+        "standby",
+        &[&file.display().to_string()],
+        &["standby.toml", "unknown placeholder `{standby}`"],
+        &["standby.toml"],
+    )?;
+    Ok(())
+}
+
+/// Contract (issue 7 §5): a start that fails prints the error alone: the process that
+/// failed and its output, no summary (not with `--json` either), a non-zero exit.
+/// A regression: an empty 30-line summary printed before the error.
+#[test]
+fn a_failed_start_prints_the_error_alone() -> Result<(), String> {
+    let _g = heavy();
+    let dir = Scratch::new("hard-start")?;
+    let broken = launch_without(
+        &dir,
+        "broken.toml",
+        &["planner"],
+        "[[process]]\nname = \"planner\"\nbinary = \"/bin/sh\"\nargs = [\"-c\", \"echo no such trajectory >&2; exit 3\"]\n",
+    )?;
+    let mut args = up_args(&unique_prefix("start"), &dir.path("run.mcap"), &[]);
+    args.push(broken);
+    let r = run_taut(&args, &dir.dir)?;
+    assert!(!r.status.success(), "{r}");
+    for w in [
+        "process `planner` failed to start",
+        "exit code 3",
+        "no such trajectory",
+    ] {
+        assert!(r.stderr.contains(w), "stderr lacks `{w}`:\n{r}");
+    }
+    assert!(r.stdout.trim().is_empty(), "a summary was printed:\n{r}");
+    for w in ["RMSE", "ticks ", "latency"] {
+        assert!(!r.stderr.contains(w), "summary words in stderr:\n{r}");
+    }
+    Ok(())
+}
+
+/// Contract (issue 7 §2): a set that starts but never completes a control tick (here a
+/// camera source that publishes nothing) fails the run a few seconds after the Arm,
+/// saying which tick it waited for and how many ticks each node made since. Bounded by
+/// the hang guard. A regression: a run that goes on for ever with 0 ticks.
+#[test]
+fn no_control_tick_after_the_arm_fails_the_run_with_the_reason() -> Result<(), String> {
+    let _g = heavy();
+    let dir = Scratch::new("hard-notick")?;
+    let silent = launch_without(
+        &dir,
+        "silent.toml",
+        &["mocap"],
+        "[[process]]\nname = \"mocap\"\nrole = \"mocap\"\nbinary = \"/bin/sh\"\n\
+         args = [\"-c\", \"exec sleep 120\"]\nwait_ready = false\n",
+    )?;
+    let mut args = up_args(
+        &unique_prefix("notick"),
+        &dir.path("run.mcap"),
+        &["--duration", "60"],
+    );
+    args.push(silent);
+    let r = run_taut(&args, &dir.dir)?;
+    assert!(!r.status.success(), "{r}");
+    let v = r.json()?;
+    assert_eq!(v["ended_by"], "failure", "{r}");
+    let why = v["failures"][0].as_str().unwrap_or_default();
+    for w in [
+        "no control tick within 5 s after Arm",
+        "processed no setpoint",
+        "ticks since Arm",
+        "driveio 0",
+    ] {
+        assert!(why.contains(w), "`{w}` not in {why}\n{r}");
+    }
+    Ok(())
+}
+
+/// Contract (issue 7 §2): a trajectory whose feasibility walk would never end (a 1e6 s
+/// ramp) does not make `taut up` spin: it is refused (by the trajectory's own bounds,
+/// or by the start-up check's time limit), naming why, and nothing starts.
+#[test]
+fn a_trajectory_too_costly_to_check_is_refused_not_spun_on() -> Result<(), String> {
+    let _g = heavy();
+    let dir = Scratch::new("hard-ramp")?;
+    let f = dir.path("slow.toml");
+    std::fs::write(
+        &f,
+        "waypoints_mm = [[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]\nspeed_mm_s = 20.0\nramp_s = 1e6\n",
+    )
+    .map_err(|e| e.to_string())?;
+    let fs = f.display().to_string();
+    let mut args = up_args(
+        &unique_prefix("ramp"),
+        &dir.path("run.mcap"),
+        &["--duration", "2"],
+    );
+    args.extend(["--trajectory".to_string(), fs]);
+    let r = run_taut(&args, &dir.dir)?;
+    assert!(!r.status.success(), "{r}");
+    let named = r.stderr.contains("did not finish within") || r.stderr.contains("ramp_s");
+    assert!(named, "{r}");
+    assert_eq!(
+        files(&dir),
+        vec!["slow.toml".to_string()],
+        "something started"
+    );
+    Ok(())
+}
