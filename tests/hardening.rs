@@ -196,8 +196,7 @@ fn a_bad_log_path_is_refused_naming_it_and_nothing_is_left_behind() -> Result<()
     std::fs::create_dir_all(&sub).map_err(|e| e.to_string())?;
     let sub_s = sub.display().to_string();
     let run = |tag: &str, log: &str, want: &[&str], keep: &[&str]| -> Result<(), String> {
-        let mut args = up_args(&unique_prefix(tag), Path::new(log), &[]);
-        args.push("--quiet".into());
+        let args = up_args(&unique_prefix(tag), Path::new(log), &[]);
         let r = run_taut(&args, &dir.dir)?;
         assert!(!r.status.success(), "{tag}: accepted:\n{r}");
         for w in want {
@@ -269,14 +268,17 @@ fn a_bad_log_path_is_refused_naming_it_and_nothing_is_left_behind() -> Result<()
 #[test]
 fn bad_arguments_are_refused_naming_their_source() -> Result<(), String> {
     let dir = Scratch::new("hard-args")?;
-    let r = refused(
-        &dir,
-        "prefix",
-        &["--prefix", "bad/one"],
-        &["--prefix", "bad/one"],
-        &[],
-    )?;
-    assert!(!r.stderr.contains("TAUT_PREFIX"), "{r}");
+    let args = up_args("bad/one", &dir.path("prefix.mcap"), &[]);
+    let r = run_taut(&args, &dir.dir)?;
+    assert!(!r.status.success(), "{r}");
+    assert!(
+        r.stderr.contains("--prefix: prefix `bad/one` must be"),
+        "{r}"
+    );
+    assert!(
+        !r.stderr.contains("TAUT_PREFIX") && r.stdout.is_empty(),
+        "{r}"
+    );
     let bin = ensure_built()?.join("taut");
     let out = Command::new(&bin)
         .args(["up", "--log", &dir.path("env.mcap").display().to_string()])
@@ -295,7 +297,8 @@ fn bad_arguments_are_refused_naming_their_source() -> Result<(), String> {
         "{stop}"
     );
     for d in ["0", "-1", "nan", "1e308"] {
-        refused(&dir, "duration", &["--duration", d], &["--duration"], &[])?;
+        let arg = format!("--duration={d}");
+        refused(&dir, "duration", &[&arg], &["--duration"], &[])?;
     }
     let text = std::fs::read_to_string(shipped_launch()).map_err(|e| e.to_string())?;
     let file = dir.path("standby.toml");

@@ -135,8 +135,9 @@ fn taut_stop_stops_a_running_up_in_order_with_a_complete_summary_and_log() -> Re
     let prefix = unique_prefix("stop");
     let log_path = dir.path("run.mcap");
     let mut watch = Watch::open(&prefix)?;
+    let launch = lenient_launch(&dir, "launch.toml", "")?;
     let up = spawn_taut(
-        &up_args(&prefix, &log_path, &["--duration", "60"]),
+        &up_args(&prefix, &log_path, &["--duration", "60", &launch]),
         &dir.dir,
     )?;
     watch.armed()?;
@@ -212,10 +213,32 @@ fn taut_stop_after_the_launcher_was_killed_says_none_is_running() -> Result<(), 
     Ok(())
 }
 
-fn launch_with(dir: &Scratch, name: &str, extra: &str) -> Result<String, String> {
+/// The shipped launch file with a lenient drive watchdog (1 s instead of 50 ms) and
+/// `extra` appended. For tests about something else than the drive watchdog: on a
+/// loaded 2-core machine a 50 ms scheduling stall would latch a drive fault and end
+/// the run before the class under test shows (that fault has its own test below).
+fn lenient_launch(dir: &Scratch, name: &str, extra: &str) -> Result<String, String> {
     let text = std::fs::read_to_string(shipped_launch()).map_err(|e| e.to_string())?;
+    let blocks: Vec<String> = text
+        .split("[[process]]")
+        .map(|b| {
+            if b.contains("name = \"driveio\"\n") {
+                b.replacen(
+                    "\"{lockstep}\"]",
+                    "\"{lockstep}\", \"--watchdog-periods\", \"1000\"]",
+                    1,
+                )
+            } else {
+                b.to_string()
+            }
+        })
+        .collect();
+    let body = blocks.join("[[process]]");
+    if !body.contains("--watchdog-periods") {
+        return Err("no driveio args in the shipped launch file".into());
+    }
     let p = dir.path(name);
-    std::fs::write(&p, format!("{text}\n{extra}")).map_err(|e| e.to_string())?;
+    std::fs::write(&p, format!("{body}\n{extra}")).map_err(|e| e.to_string())?;
     Ok(p.display().to_string())
 }
 
@@ -309,7 +332,7 @@ fn a_crash_loop_is_a_launcher_fault_in_the_log_and_fails_the_run() -> Result<(),
          backoff_s = 0.1\nwait_ready = false\n",
         fixture("crash-loop.sh")
     );
-    let launch = launch_with(&dir, "launch.toml", &extra)?;
+    let launch = lenient_launch(&dir, "launch.toml", &extra)?;
     let mut args = up_args(&prefix, &dir.path("run.mcap"), &["--duration", "30"]);
     args.push(launch);
     let up = run_taut(&args, &dir.dir)?;
