@@ -245,6 +245,21 @@ fn a_bad_log_path_is_refused_naming_it_and_nothing_is_left_behind() -> Result<()
         .status()
         .is_ok_and(|s| s.success());
     if made {
+        // An immutable folder: nothing can be created in it.
+        let fdir = dir.path("frozendir");
+        std::fs::create_dir_all(&fdir).map_err(|e| e.to_string())?;
+        let fd = fdir.display().to_string();
+        let _ = Command::new("chattr").args(["+i", &fd]).status();
+        let inside = format!("{fd}/run.mcap");
+        let r = run(
+            "logimmdir",
+            &inside,
+            &[&inside, "cannot be written"],
+            &["adir", "frozen.mcap", "frozendir", "old.mcap"],
+        );
+        let _ = Command::new("chattr").args(["-i", &fd]).status();
+        r?;
+        let _ = std::fs::remove_dir(&fdir);
         let f = frozen.display().to_string();
         let r = run(
             "logimmutable",
