@@ -10,6 +10,7 @@ mod reactor;
 mod report;
 mod run;
 mod sim;
+mod state;
 mod stop;
 mod supervisor;
 mod up;

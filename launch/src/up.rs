@@ -84,15 +84,37 @@ fn secs(s: f64) -> Duration {
     Duration::try_from_secs_f64(s).unwrap_or(Duration::MAX)
 }
 
-fn plan(a: &UpArgs) -> Result<Plan> {
-    let prefix = preflight::resolve_prefix(a.prefix.as_deref())?;
-    let (launch, builtin_launch) = match &a.launch_file {
+/// The launch file given, else `launch/sim.toml` here, else the built-in one (then
+/// `true`).
+fn load_launch(a: &UpArgs) -> Result<(Launch, bool)> {
+    Ok(match &a.launch_file {
         Some(p) => (Launch::load(p)?, false),
         None if Path::new("launch/sim.toml").is_file() => {
             (Launch::load(Path::new("launch/sim.toml"))?, false)
         }
         None => (Launch::builtin()?, true),
-    };
+    })
+}
+
+/// `--duration`: a positive number of seconds that a clock can hold.
+fn parse_duration(d: f64) -> Result<Duration> {
+    if !(d.is_finite() && d > 0.0) {
+        bail!(
+            "--duration: must be a positive number of seconds, got {}",
+            taut::service::human_number(d)
+        );
+    }
+    Duration::try_from_secs_f64(d).map_err(|_| {
+        anyhow!(
+            "--duration: {} s is too long",
+            taut::service::human_number(d)
+        )
+    })
+}
+
+fn plan(a: &UpArgs) -> Result<Plan> {
+    let prefix = preflight::resolve_prefix(a.prefix.as_deref())?;
+    let (launch, builtin_launch) = load_launch(a)?;
     let run = &launch.file.run;
     let law = a.law.clone().unwrap_or_else(|| run.law.clone());
     law.parse::<LawKind>().map_err(|e| anyhow!("--law: {e}"))?;
@@ -102,21 +124,7 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         Some(r) => taut::service::check_rate(r).map_err(|why| anyhow!("--rate: {why}"))?,
         None => run.rate_hz,
     };
-    let duration = match a.duration {
-        None => None,
-        Some(d) if d.is_finite() && d > 0.0 => {
-            Some(Duration::try_from_secs_f64(d).map_err(|_| {
-                anyhow!(
-                    "--duration: {} s is too long",
-                    taut::service::human_number(d)
-                )
-            })?)
-        }
-        Some(d) => bail!(
-            "--duration: must be a positive number of seconds, got {}",
-            taut::service::human_number(d)
-        ),
-    };
+    let duration = a.duration.map(parse_duration).transpose()?;
     let robot_path = a
         .robot
         .clone()

@@ -1,0 +1,183 @@
+//! Tests of launch-file loading and argument expansion.
+use super::*;
+
+fn parse(text: &str) -> Result<Launch, ConfigError> {
+    let file: LaunchFile = taut::config::parse_toml("t.toml", text)?;
+    Launch::validate(PathBuf::from("t.toml"), file)
+}
+
+#[test]
+fn shipped_launch_file_is_valid() {
+    let l = Launch::builtin();
+    assert!(l.is_ok(), "{l:?}");
+}
+
+#[test]
+fn unknown_key_in_a_process_is_named() {
+    let e = parse("[[process]]\nname = \"a\"\nbinary = \"b\"\nrestat = \"always\"\n").err();
+    assert_eq!(e.map(|e| e.key), Some("restat".into()));
+}
+
+#[test]
+fn bad_restart_policy_is_refused() {
+    let e = parse("[[process]]\nname = \"a\"\nbinary = \"b\"\nrestart = \"sometimes\"\n").err();
+    assert!(e.map(|e| e.reason.contains("sometimes")).unwrap_or(false));
+}
+
+#[test]
+fn duplicate_name_and_unknown_placeholder_are_refused() {
+    let e = parse(
+        "[[process]]\nname = \"a\"\nbinary = \"b\"\n[[process]]\nname = \"a\"\nbinary = \"c\"\n",
+    )
+    .err();
+    assert_eq!(e.map(|e| e.key), Some("process[1].name".into()));
+    let e = parse("[[process]]\nname = \"a\"\nbinary = \"b\"\nargs = [\"{rat}\"]\n").err();
+    assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some("process[0].args"));
+}
+
+#[test]
+fn a_rate_outside_the_design_range_is_refused_with_the_reason() {
+    for rate in ["0.0", "1e9", "1.0"] {
+        let e = parse(&format!(
+            "[run]\nrate_hz = {rate}\n[[process]]\nname = \"a\"\nbinary = \"b\"\n"
+        ))
+        .err();
+        assert_eq!(
+            e.as_ref().map(|e| e.key.as_str()),
+            Some("run.rate_hz"),
+            "{rate}"
+        );
+        assert!(e.is_some_and(|e| e.reason.contains("from 10 to 10000")));
+    }
+}
+
+#[test]
+fn waits_of_the_launcher_are_bounded_in_the_file() {
+    let e = parse("[run]\nstop_grace_s = 1e308\n[[process]]\nname = \"a\"\nbinary = \"b\"\n").err();
+    assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some("run.stop_grace_s"));
+    assert!(e.is_some_and(|e| e.reason.contains("at most 60 s") && e.reason.contains("1e308")));
+}
+
+#[test]
+fn standby_is_no_longer_a_placeholder() {
+    let e = parse("[[process]]\nname = \"a\"\nbinary = \"b\"\nargs = [\"{standby}\"]\n").err();
+    assert!(e.is_some_and(|e| e.reason.contains("unknown placeholder `{standby}`")));
+    let e = parse("[[process]]\nname = \"a\"\nbinary = \"b\"\nargs = [\"x{rate}{bad}\"]\n").err();
+    assert!(
+        e.is_some_and(|e| e.reason.contains("`{bad}`")),
+        "every placeholder is checked"
+    );
+}
+
+#[test]
+fn roles_come_from_the_key_the_binary_or_the_name_and_missing_ones_are_named() {
+    let l = parse(
+        "[[process]]\nname = \"a\"\nbinary = \"/x/taut-planner\"\n\
+         [[process]]\nname = \"logger\"\nbinary = \"my-logger\"\n\
+         [[process]]\nname = \"cam\"\nrole = \"mocap\"\nbinary = \"vrpn\"\n\
+         [[process]]\nname = \"helper\"\nbinary = \"/bin/sh\"\n",
+    );
+    let l = match l {
+        Ok(l) => l,
+        Err(e) => panic!("{e}"),
+    };
+    let roles: Vec<_> = l.file.process.iter().map(|p| p.role()).collect();
+    assert_eq!(
+        roles,
+        vec![
+            Some(Role::Planner),
+            Some(Role::Logger),
+            Some(Role::Mocap),
+            None
+        ]
+    );
+    assert_eq!(
+        l.missing_roles(),
+        vec![Role::Controller, Role::Tension, Role::Driveio]
+    );
+    let shipped = Launch::builtin().map(|l| l.missing_roles());
+    assert_eq!(shipped, Ok(vec![]));
+}
+
+#[test]
+fn placeholders_expand_and_empty_ones_drop() {
+    let v = vars();
+    let a = expand(
+        &[
+            "--law".into(),
+            "{law}".into(),
+            "{lockstep}".into(),
+            "--rate={rate}".into(),
+        ],
+        &v,
+    );
+    assert_eq!(a, vec!["--law", "pid", "--rate=500"]);
+}
+
+fn vars() -> Vars {
+    Vars {
+        robot: Some("r.toml".into()),
+        law: "pid".into(),
+        trajectory: "triangle".into(),
+        gains: "sim".into(),
+        rate: "500".into(),
+        log: "x.mcap".into(),
+        lockstep: false,
+        attach: Attachments {
+            robot: Some("builtin:lab-6c3d".into()),
+            gains: Some("builtin:sim".into()),
+            launch: Some("launch/sim.toml".into()),
+            trajectory: None,
+        },
+    }
+}
+
+fn args(a: &[&str]) -> Vec<String> {
+    a.iter().map(|s| s.to_string()).collect()
+}
+
+#[test]
+fn the_built_in_robot_drops_the_robot_flag_so_each_process_uses_its_default() {
+    let mut v = vars();
+    v.robot = None;
+    let a = expand(
+        &args(&["--robot", "{robot}", "--rate", "{rate}", "{lockstep}"]),
+        &v,
+    );
+    assert_eq!(a, vec!["--rate", "500"]);
+    v.lockstep = true;
+    let a = expand(
+        &args(&["--rate", "{rate}", "{lockstep}", "--robot={robot}"]),
+        &v,
+    );
+    assert_eq!(a, vec!["--rate", "500", "--lockstep"]);
+}
+
+#[test]
+fn attachments_expand_after_an_attach_flag_or_alone_and_drop_without_a_file() {
+    let v = vars();
+    let a = expand(
+        &args(&[
+            "--out",
+            "{log}",
+            "--attach",
+            "{robot_attach}",
+            "{gains_attach}",
+            "--attach",
+            "{trajectory_attach}",
+            "{launch_attach}",
+        ]),
+        &v,
+    );
+    assert_eq!(
+        a,
+        vec![
+            "--out",
+            "x.mcap",
+            "--attach",
+            "robot=builtin:lab-6c3d",
+            "--attach=gains=builtin:sim",
+            "--attach=launch=launch/sim.toml",
+        ]
+    );
+}

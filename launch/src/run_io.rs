@@ -1,0 +1,104 @@
+//! The run's conversations with the outside: requests on the request channel, the
+//! final answers to `taut stop`, and the progress line.
+
+use super::{Note, Run};
+use anyhow::Result;
+use std::time::{Duration, Instant};
+use taut::msg::{FaultKind, LauncherResponse, RequestKind, ResponseStatus};
+use taut::timing;
+
+impl Run<'_, '_, '_> {
+    pub(super) fn serve_requests(&mut self, notes: &mut Vec<Note>) -> Result<()> {
+        while let Some(inc) = self.ports.requests.receive()? {
+            let req = *inc.request();
+            match req.kind() {
+                Ok(RequestKind::Stop) => {
+                    let again = !self.stop_clients.is_empty();
+                    let text = if again {
+                        "already stopping in order"
+                    } else {
+                        "stopping in order: the planner stops, the controller holds, the drives go safe, the logger flushes"
+                    };
+                    let mut r = LauncherResponse::to(&req, ResponseStatus::Accepted, text);
+                    r.value = self.s.stop_bound_s;
+                    self.ports.requests.respond(&inc, r)?;
+                    eprintln!(
+                        "\ntaut up: `taut stop` (pid {}): stopping in order",
+                        req.client_pid
+                    );
+                    self.stop_clients.push(inc);
+                    if !again {
+                        notes.push(Note::StopRequest);
+                    }
+                }
+                Ok(k) => {
+                    let text = format!(
+                        "this `taut up` does not serve `{}` requests yet",
+                        format!("{k:?}").to_lowercase()
+                    );
+                    self.ports.requests.respond(
+                        &inc,
+                        LauncherResponse::to(&req, ResponseStatus::Unsupported, &text),
+                    )?;
+                }
+                Err(e) => {
+                    self.ports.requests.respond(
+                        &inc,
+                        LauncherResponse::to(&req, ResponseStatus::Refused, &e.to_string()),
+                    )?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Answers every `taut stop` with `Done` and waits briefly for each to read it.
+    pub fn answer_stops(&mut self, text: &str, exit_code: i32) {
+        for inc in std::mem::take(&mut self.stop_clients) {
+            let req = *inc.request();
+            let mut r = LauncherResponse::to(&req, ResponseStatus::Done, text);
+            r.at_tick = self.stop_tick;
+            r.value = f64::from(exit_code);
+            if let Some(f) = &self.fault {
+                r.fault = f.kind.map_or(0, FaultKind::wire);
+                r.fault_tick = f.tick;
+            }
+            if self.ports.requests.respond(&inc, r).is_ok() {
+                self.ports
+                    .requests
+                    .linger(&inc, Duration::from_secs_f64(timing::REQUEST_ANSWER_S));
+            }
+        }
+    }
+
+    pub(super) fn progress_line(&mut self) {
+        let Some(a) = &self.armed else { return };
+        if !self.s.progress {
+            return;
+        }
+        let ticks = self.clock.newest().saturating_sub(a.at_tick);
+        let rate = ticks.saturating_sub(self.last_progress.0) as f64
+            / self.last_progress.1.elapsed().as_secs_f64().max(1e-3);
+        self.last_progress = (ticks, Instant::now());
+        // Setpoints that reached the drives later than one period (as the summary counts).
+        let misses = self
+            .beats
+            .get(&self.s.driveio)
+            .map_or(0, |h| h.deadline_misses);
+        let fault = match &self.fault {
+            Some(f) => format!("  FAULT {}: {}", f.node, f.why()),
+            None => String::new(),
+        };
+        let line = format!(
+            "[{:6.1} s] trajectory {:6.1}/{:.1} s  ticks {ticks:>8}  {rate:7.0} Hz  deadline misses {misses}{fault}",
+            a.sent.elapsed().as_secs_f64(),
+            self.t_traj_s,
+            self.s.traj_duration_s
+        );
+        if self.tty {
+            eprint!("\r{line}");
+        } else {
+            eprintln!("{line}");
+        }
+    }
+}
