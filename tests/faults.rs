@@ -73,10 +73,11 @@ fn assert_drives_not_armed_at_the_end(log: &RunLog) {
 /// tension stage holds gravity at the current pose (`TensionStatus::Hold`) within 3 ticks
 /// of the last tick it followed the controller, and only holds from then on; the
 /// supervisor restarts the controller with `--standby`, and the new instance publishes
-/// only Standby commands; every setpoint stays inside [f_min, f_max]; the run ends
-/// normally. A regression looks like: no Hold after the kill (tension waits for a
-/// command that never comes and the drive watchdog trips instead), a Hold more than 3
-/// ticks late, a restarted controller that takes control by itself, or no restart.
+/// only Standby commands; every setpoint stays inside [f_min, f_max]; the hold lasts,
+/// so it latches a hold-timeout fault (FAULTS 22) and the run ends non-zero naming it.
+/// A regression looks like: no Hold after the kill (tension waits for a command that
+/// never comes and the drive watchdog trips instead), a Hold more than 3 ticks late, a
+/// restarted controller that takes control by itself, no restart, or a zero exit.
 #[test]
 fn killed_controller_makes_tension_hold_within_3_ticks_and_restart_comes_back_in_standby() {
     let end = run_to_end("r1", &[&shipped_launch(), "--duration", "4"], |live| {
@@ -90,7 +91,7 @@ fn killed_controller_makes_tension_hold_within_3_ticks_and_restart_comes_back_in
             })
     })
     .unwrap();
-    end.succeeded().unwrap();
+    end.faulted("tension", "hold timeout").unwrap();
     let err = &end.run.stderr;
     assert!(err.contains("`controller` restarted"), "{err}");
     let log = end.log().unwrap();
@@ -152,9 +153,10 @@ fn killed_controller_makes_tension_hold_within_3_ticks_and_restart_comes_back_in
 /// its tensions on its own (the sim keeps its last setpoints, keeps ticking, and every
 /// measured tension stays in [f_min, f_max]), and a restarted driveio (restart =
 /// on-failure) comes back Safe and stays Safe or Fault: nothing re-arms without a new
-/// Arm epoch, which nobody sends. A regression looks like: a restarted driveio that
-/// reports Armed from the Arm in `system/command`'s history, or a sim that stops or lets
-/// a cable go slack when its commands stop.
+/// Arm epoch, which nobody sends; it latches a fault saying it was restarted into an
+/// armed set, and the run ends non-zero naming it. A regression looks like: a restarted
+/// driveio that reports Armed from the Arm in `system/command`'s history, a sim that
+/// stops or lets a cable go slack when its commands stop, or a zero exit.
 #[test]
 fn killed_driveio_leaves_drives_holding_and_a_restarted_driveio_never_rearms_by_itself() {
     let dir = Scratch::new("faults-r2-launch").unwrap();
@@ -180,7 +182,8 @@ fn killed_driveio_leaves_drives_holding_and_a_restarted_driveio_never_rearms_by_
         Ok(())
     })
     .unwrap();
-    end.succeeded().unwrap();
+    end.faulted("driveio", "restarted while the set was armed")
+        .unwrap();
     let log = end.log().unwrap();
     let cmds = published_after(log.samples(&topics::DRIVE_COMMAND), killed_at);
     assert!(
@@ -305,7 +308,7 @@ fn killed_mocap_trips_the_drive_watchdog_and_fresh_poses_do_not_resume_motion() 
             })
     })
     .unwrap();
-    end.succeeded().unwrap();
+    end.faulted("driveio", "drive watchdog").unwrap();
     let log = end.log().unwrap();
     let cmds = published_after(log.samples(&topics::DRIVE_COMMAND), killed_at);
     let first_fault = cmds
@@ -342,7 +345,7 @@ fn lost_tracking_holds_then_stops_and_fresh_frames_do_not_resume_motion() {
                     \"--lose-tracking-at\", \"1.0\", \"--lose-tracking-for\", \"0.5\"]";
     let launch = launch_file(&dir.dir, &[("sim", "args", sim_args)], "").unwrap();
     let end = run_to_end("r8", &[&launch, "--duration", "3"], |_| Ok(())).unwrap();
-    end.succeeded().unwrap();
+    end.faulted("mocap", "lost tracking").unwrap();
     let log = end.log().unwrap();
     let blind: Vec<u64> = log
         .samples(&topics::CAMERA)
@@ -419,7 +422,7 @@ fn frozen_mocap_is_caught_by_deadlines_and_old_samples_are_refused_after_sigcont
         }
     })
     .unwrap();
-    end.succeeded().unwrap();
+    end.faulted("driveio", "drive watchdog").unwrap();
     assert!(!end.run.stderr.contains("`mocap` exited"), "{}", end.run);
     let log = end.log().unwrap();
     let meas = |name: &str, v: Vec<(u64, u64)>| {

@@ -86,7 +86,7 @@ fn run(mode: ConnectMode, seconds: f64) -> Result<(Figures, u64, u64), Box<dyn E
     }
     std::thread::sleep(Duration::from_millis(50));
     stop.store(true, Ordering::Relaxed);
-    let (mut lat, c) = reader.join().map_err(|_| "reader thread panicked")?;
+    let (lat, c) = reader.join().map_err(|_| "reader thread panicked")?;
     Ok((figures(&lat), n, c.received))
 }
 

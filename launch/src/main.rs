@@ -6,8 +6,13 @@ use clap::{Parser, Subcommand};
 mod drives;
 mod launchfile;
 mod plot;
+mod preflight;
+mod reactor;
 mod report;
+mod run;
 mod sim;
+mod state;
+mod stop;
 mod supervisor;
 mod up;
 
@@ -17,6 +22,7 @@ mod up;
 /// `taut sim` runs the closed loop in one process, faster than real time;
 /// `taut report` recomputes a run's summary from its MCAP log;
 /// `taut drives probe` checks the link to real drives without moving anything.
+/// `taut stop` stops a running `taut up` in order.
 #[derive(Debug, Parser)]
 #[command(name = "taut", version, about, long_about = None)]
 struct Cli {
@@ -34,6 +40,8 @@ enum Cmd {
     Report(report::ReportArgs),
     /// Drive backends: `taut drives probe SPEC` checks an ADS target, writing nothing.
     Drives(drives::DrivesArgs),
+    /// Stop a running `taut up` in order, as Ctrl-C does, and print its answer.
+    Stop(stop::StopArgs),
 }
 
 fn main() {
@@ -43,6 +51,7 @@ fn main() {
         Cmd::Sim(a) => sim::run_sim(a),
         Cmd::Report(a) => report::run_report(a),
         Cmd::Drives(a) => drives::run_drives(a),
+        Cmd::Stop(a) => stop::run_stop(a),
     };
     if let Err(e) = res {
         eprintln!("taut: error: {e:#}");

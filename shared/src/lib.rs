@@ -22,6 +22,7 @@
 //! - [`runlog`]: the one reader of a run log: typed samples by topic, attachments,
 //!   completeness, and the views `taut report`, the tests and the bench share;
 //! - [`service`]: the command-line flags every service shares;
+//! - [`request`]: the request channel into a running `taut up` (server and client);
 //! - [`stats`]: the one percentile implementation (HDR histogram);
 //! - [`timing`]: every timing contract between the processes, named once;
 //! - [`config`]: TOML loading with errors that name file, key and reason.
@@ -39,6 +40,7 @@ pub mod mocap;
 pub mod msg;
 pub mod node;
 pub mod plant;
+pub mod request;
 pub mod robot;
 pub mod runlog;
 pub mod service;

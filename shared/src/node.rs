@@ -216,7 +216,7 @@ fn signal_mode(on: bool) -> SignalHandlingMode {
 /// iceoryx2's config for one prefix: its own file prefix, so every resource (nodes,
 /// services, shared memory) of one taut prefix is separate from every other's. Built
 /// from the defaults, so no config file is looked up and nothing warns about one.
-fn iceoryx_config(prefix: &str) -> Result<Config, NodeError> {
+pub fn iceoryx_config(prefix: &str) -> Result<Config, NodeError> {
     let mut config = Config::default();
     let file_prefix = format!("taut_{prefix}_");
     config.global.prefix = FileName::new(file_prefix.as_bytes())

@@ -59,6 +59,20 @@ impl Ended {
             .unwrap_or_default()
     }
 
+    /// Fails (with the whole output) unless `taut up` exited non-zero because `node`
+    /// latched a fault first whose description contains `reason` (FAULTS 21).
+    pub fn faulted(&self, node: &str, reason: &str) -> Result<&Self, String> {
+        let first = self.failures().into_iter().next().unwrap_or_default();
+        let named = first.contains(&format!("`{node}` latched a fault")) && first.contains(reason);
+        match (self.run.status.success(), named) {
+            (false, true) => Ok(self),
+            _ => Err(format!(
+                "expected `{node}` to latch \"{reason}\" first and the run to fail; first failure {first:?}:\n{}",
+                self.run
+            )),
+        }
+    }
+
     /// Fails (with the whole output) unless `taut up` exited 0.
     pub fn succeeded(&self) -> Result<&Self, String> {
         match self.run.status.success() {

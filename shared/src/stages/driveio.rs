@@ -169,6 +169,13 @@ impl Stage for DriveioStage {
                 self.out_of_limits = 0;
                 cx.clear_fault();
             }
+            Command::Arm => {
+                // Started into an armed set: the drives went safe when the predecessor
+                // died; that is a fault, and only an operator's re-arm clears it.
+                self.limiter.latch_fault();
+                cx.latch_fault(FaultKind::Restarted, 0.0);
+                self.command(cx);
+            }
             Command::Stop | Command::Standby => {
                 self.limiter.disarm();
                 self.command(cx);
@@ -255,11 +262,14 @@ mod tests {
     }
 
     #[test]
-    fn a_restarted_driveio_stays_safe_whatever_the_history_says() -> Result<(), StageError> {
+    fn a_driveio_restarted_into_an_armed_set_latches_a_fault_and_never_arms_by_itself(
+    ) -> Result<(), StageError> {
         let mut h = stage()?;
         h.history(Command::Arm, Slot::A);
-        assert_eq!(states(&h.step(setpoint(9), 9, 9 * MS)?), [DriveState::Safe]);
-        assert_eq!(h.wake(), None, "no watchdog while safe");
+        let seen = states(&h.step(setpoint(9), 9, 9 * MS)?);
+        assert!(seen.iter().all(|s| *s == DriveState::Fault), "{seen:?}");
+        assert_eq!(h.cx.fault().map(|f| f.kind), Some(FaultKind::Restarted));
+        assert_eq!(h.wake(), None, "no watchdog while not armed");
         Ok(())
     }
 

@@ -1,0 +1,587 @@
+//! The launcher's side of a running set: its ports, what it knows of the set (beats,
+//! ticks, latched faults, the reference), the commands it schedules at a tick, and the
+//! phases of a run (ready, armed, settling), each a loop that blocks in the
+//! [`Reactor`] until something happens or its next deadline passes.
+
+use crate::reactor::{Interrupt, Reactor};
+pub use crate::state::{lead_rate, End, Latched, TickClock};
+use crate::supervisor::{tail, Event, Supervisor};
+use anyhow::{bail, Result};
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::IsTerminal;
+use std::time::{Duration, Instant};
+use taut::msg::{
+    CameraFrame, Command, FaultKind, Health, NodeState, PlanPhase, Reference, SystemCommand,
+    NO_SLOT,
+};
+use taut::node::{now_ns, NodeBuilder, NodeError, Publisher, Subscriber, TautNode};
+use taut::request::{self, Incoming};
+use taut::timing;
+use taut::topics;
+
+/// The node name the launcher beats under (only when it latches a fault of its own).
+pub const LAUNCHER: &str = "launcher";
+
+/// The launcher's own ports.
+pub struct Ports {
+    pub node: TautNode,
+    command: Publisher<SystemCommand>,
+    own_health: Publisher<Health>,
+    pub health: Subscriber<Health>,
+    reference: Subscriber<Reference>,
+    camera: Subscriber<CameraFrame>,
+    pub requests: request::Server,
+}
+
+impl Ports {
+    /// Opens the ports on `prefix`; refuses a prefix another `taut up` runs on.
+    pub fn open(prefix: &str) -> Result<Self> {
+        let node = NodeBuilder::new(LAUNCHER)
+            .prefix(prefix)
+            .handle_signals(false)
+            .create()?;
+        let command = match node.publisher(&topics::SYSTEM_COMMAND) {
+            Err(NodeError::PublisherRefused { .. }) => bail!(
+                "another `taut up` is already running on prefix `{prefix}` (system/command has its one publisher); \
+                 stop it, or give this run its own --prefix"
+            ),
+            other => other?,
+        };
+        let requests = request::Server::create(prefix)?;
+        Ok(Self {
+            health: node.subscriber_with_buffer(&topics::HEALTH, 64)?,
+            reference: node.subscriber(&topics::REFERENCE)?,
+            camera: node.subscriber(&topics::CAMERA)?,
+            own_health: node.publisher(&topics::HEALTH)?,
+            command,
+            requests,
+            node,
+        })
+    }
+}
+
+/// What the run must know of the plan.
+#[derive(Debug, Clone)]
+pub struct RunSettings {
+    pub rate_hz: f64,
+    pub lockstep: bool,
+    pub duration: Option<Duration>,
+    pub ready_timeout: Duration,
+    pub traj_duration_s: f64,
+    /// (process name, node name) of the processes to wait for before arming.
+    pub wait_for: Vec<(String, String)>,
+    /// The node whose ticks count the control ticks (the driveio role).
+    pub driveio: String,
+    /// The longest the ordered stop may take, s (told to `taut stop`).
+    pub stop_bound_s: f64,
+    pub progress: bool,
+}
+
+/// The Arm as sent.
+#[derive(Debug, Clone)]
+pub struct Armed {
+    pub at_tick: u64,
+    pub sent: Instant,
+    pub sent_ns: u64,
+    /// Ticks of each node when the Arm was sent.
+    node_ticks: BTreeMap<String, u64>,
+    /// driveio's ticks when the sim reached the Arm tick; then whether it ticked since.
+    reached: Option<u64>,
+    ticked: bool,
+}
+
+/// What one wake brought that the phase must react to.
+#[derive(Debug)]
+enum Note {
+    Interrupt,
+    StopRequest,
+    Fault,
+    Child(Event),
+}
+
+/// The launcher during a run.
+pub struct Run<'a, 'w, 's> {
+    s: &'a RunSettings,
+    ports: &'a Ports,
+    reactor: &'a Reactor<'w, 's>,
+    interrupt: &'a Interrupt,
+    interrupts_seen: usize,
+    epoch: u64,
+    clock: TickClock,
+    beats: BTreeMap<String, Health>,
+    pub armed: Option<Armed>,
+    /// The first latched fault: it decides the run's end and exit status.
+    pub fault: Option<Latched>,
+    /// Every latched fault seen, in order.
+    pub faults: Vec<Latched>,
+    seen: BTreeSet<(String, u32, u64)>,
+    phase: Option<PlanPhase>,
+    t_traj_s: f64,
+    at_rest: bool,
+    seen_running: bool,
+    /// `taut stop` requests, answered `Done` at the very end.
+    pub stop_clients: Vec<Incoming>,
+    last_progress: (u64, Instant),
+    tty: bool,
+    /// The tick the ordered stop was scheduled at.
+    pub stop_tick: u64,
+    /// The ordered stop has begun: a fault latched from now on does not decide the run.
+    stopping: bool,
+}
+
+impl<'a, 'w, 's> Run<'a, 'w, 's> {
+    pub fn new(
+        s: &'a RunSettings,
+        ports: &'a Ports,
+        reactor: &'a Reactor<'w, 's>,
+        interrupt: &'a Interrupt,
+    ) -> Self {
+        Self {
+            s,
+            ports,
+            reactor,
+            interrupt,
+            interrupts_seen: 0,
+            epoch: 0,
+            clock: TickClock::default(),
+            beats: BTreeMap::new(),
+            armed: None,
+            fault: None,
+            faults: Vec::new(),
+            seen: BTreeSet::new(),
+            phase: None,
+            t_traj_s: 0.0,
+            at_rest: false,
+            seen_running: false,
+            stop_clients: Vec::new(),
+            last_progress: (0, Instant::now()),
+            tty: std::io::stderr().is_terminal(),
+            stop_tick: 0,
+            stopping: false,
+        }
+    }
+
+    /// Monotonic ns of the Arm, if sent.
+    pub fn arm_ns(&self) -> Option<u64> {
+        self.armed.as_ref().map(|a| a.sent_ns)
+    }
+
+    /// Broadcasts `c` on `system/command`. Each is scheduled `at_tick` = the newest
+    /// tick + [`timing::command_lead_ticks`] of the rate ticks come at, so every
+    /// process applies it at the same tick; a relayed Fault and Shutdown take effect at
+    /// once (0). The newest tick counts the one that may be in flight: the camera may
+    /// have published the tick after the newest one read here, and the planner makes
+    /// the reference of tick k + 1 from the pose of tick k, so it must have the command
+    /// before that in-flight tick reaches it. Returns the tick.
+    pub fn send(&mut self, c: Command) -> Result<u64> {
+        self.read_camera()?;
+        self.epoch += 1;
+        let at_tick = match c {
+            Command::Fault | Command::Shutdown => 0,
+            _ => {
+                let rate = lead_rate(
+                    self.armed.is_some(),
+                    self.s.lockstep,
+                    self.s.rate_hz,
+                    self.clock.rate_hz(),
+                );
+                self.clock.newest() + 1 + timing::command_lead_ticks(rate)
+            }
+        };
+        self.ports.command.publish(SystemCommand {
+            command: c.wire(),
+            active_slot: 0,
+            epoch: self.epoch,
+            at_tick,
+            ..Default::default()
+        })?;
+        Ok(at_tick)
+    }
+
+    fn read_camera(&mut self) -> Result<()> {
+        while let Some(f) = self.ports.camera.receive()? {
+            self.clock.observe(f.header.tick, f.header.t_meas_ns);
+        }
+        Ok(())
+    }
+
+    /// One wait (at most `timeout`) and everything it brought.
+    fn step(&mut self, sup: &mut Supervisor, timeout: Duration) -> Result<Vec<Note>> {
+        let w = self.reactor.wait(timeout)?;
+        let mut notes = Vec::new();
+        if w.interrupt {
+            let n = self.interrupt.count();
+            if n > self.interrupts_seen {
+                self.interrupts_seen = n;
+                notes.push(Note::Interrupt);
+            }
+        }
+        if w.children || sup.next_restart().is_some_and(|t| t <= Instant::now()) {
+            notes.extend(sup.poll().into_iter().map(Note::Child));
+        }
+        while let Some(h) = self.ports.health.receive()? {
+            let name = h.name_str();
+            if name == LAUNCHER {
+                continue;
+            }
+            if let Some(l) = Latched::from_beat(&h, self.clock.newest()) {
+                if self.note_fault(l) {
+                    notes.push(Note::Fault);
+                }
+            }
+            self.beats.insert(name, h);
+        }
+        if w.request {
+            self.serve_requests(&mut notes)?;
+        }
+        self.read_camera()?;
+        if let Some(r) = self.ports.reference.latest()? {
+            self.phase = r.phase().ok();
+            self.t_traj_s = r.t_traj_s;
+            self.at_rest = r.velocity_mps.iter().all(|v| *v == 0.0);
+            self.seen_running |= self.phase == Some(PlanPhase::Running);
+        }
+        if let Some(a) = self.armed.as_mut() {
+            let drive_ticks = self.beats.get(&self.s.driveio).map_or(0, |h| h.ticks);
+            match a.reached {
+                None if self.clock.newest() >= a.at_tick => a.reached = Some(drive_ticks),
+                Some(t) if drive_ticks > t => a.ticked = true,
+                _ => {}
+            }
+        }
+        if w.interval {
+            self.progress_line();
+        }
+        Ok(notes)
+    }
+
+    /// Records a fault; true when it is the run's first.
+    fn note_fault(&mut self, l: Latched) -> bool {
+        if !self.seen.insert(l.key()) {
+            return false;
+        }
+        let first = self.fault.is_none() && !self.stopping;
+        let line = l.line(self.arm_ns());
+        if self.tty && self.s.progress {
+            eprintln!();
+        }
+        let tail = if first {
+            "; stopping motion, then the run ends"
+        } else if self.stopping {
+            " (during the ordered stop)"
+        } else {
+            ""
+        };
+        eprintln!("taut up: FAULT: {line}{tail}");
+        if first {
+            self.fault = Some(l.clone());
+        }
+        self.faults.push(l);
+        first
+    }
+
+    /// A fault the launcher itself latches (a process given up on): beaten on its own
+    /// `health` (so the log has it) and relayed like any other.
+    pub fn latch_own(&mut self, kind: FaultKind, value: f64, about: String) -> Result<()> {
+        let now = now_ns();
+        let l = Latched {
+            node: LAUNCHER.into(),
+            kind: Some(kind),
+            tick: self.clock.newest(),
+            time_ns: now,
+            value,
+            about: Some(about),
+            seen: false,
+        };
+        let mut h = Health {
+            pid: std::process::id(),
+            state: NodeState::Fault.wire(),
+            fault: kind.wire(),
+            fault_tick: l.tick,
+            fault_time_ns: now,
+            fault_value: value,
+            slot: NO_SLOT,
+            ..Health::default()
+        };
+        h.set_name(LAUNCHER);
+        h.header.tick = l.tick;
+        h.header.t_meas_ns = now;
+        self.ports.own_health.publish(h)?;
+        if self.note_fault(l) {
+            self.relay_fault()?;
+        }
+        Ok(())
+    }
+
+    /// Relays the run's first fault at once: the planner makes a controlled stop and
+    /// tension holds, until an operator re-arms.
+    fn relay_fault(&mut self) -> Result<()> {
+        self.send(Command::Fault).map(|_| ())
+    }
+
+    fn is_ready(&self, node: &str) -> bool {
+        self.beats.get(node).is_some_and(|h| {
+            matches!(
+                h.state(),
+                Ok(NodeState::Ready | NodeState::Running | NodeState::Holding)
+            )
+        })
+    }
+
+    /// Waits until every process that must be ready is, at most the ready timeout.
+    /// `Ok(Some(end))` when Ctrl-C or `taut stop` came first.
+    pub fn wait_ready(&mut self, sup: &mut Supervisor, stem: &str) -> Result<Option<End>> {
+        let deadline = Instant::now() + self.s.ready_timeout;
+        loop {
+            let missing: Vec<&str> = self
+                .s
+                .wait_for
+                .iter()
+                .filter(|(_, node)| !self.is_ready(node))
+                .map(|(name, _)| name.as_str())
+                .collect();
+            if missing.is_empty() {
+                return Ok(None);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                bail!(
+                    "not ready after {:.0} s: {} (see {stem}.<name>.log)",
+                    self.s.ready_timeout.as_secs_f64(),
+                    missing.join(", ")
+                );
+            }
+            let notes = self.step(sup, left)?;
+            for n in notes {
+                match n {
+                    Note::Interrupt => return Ok(Some(End::Interrupted)),
+                    Note::StopRequest => return Ok(Some(End::StopRequested)),
+                    Note::Fault => {
+                        let line = self.fault.as_ref().map(|f| f.line(None));
+                        bail!("{} before the set armed", line.unwrap_or_default());
+                    }
+                    Note::Child(
+                        Event::Exited { name, ended, .. } | Event::Gone { name, ended, .. },
+                    ) => {
+                        let log = sup
+                            .procs
+                            .iter()
+                            .find(|p| p.spec.name == name)
+                            .map(|p| tail(&p.log, 12))
+                            .unwrap_or_default();
+                        bail!("process `{name}` failed to start ({ended}); its output:\n{log}");
+                    }
+                    Note::Child(Event::Restarted { .. }) => {}
+                }
+            }
+        }
+    }
+
+    /// Sends the Arm and starts counting the run.
+    pub fn arm(&mut self) -> Result<()> {
+        let at_tick = self.send(Command::Arm)?;
+        self.armed = Some(Armed {
+            at_tick,
+            sent: Instant::now(),
+            sent_ns: now_ns(),
+            node_ticks: self
+                .beats
+                .iter()
+                .map(|(n, h)| (n.clone(), h.ticks))
+                .collect(),
+            reached: None,
+            ticked: false,
+        });
+        self.clock.restart_rate();
+        self.last_progress = (0, Instant::now());
+        Ok(())
+    }
+
+    /// Why no control tick came after the Arm.
+    fn no_tick_reason(&self, a: &Armed) -> String {
+        let since: Vec<String> = self
+            .beats
+            .iter()
+            .map(|(n, h)| {
+                let t0 = a.node_ticks.get(n).copied().unwrap_or(0);
+                format!("{n} {}", h.ticks.saturating_sub(t0))
+            })
+            .collect();
+        let where_ = if a.reached.is_none() {
+            format!(
+                "the camera never reached the Arm tick {} (newest tick {})",
+                a.at_tick,
+                self.clock.newest()
+            )
+        } else {
+            format!(
+                "the sim passed the Arm tick {}, but `{}` processed no setpoint since",
+                a.at_tick, self.s.driveio
+            )
+        };
+        format!(
+            "no control tick within {:.0} s after Arm: {where_}; ticks since Arm: {}",
+            timing::FIRST_TICK_TIMEOUT_S,
+            since.join(", ")
+        )
+    }
+
+    /// The armed run, until it ends.
+    pub fn run(&mut self, sup: &mut Supervisor) -> Result<End> {
+        let first_tick = Duration::from_secs_f64(timing::FIRST_TICK_TIMEOUT_S);
+        loop {
+            let Some(a) = self.armed.clone() else {
+                bail!("the run was not armed");
+            };
+            if !a.ticked && a.sent.elapsed() >= first_tick {
+                return Ok(End::Failed(self.no_tick_reason(&a)));
+            }
+            if self.s.duration.is_some_and(|d| a.sent.elapsed() >= d) {
+                // A run that never ticked is no run, however short it was asked to be.
+                if !a.ticked {
+                    return Ok(End::Failed(self.no_tick_reason(&a)));
+                }
+                return Ok(End::Duration);
+            }
+            let finished =
+                self.seen_running && self.at_rest && self.phase == Some(PlanPhase::Finished);
+            if finished {
+                return Ok(End::Finished);
+            }
+            let mut deadlines = vec![Duration::from_secs_f64(timing::PROGRESS_PERIOD_S)];
+            if !a.ticked {
+                deadlines.push(first_tick.saturating_sub(a.sent.elapsed()));
+            }
+            if let Some(d) = self.s.duration {
+                deadlines.push(d.saturating_sub(a.sent.elapsed()));
+            }
+            if let Some(t) = sup.next_restart() {
+                deadlines.push(t.saturating_duration_since(Instant::now()));
+            }
+            let timeout = deadlines.into_iter().min().unwrap_or_default();
+            let notes = self.step(sup, timeout)?;
+            for n in notes {
+                match n {
+                    Note::Interrupt => {
+                        eprintln!("\ntaut up: Ctrl-C: stopping in order");
+                        return Ok(End::Interrupted);
+                    }
+                    Note::StopRequest => return Ok(End::StopRequested),
+                    Note::Fault => {
+                        self.relay_fault()?;
+                        return Ok(End::Fault);
+                    }
+                    Note::Child(ev) => {
+                        if let Some(end) = self.on_child(sup, ev)? {
+                            return Ok(end);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Reports a child's exit or restart; a critical process gone for good latches a
+    /// fault (a crash loop, or a stage that died) and ends the run.
+    fn on_child(&mut self, sup: &Supervisor, ev: Event) -> Result<Option<End>> {
+        match ev {
+            Event::Exited {
+                name,
+                ended,
+                restart_in_s,
+            } => {
+                eprintln!(
+                    "\ntaut up: `{name}` exited ({ended}); restarting in {restart_in_s:.1} s"
+                );
+            }
+            Event::Restarted { name, count, .. } => {
+                eprintln!("taut up: `{name}` restarted ({count})")
+            }
+            Event::Gone {
+                name,
+                ended,
+                budget,
+                critical,
+            } => {
+                let why = Event::why_gone(&ended, &budget);
+                let log = sup
+                    .procs
+                    .iter()
+                    .find(|p| p.spec.name == name)
+                    .map(|p| tail(&p.log, 8))
+                    .unwrap_or_default();
+                if !critical {
+                    eprintln!(
+                        "\ntaut up: warning: process `{name}` is gone for good ({why}); the run goes on without it. Its last output:\n{log}"
+                    );
+                    return Ok(None);
+                }
+                eprintln!(
+                    "\ntaut up: process `{name}` is gone for good ({why}); its last output:\n{log}"
+                );
+                let (kind, value) = match budget {
+                    Some(b) => (FaultKind::CrashLoop, f64::from(b.restarts)),
+                    None => (FaultKind::StageError, 0.0),
+                };
+                self.latch_own(kind, value, format!("process `{name}` ({why})"))?;
+                return Ok(Some(End::Fault));
+            }
+        }
+        Ok(None)
+    }
+
+    /// Waits, at most `limit`, until the reference is at rest after a stop (the
+    /// controlled stop has run). A new Ctrl-C cuts it short.
+    pub fn settle(&mut self, sup: &mut Supervisor, limit: Duration) -> Result<()> {
+        let deadline = Instant::now() + limit;
+        loop {
+            let stopped = matches!(self.phase, Some(PlanPhase::Stopped | PlanPhase::Finished));
+            if stopped && self.at_rest {
+                return Ok(());
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(());
+            }
+            let notes = self.step(sup, left)?;
+            for n in notes {
+                match n {
+                    Note::Interrupt => return Ok(()),
+                    Note::Child(ev) => {
+                        self.on_child(sup, ev)?;
+                    }
+                    Note::Fault | Note::StopRequest => {}
+                }
+            }
+        }
+    }
+
+    /// The ordered stop: (after a fault, its controlled stop first) Stop, settle,
+    /// Shutdown, then every process in reverse start order.
+    pub fn ordered_stop(
+        &mut self,
+        sup: &mut Supervisor,
+        end: &End,
+        grace: Duration,
+    ) -> Vec<(String, crate::supervisor::Ended)> {
+        let settle = Duration::from_secs_f64(timing::STOP_SETTLE_S);
+        if *end == End::Fault {
+            let _ = self.settle(sup, settle);
+        }
+        self.stopping = true;
+        if let Ok(t) = self.send(Command::Stop) {
+            self.stop_tick = t;
+        }
+        if self.armed.is_some() {
+            let _ = self.settle(sup, settle);
+        }
+        let _ = self.send(Command::Shutdown);
+        if self.tty && self.s.progress {
+            eprintln!();
+        }
+        sup.stop_all(grace)
+    }
+}
+
+#[path = "run_io.rs"]
+mod io;
