@@ -2,19 +2,19 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use serde_json::json;
+use serde_json::{json, Value};
 use std::path::PathBuf;
 use taut::closed_loop::{run, RunReport, RunSetup};
-use taut::control::{Gains, LawKind};
-use taut::plant::PlantParams;
+use taut::control::{Gains, LawKind, LoopSpec};
+use taut::plant::World;
 use taut::robot::Robot;
 use taut::trajectory::{check_feasible, Trajectory};
 
-/// Run the closed loop (law, tension distribution, simulated robot) in one
+/// Run the closed loop (law, tension distribution, drive limits, simulated robot) in one
 /// process, faster than real time, and print the paper's Table I.
 #[derive(Debug, Args)]
 pub struct SimArgs {
-    /// Control law: smc-ht, pid or olc.
+    /// Control law: smc-ht, pid, olc or smc-ht-dob.
     #[arg(long, default_value = "smc-ht")]
     pub law: LawKind,
     /// Trajectory preset (spiral-sim, spiral-exp, triangle, hold) or a waypoint TOML file.
@@ -23,23 +23,34 @@ pub struct SimArgs {
     /// Gains: `sim` (paper section 4), `exp` (section 5.1) or a gains TOML file.
     #[arg(long, default_value = "sim")]
     pub gains: String,
-    /// Control rate, Hz. The paper used 40 (simulation) and 25 (hardware).
-    #[arg(long, default_value_t = 1000.0)]
-    pub rate: f64,
+    /// World: `lab` (the built-in lab robot: tension-loop drives, elastic cables, a camera
+    /// with noise and delay), `paper` (stands in for the paper's co-simulation: ideal force
+    /// drives, rigid cables, true velocity, 40 Hz) or a world TOML file.
+    #[arg(long, default_value = "lab")]
+    pub world: String,
+    /// Control rate, Hz. Default: the world's (paper: 40), else 1000. The paper used 40
+    /// (simulation) and 25 (hardware).
+    #[arg(long)]
+    pub rate: Option<f64>,
     /// Robot file (default: the built-in shared/builtin/robots/lab-6c3d.toml).
     #[arg(long)]
     pub robot: Option<PathBuf>,
-    /// True-world file: mass and stiffness mismatch, friction, camera noise and delay
-    /// (TOML, every key optional; default: the built-in world).
+    /// Plant file: TOML whose keys (mass_kg, friction, camera noise, ...) override the
+    /// world's plant.
     #[arg(long)]
     pub plant: Option<PathBuf>,
-    /// Seed of the camera noise.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Run all three laws and print them side by side.
+    /// Seed of the camera noise (default: the world's, 1 for the built-in ones).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Run gains even when the sampled loop is unstable at this rate (expert override;
+    /// the gains file's `allow_unstable = true` does the same).
+    #[arg(long)]
+    pub allow_unstable_gains: bool,
+    /// Run all four laws and print them side by side, with their ranking.
     #[arg(long)]
     pub compare: bool,
-    /// Print one JSON object instead of the table.
+    /// Print JSON instead of the table: one object, or with --compare one object per law
+    /// (one per line).
     #[arg(long)]
     pub json: bool,
 }
@@ -52,109 +63,165 @@ pub fn load_robot(path: &Option<PathBuf>) -> Result<Robot> {
 }
 
 pub fn run_sim(a: SimArgs) -> Result<()> {
-    if !(a.rate.is_finite() && a.rate > 0.0) {
-        anyhow::bail!("--rate: must be a positive number of Hz, got {}", a.rate);
-    }
     let robot = load_robot(&a.robot)?;
     let gains = Gains::from_arg(&a.gains)?;
+    let mut world = World::from_arg(&a.world)?;
+    if let Some(p) = &a.plant {
+        world = world.with_plant_file(p)?;
+    }
+    if let Some(s) = a.seed {
+        world.plant.seed = s;
+    }
+    let rate = a.rate.or(world.rate_hz).unwrap_or(1000.0);
+    if !(rate.is_finite() && rate > 0.0) {
+        anyhow::bail!("--rate: must be a positive number of Hz, got {rate}");
+    }
     let trajectory = Trajectory::from_arg(&a.trajectory, &robot)?;
-    let mut plant = match &a.plant {
-        Some(p) => PlantParams::load(p)?,
-        None => PlantParams::lab_default(),
-    };
-    plant.seed = a.seed;
-    check_feasible(&robot, &trajectory, 1.0 / a.rate.min(100.0)).context("refusing to run")?;
+    check_feasible(&robot, &trajectory, 1.0 / rate.min(100.0)).context("refusing to run")?;
     let laws: Vec<LawKind> = if a.compare {
         LawKind::ALL.to_vec()
     } else {
         vec![a.law]
     };
-    let mut reports = Vec::new();
+    let file = Gains::file_for_arg(&a.gains);
+    // Every law's gains are fitted and checked before anything runs.
+    let mut setups = Vec::new();
     for law in laws {
+        let spec = LoopSpec {
+            file: &file,
+            law,
+            rate_hz: rate,
+            velocity: world.velocity,
+            allow_unstable: a.allow_unstable_gains,
+        };
+        let fitted = gains
+            .for_loop(&robot, &spec)
+            .with_context(|| format!("refusing to run {law} at {rate} Hz"))?;
+        let setup = RunSetup::new(law, fitted.gains, trajectory.clone(), rate, &world);
+        setups.push((setup, fitted.notices));
+    }
+    let mut notices: Vec<String> = Vec::new();
+    for (_, n) in &setups {
+        for m in n {
+            if !notices.contains(m) {
+                notices.push(m.clone());
+            }
+        }
+    }
+    if !a.json {
+        for m in &notices {
+            eprintln!("note: {m}");
+        }
+    }
+    let mut reports = Vec::new();
+    for (setup, _) in &setups {
         if !a.json {
             eprintln!(
-                "running {law} on {} ({:.0} s simulated) ...",
+                "running {} on {} in world `{}` ({:.0} s simulated) ...",
+                setup.law,
                 trajectory.name(),
+                world.name,
                 trajectory.duration_s()
             );
         }
-        let setup = RunSetup {
-            law,
-            gains,
-            trajectory: trajectory.clone(),
-            rate_hz: a.rate,
-            plant,
-        };
-        reports.push(run(&robot, &setup)?);
+        reports.push(run(&robot, setup)?);
     }
     if a.json {
-        let v = if a.compare {
-            let runs: serde_json::Map<String, serde_json::Value> = reports
-                .iter()
-                .map(|r| (r.law.clone(), serde_json::to_value(r).unwrap_or_default()))
-                .collect();
-            json!({ "robot": robot.name, "gains": a.gains, "runs": runs, "improvement_pct": improvements(&reports) })
-        } else {
-            let mut v = serde_json::to_value(&reports[0])?;
+        for (r, (_, n)) in reports.iter().zip(&setups) {
+            let mut v = serde_json::to_value(r)?;
             v["robot"] = json!(robot.name);
             v["gains"] = json!(a.gains);
-            v
-        };
-        println!("{}", serde_json::to_string_pretty(&v)?);
+            v["world"] = json!(world.name);
+            v["notices"] = json!(n);
+            if a.compare {
+                v["vs_pid_pct"] = improvement(r, find(&reports, "pid"), false);
+                v["vs_olc_pct"] = improvement(r, find(&reports, "olc"), false);
+                v["vs_pid_truth_pct"] = improvement(r, find(&reports, "pid"), true);
+                v["vs_olc_truth_pct"] = improvement(r, find(&reports, "olc"), true);
+            }
+            println!("{}", serde_json::to_string(&v)?);
+        }
     } else {
-        print_table(&robot, &a, &trajectory, &reports);
+        print_table(&robot, &a, &world, rate, &trajectory, &reports);
     }
     Ok(())
 }
 
-fn improvements(reports: &[RunReport]) -> serde_json::Value {
-    let find = |n: &str| reports.iter().find(|r| r.law == n);
-    let (Some(s), Some(p), Some(o)) = (find("smc-ht"), find("pid"), find("olc")) else {
-        return serde_json::Value::Null;
-    };
-    let pct = |a: &RunReport, b: &RunReport| {
-        let (a, b) = (a.rmse_mm.as_array(), b.rmse_mm.as_array());
-        json!({ "x": 100.0 * (1.0 - a[0] / b[0]), "y": 100.0 * (1.0 - a[1] / b[1]), "z": 100.0 * (1.0 - a[2] / b[2]) })
-    };
-    json!({ "smc_ht_vs_pid": pct(s, p), "smc_ht_vs_olc": pct(s, o), "pid_vs_olc": pct(p, o) })
+fn find<'a>(reports: &'a [RunReport], law: &str) -> Option<&'a RunReport> {
+    reports.iter().find(|r| r.law == law)
 }
 
-fn print_table(robot: &Robot, a: &SimArgs, tr: &Trajectory, reports: &[RunReport]) {
+/// 100·(1 − a/b) per axis: how much lower a's RMSE is than b's, %.
+fn improvement(a: &RunReport, b: Option<&RunReport>, truth: bool) -> Value {
+    let Some(b) = b else { return Value::Null };
+    let pick = |r: &RunReport| if truth { r.rmse_truth_mm } else { r.rmse_mm }.as_array();
+    let (a, b) = (pick(a), pick(b));
+    let p = |i: usize| 100.0 * (1.0 - a[i] / b[i]);
+    json!({ "x": p(0), "y": p(1), "z": p(2) })
+}
+
+fn print_table(
+    robot: &Robot,
+    a: &SimArgs,
+    world: &World,
+    rate: f64,
+    tr: &Trajectory,
+    reports: &[RunReport],
+) {
     println!(
-        "\ntaut sim: {} ({:.1} s) at {} Hz, gains `{}`, robot `{}`",
+        "\ntaut sim: {} ({:.1} s) at {} Hz, world `{}` (velocity {}), gains `{}`, robot `{}`",
         tr.name(),
         tr.duration_s(),
-        a.rate,
+        rate,
+        world.name,
+        world.velocity,
         a.gains,
         robot.name
     );
-    println!("          RMSE vs measured (mm)   RMSE vs truth (mm)      setpoint (N)    measured (N)   fallbacks");
     println!(
-        "law          x       y       z       x       y       z     min     max     min     max"
+        "            RMSE vs measured (mm)   RMSE vs truth (mm)      setpoint (N)    measured (N)   \
+         Δf rms  fallbacks"
+    );
+    println!(
+        "law            x       y       z       x       y       z     min     max     min     max      (N)"
     );
     for r in reports {
         let (m, t) = (r.rmse_mm, r.rmse_truth_mm);
         println!(
-            "{:<8} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7}",
+            "{:<10} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>8.4} {:>7}",
             r.law, m.x, m.y, m.z, t.x, t.y, t.z, r.tension_n.min, r.tension_n.max,
-            r.measured_tension_n.min, r.measured_tension_n.max, r.fallbacks
+            r.measured_tension_n.min, r.measured_tension_n.max, r.setpoint_step_rms_n, r.fallbacks
         );
     }
-    if let serde_json::Value::Object(imp) = improvements(reports) {
+    if reports.len() > 1 {
+        println!("\nranking by RMSE vs truth (best first):");
+        for (i, ax) in ["x", "y", "z"].iter().enumerate() {
+            let mut order: Vec<&RunReport> = reports.iter().collect();
+            order.sort_by(|p, q| p.rmse_truth_mm.as_array()[i].total_cmp(&q.rmse_truth_mm.as_array()[i]));
+            let names: Vec<&str> = order.iter().map(|r| r.law.as_str()).collect();
+            println!("  {ax}: {}", names.join(" < "));
+        }
         println!("\nRMSE improvement (vs measured), %:");
-        for (k, v) in imp {
+        for (name, better, worse) in [
+            ("smc-ht vs pid", "smc-ht", "pid"),
+            ("smc-ht vs olc", "smc-ht", "olc"),
+            ("pid vs olc", "pid", "olc"),
+            ("smc-ht-dob vs smc-ht", "smc-ht-dob", "smc-ht"),
+        ] {
+            let Some(b) = find(reports, better) else { continue };
+            let v = improvement(b, find(reports, worse), false);
             let g = |ax: &str| v[ax].as_f64().unwrap_or(f64::NAN);
-            println!(
-                "  {k:<14} x {:>6.1}  y {:>6.1}  z {:>6.1}",
-                g("x"),
-                g("y"),
-                g("z")
-            );
+            println!("  {name:<20} x {:>6.1}  y {:>6.1}  z {:>6.1}", g("x"), g("y"), g("z"));
         }
     }
     let r = &reports[0];
     println!(
-        "\ntension limits [{}, {}] N; {} ticks per run; tension solve p50 {:.2} µs, p99 {:.2} µs",
-        robot.f_min_n, robot.f_max_n, r.ticks, r.solve_time_us_p50, r.solve_time_us_p99
+        "\ntension limits [{}, {}] N; {} ticks per run; drive-limited ticks {}; tension solve p50 {:.2} µs, p99 {:.2} µs",
+        robot.f_min_n,
+        robot.f_max_n,
+        r.ticks,
+        reports.iter().map(|r| r.drive_limited).sum::<u64>(),
+        r.solve_time_us_p50,
+        r.solve_time_us_p99
     );
 }

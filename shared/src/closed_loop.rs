@@ -5,14 +5,20 @@
 //!
 //! Each tick k (t_k = k·dt): the camera frame y_k is read, the law computes
 //! the wrench from y_k and the reference at t_k, the tension solver turns it
-//! into setpoints, and the plant advances from t_k to t_{k+1} with them (the
-//! same ordering as lockstep mode). Errors are e_k = x_d(t_k) − y_k
-//! ("measured", what the paper's tables report) and x_d(t_k) − x(t_k) ("truth").
+//! into setpoints, the drive limiter (driveio's own [`DriveLimiter`]: clamp
+//! to [f_min, f_max], rate limit) passes them on, and the plant advances from
+//! t_k to t_{k+1} with them (the same ordering as lockstep mode). Errors are
+//! e_k = x_d(t_k) − y_k ("measured", what the paper's tables report) and
+//! x_d(t_k) − x(t_k) ("truth").
+//!
+//! In a world whose velocity source is `measured` the law is handed the
+//! plant's true velocity at t_k with y_k.
 
-use crate::control::{Controller, Gains, LawInput, LawKind};
-use crate::kinematics::fill_structure_matrix;
-use crate::msg::{LawState, TensionStatus};
-use crate::plant::{Plant, PlantParams};
+use crate::control::{Controller, Gains, LawInput, LawKind, VelocitySource};
+use crate::drive::{DriveLimiter, DriveSettings};
+use crate::kinematics::{fill_structure_matrix, structure_matrix};
+use crate::msg::{Command, LawState, SystemCommand, TensionSetpoint, TensionStatus, MAX_CABLES};
+use crate::plant::{Plant, PlantParams, World};
 use crate::robot::Robot;
 use crate::tension::{TensionError, TensionSettings, TensionSolver};
 use crate::trajectory::Trajectory;
@@ -28,6 +34,28 @@ pub struct RunSetup {
     /// Control rate, Hz (default 1000; the paper: 40 in simulation, 25 on hardware).
     pub rate_hz: f64,
     pub plant: PlantParams,
+    /// Where the law's velocity comes from (the world's).
+    pub velocity: VelocitySource,
+    /// The measurement latency the controller is told, s (the world's).
+    pub measurement_delay_s: f64,
+    /// The world's name, for the report.
+    pub world: String,
+}
+
+impl RunSetup {
+    /// A run of `law` in `world` (its plant and velocity source).
+    pub fn new(law: LawKind, gains: Gains, trajectory: Trajectory, rate_hz: f64, world: &World) -> Self {
+        Self {
+            law,
+            gains,
+            trajectory,
+            rate_hz,
+            plant: world.plant,
+            velocity: world.velocity,
+            measurement_delay_s: world.measurement_delay_s,
+            world: world.name.clone(),
+        }
+    }
 }
 
 /// Per-axis figures in mm.
@@ -63,6 +91,9 @@ pub struct Range {
 pub struct RunReport {
     pub law: String,
     pub trajectory: String,
+    pub world: String,
+    /// `observer` or `measured`.
+    pub velocity_source: String,
     pub rate_hz: f64,
     pub ticks: u64,
     pub duration_s: f64,
@@ -84,6 +115,10 @@ pub struct RunReport {
     pub infeasible: u64,
     /// Largest wrench residual ‖J f − w‖, N.
     pub max_residual_n: f64,
+    /// Ticks the drive limiter clamped or rate-limited.
+    pub drive_limited: u64,
+    /// Chattering: RMS over ticks and cables of the tension setpoints' tick-to-tick change, N.
+    pub setpoint_step_rms_n: f64,
     /// Tension solve time over the run, µs.
     pub solve_time_us_p50: f64,
     pub solve_time_us_p99: f64,
@@ -93,23 +128,32 @@ pub struct RunReport {
 pub fn run(robot: &Robot, setup: &RunSetup) -> Result<RunReport, TensionError> {
     let dt = 1.0 / setup.rate_hz;
     let n = robot.n_cables();
-    let law = Controller::new(setup.law, &setup.gains, robot);
+    let law = Controller::new(setup.law, &setup.gains, robot)
+        .with_velocity_source(setup.velocity)
+        .with_measurement_delay(setup.measurement_delay_s);
     let mut solver = TensionSolver::new(n, TensionSettings::from_robot(robot))?;
     let start = setup.trajectory.sample(0.0).position;
     let mut plant = Plant::new(robot, setup.plant, start);
+    let mut drives = armed_drives(robot, setup.rate_hz, &start)?;
     let mut state = LawState::default();
     let mut j = Matrix3xX::zeros(n);
     let ticks = (setup.trajectory.duration_s() / dt).round() as u64;
     let mut acc = Accum::new();
+    let mut sp = TensionSetpoint {
+        n_cables: n as u32,
+        ..TensionSetpoint::default()
+    };
     for k in 0..=ticks {
         let t = k as f64 * dt;
         let y = plant.camera();
-        let (x_true, _) = plant.truth();
+        let (x_true, v_true) = plant.truth();
         let reference = setup.trajectory.sample(t);
         let out = law.step(
             &mut state,
             &LawInput {
                 measured_m: y,
+                measured_velocity_mps: (setup.velocity == VelocitySource::Measured)
+                    .then_some(v_true),
                 reference,
                 dt_s: dt,
             },
@@ -124,9 +168,31 @@ pub fn run(robot: &Robot, setup: &RunSetup) -> Result<RunReport, TensionError> {
             plant.measured_tensions_n(),
         );
         acc.status(sol.status, sol.residual_n, sol.solve_time_us);
-        plant.step(f, dt);
+        sp.header.tick = k;
+        sp.tension_n[..n].copy_from_slice(f);
+        // A finite setpoint of the robot's cable count is never refused; were it,
+        // the limiter would keep its output, as driveio does.
+        if let Ok(true) = drives.on_setpoint(&sp, 0) {
+            acc.drive_limited += 1;
+        }
+        plant.step(drives.output(), dt);
     }
     Ok(acc.report(setup, ticks + 1, dt))
+}
+
+/// driveio's limiter as driveio builds it (holding gravity at `start` with the model's
+/// mass until armed, default rate limit), armed from the first tick.
+fn armed_drives(robot: &Robot, rate_hz: f64, start: &Vector3<f64>) -> Result<DriveLimiter, TensionError> {
+    let n = robot.n_cables().min(MAX_CABLES);
+    let mut hold_solver = TensionSolver::new(n, TensionSettings::from_robot(robot))?;
+    let hold = hold_solver.solve(&structure_matrix(robot, start), &robot.gravity_load());
+    let mut d = DriveLimiter::new(DriveSettings::from_robot(robot, rate_hz), &hold.tension_n[..n], 0);
+    d.on_command(&SystemCommand {
+        command: Command::Arm as u32,
+        epoch: 1,
+        ..SystemCommand::default()
+    });
+    Ok(d)
 }
 
 struct Accum {
@@ -141,6 +207,10 @@ struct Accum {
     infeasible: u64,
     max_residual: f64,
     solve_us: Vec<f64>,
+    drive_limited: u64,
+    prev_setpoint: Vec<f64>,
+    step_sq: f64,
+    step_count: f64,
 }
 
 impl Accum {
@@ -161,6 +231,10 @@ impl Accum {
             infeasible: 0,
             max_residual: 0.0,
             solve_us: Vec::new(),
+            drive_limited: 0,
+            prev_setpoint: Vec::new(),
+            step_sq: 0.0,
+            step_count: 0.0,
         }
     }
 
@@ -173,6 +247,14 @@ impl Accum {
             self.tension.min = self.tension.min.min(*v);
             self.tension.max = self.tension.max.max(*v);
         }
+        if self.prev_setpoint.len() == f.len() {
+            for (a, b) in f.iter().zip(&self.prev_setpoint) {
+                self.step_sq += (a - b) * (a - b);
+                self.step_count += 1.0;
+            }
+        }
+        self.prev_setpoint.clear();
+        self.prev_setpoint.extend_from_slice(f);
         for v in measured {
             self.measured.min = self.measured.min.min(*v);
             self.measured.max = self.measured.max.max(*v);
@@ -212,6 +294,8 @@ impl Accum {
         RunReport {
             law: setup.law.to_string(),
             trajectory: setup.trajectory.name().to_string(),
+            world: setup.world.clone(),
+            velocity_source: setup.velocity.to_string(),
             rate_hz: setup.rate_hz,
             ticks,
             duration_s: ticks as f64 * dt,
@@ -224,6 +308,8 @@ impl Accum {
             saturated: self.saturated,
             infeasible: self.infeasible,
             max_residual_n: self.max_residual,
+            drive_limited: self.drive_limited,
+            setpoint_step_rms_n: (self.step_sq / self.step_count.max(1.0)).sqrt(),
             solve_time_us_p50: pct(0.5),
             solve_time_us_p99: pct(0.99),
         }
@@ -246,6 +332,9 @@ mod tests {
             trajectory: Trajectory::preset(traj, &r).unwrap_or_else(|e| panic!("{e}")),
             rate_hz: 1000.0,
             plant: PlantParams::lab_default(),
+            velocity: VelocitySource::Observer,
+            measurement_delay_s: 0.002,
+            world: "lab".into(),
         };
         run(&r, &setup).unwrap_or_else(|e| panic!("{e}"))
     }
@@ -316,6 +405,9 @@ mod tests {
             trajectory: Trajectory::preset("spiral-sim", &r).unwrap_or_else(|e| panic!("{e}")),
             rate_hz: 1000.0,
             plant: PlantParams::ideal(&r),
+            velocity: VelocitySource::Observer,
+            measurement_delay_s: 0.0,
+            world: "ideal".into(),
         };
         let rep = run(&r, &setup).unwrap_or_else(|e| panic!("{e}"));
         for v in rep.rmse_truth_mm.as_array() {

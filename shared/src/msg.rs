@@ -137,6 +137,8 @@ pub enum LawId {
     SmcHt = 0,
     Pid = 1,
     Olc = 2,
+    /// SMC-HT with an online payload and friction estimate (`control::dob`).
+    SmcHtDob = 3,
 }
 
 /// Whether a controller's command is meant to drive the robot.
@@ -150,21 +152,44 @@ pub enum ControllerMode {
 }
 
 /// The internal state of a control law, enough to seed a second instance so
-/// that it takes over without a jump in the commanded wrench.
+/// that it takes over without a jump in the commanded wrench
+/// (`control::transfer`). Every law keeps the velocity observer and the last
+/// tick's inputs running, whatever it uses, so any law can continue from any
+/// other's state.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("taut.LawState.v1")]
+#[type_name("taut.LawState.v2")]
 #[repr(C)]
 pub struct LawState {
     /// Integral of the position error, m·s (PID).
     pub integral_ms: [f64; 3],
-    /// Position error of the previous tick, m.
-    pub prev_error_m: [f64; 3],
-    /// Velocity-estimator state: filtered position, m.
+    /// Velocity-observer state: filtered position, m.
     pub filt_position_m: [f64; 3],
-    /// Velocity-estimator state: filtered velocity, m/s.
+    /// Velocity-observer state: filtered velocity, m/s.
     pub filt_velocity_mps: [f64; 3],
-    /// Velocity-estimator state: filtered acceleration, m/s².
+    /// Velocity-observer state: filtered acceleration, m/s².
     pub filt_acceleration_mps2: [f64; 3],
+    /// Last tick: the measured position the law used, m.
+    pub last_measured_m: [f64; 3],
+    /// Last tick: the velocity the law used (observer or measured, per the velocity source), m/s.
+    pub last_velocity_mps: [f64; 3],
+    /// Last tick: desired position x_d, m.
+    pub last_ref_position_m: [f64; 3],
+    /// Last tick: desired velocity ẋ_d, m/s.
+    pub last_ref_velocity_mps: [f64; 3],
+    /// Last tick: desired acceleration ẍ_d, m/s².
+    pub last_ref_acceleration_mps2: [f64; 3],
+    /// smc-ht-dob: estimated payload, the mass the model lacks, kg.
+    pub est_mass_kg: f64,
+    /// smc-ht-dob: estimated viscous friction per axis, N·s/m.
+    pub est_viscous_ns_per_m: [f64; 3],
+    /// smc-ht-dob: estimated Coulomb friction per axis, N.
+    pub est_coulomb_n: [f64; 3],
+    /// smc-ht-dob: estimated constant disturbance per axis, N.
+    pub est_bias_n: [f64; 3],
+    /// Bumpless transfer: the wrench offset taken over at the transfer, N (decays to 0).
+    pub transfer_offset_n: [f64; 3],
+    /// Bumpless transfer: time since the transfer, s.
+    pub transfer_age_s: f64,
     /// 1 once the estimator has seen a first measurement.
     pub initialized: u32,
     pub _pad: u32,
@@ -172,7 +197,7 @@ pub struct LawState {
 
 /// `wrench/a`, `wrench/b`: a controller's wrench command and its internal state.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, JsonSchema)]
-#[type_name("taut.WrenchCommand.v1")]
+#[type_name("taut.WrenchCommand.v2")]
 #[repr(C)]
 pub struct WrenchCommand {
     pub header: Header,
@@ -390,7 +415,12 @@ u32_enum!(PlanPhase {
     Finished,
     Stopped
 });
-u32_enum!(LawId { SmcHt, Pid, Olc });
+u32_enum!(LawId {
+    SmcHt,
+    Pid,
+    Olc,
+    SmcHtDob
+});
 u32_enum!(ControllerMode { Standby, Active });
 u32_enum!(TensionStatus {
     Optimal,

@@ -176,6 +176,7 @@ fn main() -> Result<()> {
         last_tick = Some(p.header.tick);
         let input = LawInput {
             measured_m: p.position_m.into(),
+            measured_velocity_mps: None,
             reference,
             dt_s: dt_s * gap as f64,
         };

@@ -23,24 +23,47 @@
 //!   kinematically with stiff cables, and the task-space laws would lose their
 //!   authority.) The true stiffness is `stiffness_scale` × the robot file's, so
 //!   the true drive bandwidth differs from the nominal one.
+//!   With `drive_model = "ideal"` the drives are ideal force sources on
+//!   rigid cables instead: each cable pulls with exactly max(0, f_set,i)
+//!   along its current direction, from the tick the setpoint arrives (the
+//!   paper's ADAMS prototype: driving forces applied directly, cables with
+//!   no deformation and no mass).
 //! - **Camera**: the true position delayed by `mocap_delay_s` plus white
 //!   Gaussian noise of σ = `mocap_noise_m` per axis (paper: 0.2 mm accuracy).
+//!
+//! Worlds ([`World`]): `lab` (the default, harsher than the paper) and
+//! `paper` (stands in for the paper's co-simulation), or a world file.
 //!
 //! Integration: semi-implicit Euler with substeps no longer than
 //! `max_substep_s` (default 0.1 ms: ω·dt ≈ 0.03 for the stiffest mode, ~300 rad/s).
 
-use crate::config::{load_toml, Checker, ConfigError};
+use crate::config::{Checker, ConfigError};
 use crate::kinematics::{model_wrench, structure_matrix};
 use crate::robot::Robot;
 use crate::tension::{TensionSettings, TensionSolver};
 use nalgebra::Vector3;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::f64::consts::PI;
 use std::path::Path;
 
+mod world;
+pub use world::{World, WORLD_LAB, WORLD_PAPER};
+
+/// How the drives act on the cables.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DriveModel {
+    /// Servo drives closing a tension loop of finite bandwidth on elastic cables.
+    #[default]
+    TensionLoop,
+    /// Ideal force sources on rigid, massless cables: each tension is its setpoint
+    /// (never negative), at once.
+    Ideal,
+}
+
 /// The true world, where it differs from the controllers' model.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantParams {
     /// True platform mass, kg. Default 1.05 (the model says 1.0: 5 % payload mismatch).
@@ -66,6 +89,10 @@ pub struct PlantParams {
     pub rate_compensation: f64,
     /// Seed of the camera-noise generator. Default 1.
     pub seed: u64,
+    /// `tension-loop` (drives with a tension loop on elastic cables) or `ideal` (ideal
+    /// force sources on rigid cables; the stiffness, damping, bandwidth and
+    /// `rate_compensation` then play no part). Default `tension-loop`.
+    pub drive_model: DriveModel,
 }
 
 impl Default for PlantParams {
@@ -81,6 +108,7 @@ impl Default for PlantParams {
             max_substep_s: 1e-4,
             rate_compensation: 0.98,
             seed: 1,
+            drive_model: DriveModel::TensionLoop,
         }
     }
 }
@@ -105,9 +133,30 @@ impl PlantParams {
         }
     }
 
+    /// A plant file whose keys all default to the lab world's.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let p: PlantParams = load_toml(path)?;
-        p.validate(&path.display().to_string())
+        Self::load_over(path, &Self::lab_default())
+    }
+
+    /// A plant file whose keys override `base` (the keys it does not give keep `base`'s).
+    pub fn load_over(path: &Path, base: &PlantParams) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::new(&file, "<file>", format!("cannot read: {e}")))?;
+        Self::parse_over(&file, &text, base)
+    }
+
+    /// TOML text whose keys override `base`; `file` names the source in errors.
+    pub fn parse_over(file: &str, text: &str, base: &PlantParams) -> Result<Self, ConfigError> {
+        let mut table = toml::Table::try_from(base)
+            .map_err(|e| ConfigError::new(file, "<plant>", e.to_string()))?;
+        let over: toml::Table = crate::config::parse_toml(file, text)?;
+        for (k, v) in over {
+            table.insert(k, v);
+        }
+        let text = table.to_string();
+        let p: PlantParams = crate::config::parse_toml(file, &text)?;
+        p.validate(file)
     }
 
     pub fn validate(self, file: &str) -> Result<Self, ConfigError> {
@@ -120,6 +169,16 @@ impl PlantParams {
         c.non_negative("mocap_noise_m", self.mocap_noise_m)?;
         c.non_negative("mocap_delay_s", self.mocap_delay_s)?;
         c.positive("max_substep_s", self.max_substep_s)?;
+        for (key, v, max, why) in [
+            ("mass_kg", self.mass_kg, 1000.0, "kg: a platform, not a building"),
+            ("mocap_noise_m", self.mocap_noise_m, 0.1, "m of camera noise"),
+            ("mocap_delay_s", self.mocap_delay_s, 1.0, "s of camera delay"),
+            ("max_substep_s", self.max_substep_s, 0.01, "s per integration substep"),
+        ] {
+            if v > max {
+                return c.fail(key, format!("must be at most {max} ({why}), got {v}"));
+            }
+        }
         c.non_negative("rate_compensation", self.rate_compensation)?;
         if self.rate_compensation > 1.0 {
             return c.fail(
@@ -248,7 +307,7 @@ impl Plant {
     }
 
     fn substep(&mut self, h: f64) {
-        let p = &self.params;
+        let p = self.params;
         let n = self.robot.n_cables();
         let mut force = Vector3::new(0.0, 0.0, -p.mass_kg * self.robot.gravity_mps2);
         for i in 0..n {
@@ -259,23 +318,9 @@ impl Plant {
             } else {
                 Vector3::zeros()
             };
-            let l_dot = -u.dot(&self.vel);
-            // Drive: tension loop through the cable pay-out speed, with feed-forward
-            // of the cable's own rate.
-            let rho_dot = (p.rate_compensation * l_dot
-                - self.k_force * (self.setpoint[i] - self.tension[i]))
-                .clamp(
-                    -self.robot.drive.max_speed_mps,
-                    self.robot.drive.max_speed_mps,
-                );
-            self.rho[i] += rho_dot * h;
-            let stretch = len - self.rho[i];
-            let f = if stretch > 0.0 {
-                (self.k_true * stretch
-                    + self.robot.drive.cable_damping_ns_per_m * (l_dot - rho_dot))
-                    .max(0.0)
-            } else {
-                0.0
+            let f = match p.drive_model {
+                DriveModel::Ideal => self.setpoint[i].max(0.0),
+                DriveModel::TensionLoop => self.tension_loop(i, len, &u, h),
             };
             self.tension[i] = f;
             self.lengths[i] = len;
@@ -288,6 +333,27 @@ impl Plant {
         force -= fric;
         self.vel += force / p.mass_kg * h;
         self.pos += self.vel * h;
+    }
+
+    /// Drive i's tension loop over `h`: pays cable out or in (feed-forward of the
+    /// cable's own rate), returns the elastic cable's tension, N.
+    fn tension_loop(&mut self, i: usize, len: f64, u: &Vector3<f64>, h: f64) -> f64 {
+        let p = &self.params;
+        let l_dot = -u.dot(&self.vel);
+        let rho_dot = (p.rate_compensation * l_dot
+            - self.k_force * (self.setpoint[i] - self.tension[i]))
+            .clamp(
+                -self.robot.drive.max_speed_mps,
+                self.robot.drive.max_speed_mps,
+            );
+        self.rho[i] += rho_dot * h;
+        let stretch = len - self.rho[i];
+        if stretch > 0.0 {
+            (self.k_true * stretch + self.robot.drive.cable_damping_ns_per_m * (l_dot - rho_dot))
+                .max(0.0)
+        } else {
+            0.0
+        }
     }
 
     /// A camera frame: the position `mocap_delay_s` ago plus noise, m.
@@ -327,125 +393,4 @@ impl Plant {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn robot() -> Robot {
-        Robot::lab_default().unwrap_or_else(|e| panic!("{e}"))
-    }
-
-    fn hold_tensions(r: &Robot, p: &Vector3<f64>, mass: f64) -> Vec<f64> {
-        let mut s = TensionSolver::new(r.n_cables(), TensionSettings::from_robot(r))
-            .unwrap_or_else(|e| panic!("{e}"));
-        let w = Vector3::new(0.0, 0.0, mass * r.gravity_mps2);
-        s.solve(&structure_matrix(r, p), &w).tension_n[..r.n_cables()].to_vec()
-    }
-
-    #[test]
-    fn plant_at_rest_with_hold_tensions_stays_put() {
-        let r = robot();
-        let params = PlantParams::ideal(&r);
-        let mut p = Plant::new(&r, params, r.home_m);
-        let f = hold_tensions(&r, &r.home_m, params.mass_kg);
-        for _ in 0..2000 {
-            p.step(&f, 1e-3);
-        }
-        let (x, v) = p.truth();
-        assert!(
-            (x - r.home_m).norm() < 1e-6,
-            "drifted {}",
-            (x - r.home_m).norm()
-        );
-        assert!(v.norm() < 1e-5);
-    }
-
-    #[test]
-    fn drive_tracks_a_tension_step_with_its_bandwidth() {
-        // Raise every setpoint by 5 N (the wrench changes, so the platform moves a
-        // little; the drives must still reach the new tensions within a few time constants).
-        let r = robot();
-        let mut p = Plant::new(&r, PlantParams::ideal(&r), r.home_m);
-        let f: Vec<f64> = hold_tensions(&r, &r.home_m, r.mass_kg)
-            .iter()
-            .map(|x| x + 5.0)
-            .collect();
-        let tau = 1.0 / (2.0 * PI * r.drive.bandwidth_hz);
-        let mut t = 0.0;
-        while t < tau {
-            p.step(&f, 1e-4);
-            t += 1e-4;
-        }
-        // One time constant: ~63 % of the way.
-        let got = p.measured_tensions_n()[3];
-        let start = f[3] - 5.0;
-        let frac = (got - start) / 5.0;
-        assert!(
-            frac > 0.4 && frac < 0.85,
-            "after one τ the tension went {frac:.2} of the way"
-        );
-        for _ in 0..200 {
-            p.step(&f, 1e-3);
-        }
-        let err: f64 = p
-            .measured_tensions_n()
-            .iter()
-            .zip(&f)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
-        assert!(err < 0.5, "steady tension error {err} N");
-    }
-
-    #[test]
-    fn a_net_force_accelerates_the_platform_like_a_free_mass() {
-        // Drives are force sources: commanding a net +x force of 1 N on a 1 kg platform
-        // accelerates it at ~1 m/s² (not pinned by stiff cables).
-        let r = robot();
-        let mut p = Plant::new(&r, PlantParams::ideal(&r), r.home_m);
-        let mut s = TensionSolver::new(6, TensionSettings::from_robot(&r))
-            .unwrap_or_else(|e| panic!("{e}"));
-        let dt = 1e-3;
-        for _ in 0..200 {
-            let (x, _) = p.truth();
-            let w = Vector3::new(1.0, 0.0, r.mass_kg * r.gravity_mps2);
-            let sol = s.solve(&structure_matrix(&r, &x), &w);
-            p.step(&sol.tension_n[..6], dt);
-        }
-        let (x, _) = p.truth();
-        let dx = x.x - r.home_m.x;
-        // ½·a·t² with a = 1 m/s², t = 0.2 s → 20 mm, less the drive lag (~4 ms).
-        assert!(dx > 0.015 && dx < 0.021, "moved {dx} m");
-    }
-
-    #[test]
-    fn slack_cable_carries_no_force() {
-        let r = robot();
-        let mut p = Plant::new(&r, PlantParams::ideal(&r), r.home_m);
-        // Pay cable 0 far out: it must go slack (zero), never negative.
-        p.rho[0] += 0.05;
-        p.step(&[0.0, 10.0, 10.0, 10.0, 10.0, 10.0], 1e-3);
-        assert_eq!(p.measured_tensions_n()[0], 0.0);
-        assert!(p.measured_tensions_n().iter().all(|f| *f >= 0.0));
-    }
-
-    #[test]
-    fn camera_noise_has_the_configured_sigma_and_delay() {
-        let r = robot();
-        let params = PlantParams {
-            mocap_delay_s: 3e-3,
-            ..PlantParams::lab_default()
-        };
-        let mut p = Plant::new(&r, params, r.home_m);
-        let f = hold_tensions(&r, &r.home_m, params.mass_kg);
-        let mut sum2 = 0.0;
-        let n = 20000;
-        for _ in 0..n {
-            p.step(&f, 1e-3);
-            let (x, _) = p.truth();
-            let c = p.camera();
-            sum2 += (c.x - x.x).powi(2);
-        }
-        let sd = (sum2 / n as f64).sqrt();
-        assert!((sd - 0.2e-3).abs() < 0.01e-3, "σ = {sd}");
-        assert_eq!(p.history.len(), 4, "3 ticks of delay plus the current one");
-    }
-}
+mod tests;
