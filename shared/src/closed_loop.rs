@@ -52,7 +52,7 @@ impl RunSetup {
             rate_hz,
             plant: world.plant,
             velocity: world.velocity,
-            measurement_delay_s: world.measurement_delay_s,
+            measurement_delay_s: world.measurement_delay_at(rate_hz),
             world: world.name.clone(),
         }
     }

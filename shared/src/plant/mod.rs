@@ -133,6 +133,22 @@ impl PlantParams {
         }
     }
 
+    /// The camera delay in whole steps of `dt_s`: frames come with the ticks, so the
+    /// delay a run sees is `mocap_delay_s` rounded to a number of periods.
+    pub fn camera_delay_ticks(&self, dt_s: f64) -> usize {
+        if dt_s > 0.0 {
+            (self.mocap_delay_s / dt_s).round() as usize
+        } else {
+            0
+        }
+    }
+
+    /// The camera delay a run at `rate_hz` sees, s (see [`Self::camera_delay_ticks`]).
+    pub fn camera_delay_s(&self, rate_hz: f64) -> f64 {
+        let dt = 1.0 / rate_hz;
+        self.camera_delay_ticks(dt) as f64 * dt
+    }
+
     /// A plant file whose keys all default to the lab world's.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         Self::load_over(path, &Self::lab_default())
@@ -300,7 +316,7 @@ impl Plant {
         }
         self.time_s += dt_s;
         self.history.push_back(self.pos);
-        let keep = (self.params.mocap_delay_s / dt_s).round() as usize + 1;
+        let keep = self.params.camera_delay_ticks(dt_s) + 1;
         while self.history.len() > keep {
             self.history.pop_front();
         }

@@ -123,6 +123,16 @@ impl World {
         })
     }
 
+    /// The measurement delay to tell a controller running at `rate_hz`, s: the explicit
+    /// `measurement_delay_s`, or the camera delay the plant has at that rate.
+    pub fn measurement_delay_at(&self, rate_hz: f64) -> f64 {
+        if self.delay_from_plant {
+            self.plant.camera_delay_s(rate_hz)
+        } else {
+            self.measurement_delay_s
+        }
+    }
+
     /// The same world with a plant file's keys over its plant (`--plant FILE`).
     pub fn with_plant_file(mut self, path: &Path) -> Result<Self, ConfigError> {
         self.plant = PlantParams::load_over(path, &self.plant)?;
