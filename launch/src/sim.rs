@@ -197,7 +197,9 @@ fn print_table(
         println!("\nranking by RMSE vs truth (best first):");
         for (i, ax) in ["x", "y", "z"].iter().enumerate() {
             let mut order: Vec<&RunReport> = reports.iter().collect();
-            order.sort_by(|p, q| p.rmse_truth_mm.as_array()[i].total_cmp(&q.rmse_truth_mm.as_array()[i]));
+            order.sort_by(|p, q| {
+                p.rmse_truth_mm.as_array()[i].total_cmp(&q.rmse_truth_mm.as_array()[i])
+            });
             let names: Vec<&str> = order.iter().map(|r| r.law.as_str()).collect();
             println!("  {ax}: {}", names.join(" < "));
         }
@@ -208,10 +210,17 @@ fn print_table(
             ("pid vs olc", "pid", "olc"),
             ("smc-ht-dob vs smc-ht", "smc-ht-dob", "smc-ht"),
         ] {
-            let Some(b) = find(reports, better) else { continue };
+            let Some(b) = find(reports, better) else {
+                continue;
+            };
             let v = improvement(b, find(reports, worse), false);
             let g = |ax: &str| v[ax].as_f64().unwrap_or(f64::NAN);
-            println!("  {name:<20} x {:>6.1}  y {:>6.1}  z {:>6.1}", g("x"), g("y"), g("z"));
+            println!(
+                "  {name:<20} x {:>6.1}  y {:>6.1}  z {:>6.1}",
+                g("x"),
+                g("y"),
+                g("z")
+            );
         }
     }
     let r = &reports[0];

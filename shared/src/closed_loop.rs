@@ -44,7 +44,13 @@ pub struct RunSetup {
 
 impl RunSetup {
     /// A run of `law` in `world` (its plant and velocity source).
-    pub fn new(law: LawKind, gains: Gains, trajectory: Trajectory, rate_hz: f64, world: &World) -> Self {
+    pub fn new(
+        law: LawKind,
+        gains: Gains,
+        trajectory: Trajectory,
+        rate_hz: f64,
+        world: &World,
+    ) -> Self {
         Self {
             law,
             gains,
@@ -182,11 +188,19 @@ pub fn run(robot: &Robot, setup: &RunSetup) -> Result<RunReport, TensionError> {
 
 /// driveio's limiter as driveio builds it (holding gravity at `start` with the model's
 /// mass until armed, default rate limit), armed from the first tick.
-fn armed_drives(robot: &Robot, rate_hz: f64, start: &Vector3<f64>) -> Result<DriveLimiter, TensionError> {
+fn armed_drives(
+    robot: &Robot,
+    rate_hz: f64,
+    start: &Vector3<f64>,
+) -> Result<DriveLimiter, TensionError> {
     let n = robot.n_cables().min(MAX_CABLES);
     let mut hold_solver = TensionSolver::new(n, TensionSettings::from_robot(robot))?;
     let hold = hold_solver.solve(&structure_matrix(robot, start), &robot.gravity_load());
-    let mut d = DriveLimiter::new(DriveSettings::from_robot(robot, rate_hz), &hold.tension_n[..n], 0);
+    let mut d = DriveLimiter::new(
+        DriveSettings::from_robot(robot, rate_hz),
+        &hold.tension_n[..n],
+        0,
+    );
     d.on_command(&SystemCommand {
         command: Command::Arm as u32,
         epoch: 1,
@@ -317,101 +331,4 @@ impl Accum {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn robot() -> Robot {
-        Robot::lab_default().unwrap_or_else(|e| panic!("{e}"))
-    }
-
-    fn run_law(law: LawKind, traj: &str) -> RunReport {
-        let r = robot();
-        let setup = RunSetup {
-            law,
-            gains: Gains::from_arg("sim").unwrap_or_else(|e| panic!("{e}")),
-            trajectory: Trajectory::preset(traj, &r).unwrap_or_else(|e| panic!("{e}")),
-            rate_hz: 1000.0,
-            plant: PlantParams::lab_default(),
-            velocity: VelocitySource::Observer,
-            measurement_delay_s: 0.002,
-            world: "lab".into(),
-        };
-        run(&r, &setup).unwrap_or_else(|e| panic!("{e}"))
-    }
-
-    /// The paper's result (Tables I, III, IV): per axis SMC-HT < PID < OLC, SMC-HT at
-    /// least 50 % better than PID on every axis, every tension inside [f_min, f_max].
-    fn assert_paper_ranking(traj: &str) {
-        let r = robot();
-        let [smc, pid, olc] =
-            [LawKind::SmcHt, LawKind::Pid, LawKind::Olc].map(|l| run_law(l, traj));
-        for (name, rep) in [("smc", &smc), ("pid", &pid), ("olc", &olc)] {
-            eprintln!(
-                "{traj} {name}: rmse {:?} truth {:?} tension {:?}",
-                rep.rmse_mm, rep.rmse_truth_mm, rep.tension_n
-            );
-        }
-        let (s, p, o) = (
-            smc.rmse_mm.as_array(),
-            pid.rmse_mm.as_array(),
-            olc.rmse_mm.as_array(),
-        );
-        for i in 0..3 {
-            assert!(
-                s[i] < p[i] && p[i] < o[i],
-                "{traj} axis {i}: smc {} pid {} olc {}",
-                s[i],
-                p[i],
-                o[i]
-            );
-            let gain = 1.0 - s[i] / p[i];
-            assert!(
-                gain >= 0.5,
-                "{traj} axis {i}: SMC-HT improves on PID by only {:.0} %",
-                gain * 100.0
-            );
-        }
-        for rep in [&smc, &pid, &olc] {
-            assert!(
-                rep.tension_n.min >= r.f_min_n && rep.tension_n.max <= r.f_max_n,
-                "{:?}",
-                rep.tension_n
-            );
-            assert!(
-                rep.measured_tension_n.min > 0.0,
-                "a cable went slack: {:?}",
-                rep.measured_tension_n
-            );
-        }
-    }
-
-    #[test]
-    fn paper_ranking_holds_on_spiral_sim() {
-        assert_paper_ranking("spiral-sim");
-    }
-
-    #[test]
-    fn paper_ranking_holds_on_triangle() {
-        assert_paper_ranking("triangle");
-    }
-
-    #[test]
-    fn ideal_world_smc_tracks_the_spiral_to_micrometres() {
-        // No mismatch, friction, noise or delay: the SMC-HT error must nearly vanish.
-        let r = robot();
-        let setup = RunSetup {
-            law: LawKind::SmcHt,
-            gains: Gains::from_arg("sim").unwrap_or_else(|e| panic!("{e}")),
-            trajectory: Trajectory::preset("spiral-sim", &r).unwrap_or_else(|e| panic!("{e}")),
-            rate_hz: 1000.0,
-            plant: PlantParams::ideal(&r),
-            velocity: VelocitySource::Observer,
-            measurement_delay_s: 0.0,
-            world: "ideal".into(),
-        };
-        let rep = run(&r, &setup).unwrap_or_else(|e| panic!("{e}"));
-        for v in rep.rmse_truth_mm.as_array() {
-            assert!(v < 0.1, "{:?}", rep.rmse_truth_mm);
-        }
-    }
-}
+mod tests;

@@ -48,7 +48,13 @@ use crate::msg::LawState;
 use nalgebra::Vector3;
 
 /// The regressor of one axis: (payload, viscous, Coulomb, bias).
-fn regressor(d: &DobGains, g: &Vector3<f64>, rv: &Vector3<f64>, ra: &Vector3<f64>, i: usize) -> [f64; 4] {
+fn regressor(
+    d: &DobGains,
+    g: &Vector3<f64>,
+    rv: &Vector3<f64>,
+    ra: &Vector3<f64>,
+    i: usize,
+) -> [f64; 4] {
     [
         ra[i] + g[i],
         rv[i],
@@ -96,8 +102,8 @@ pub fn adapt(
         let y = regressor(d, g, rv, ra, i);
         let si = s[i] * dt;
         dm += d.mass_rate * y[0] * si;
-        st.est_viscous_ns_per_m[i] =
-            (st.est_viscous_ns_per_m[i] + d.viscous_rate * y[1] * si).clamp(0.0, d.viscous_max_ns_per_m);
+        st.est_viscous_ns_per_m[i] = (st.est_viscous_ns_per_m[i] + d.viscous_rate * y[1] * si)
+            .clamp(0.0, d.viscous_max_ns_per_m);
         st.est_coulomb_n[i] =
             (st.est_coulomb_n[i] + d.coulomb_rate * y[2] * si).clamp(0.0, d.coulomb_max_n);
         st.est_bias_n[i] =

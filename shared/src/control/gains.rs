@@ -207,10 +207,7 @@ impl Gains {
         ] {
             c.non_negative(key, v)?;
         }
-        c.positive(
-            "smc_ht_dob.coulomb_smoothing_mps",
-            d.coulomb_smoothing_mps,
-        )?;
+        c.positive("smc_ht_dob.coulomb_smoothing_mps", d.coulomb_smoothing_mps)?;
         c.positive("smc_ht_dob.freeze_above_mps", d.freeze_above_mps)?;
         c.positive("smc_ht_dob.freeze_gap_s", d.freeze_gap_s)?;
         Ok(self)
@@ -230,7 +227,10 @@ impl Gains {
         if !(spec.rate_hz.is_finite() && spec.rate_hz > 0.0) {
             return c.fail(
                 "<rate>",
-                format!("the control rate must be a finite number > 0 Hz, got {}", spec.rate_hz),
+                format!(
+                    "the control rate must be a finite number > 0 Hz, got {}",
+                    spec.rate_hz
+                ),
             );
         }
         let mut gains = *self;

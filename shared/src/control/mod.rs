@@ -38,6 +38,8 @@ mod transfer;
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod transfer_tests;
 
 pub use gains::{
     DobGains, FilterGains, FittedGains, Gains, LoopSpec, PidGains, SmcGains, GAINS_EXP, GAINS_SIM,
@@ -62,7 +64,12 @@ pub enum LawKind {
 }
 
 impl LawKind {
-    pub const ALL: [LawKind; 4] = [LawKind::SmcHt, LawKind::Pid, LawKind::Olc, LawKind::SmcHtDob];
+    pub const ALL: [LawKind; 4] = [
+        LawKind::SmcHt,
+        LawKind::Pid,
+        LawKind::Olc,
+        LawKind::SmcHtDob,
+    ];
     /// The paper's three laws.
     pub const PAPER: [LawKind; 3] = [LawKind::SmcHt, LawKind::Pid, LawKind::Olc];
 
@@ -291,9 +298,18 @@ impl Controller {
         let (mut wrench, jpos) = match self.kind {
             LawKind::SmcHt => (self.smc(&e, &e_dot, &ra, self.gains.smc_ht.eta_n), x),
             LawKind::Pid => (self.pid(state, &e, &e_dot), x),
-            LawKind::Olc => (ra * self.mass_kg + self.gravity_n, v3(state.last_ref_position_m)),
+            LawKind::Olc => (
+                ra * self.mass_kg + self.gravity_n,
+                v3(state.last_ref_position_m),
+            ),
             LawKind::SmcHtDob => {
-                let ff = dob::feedforward(&self.gains.smc_ht_dob, state, &self.gravity_accel(), &rv, &ra);
+                let ff = dob::feedforward(
+                    &self.gains.smc_ht_dob,
+                    state,
+                    &self.gravity_accel(),
+                    &rv,
+                    &ra,
+                );
                 let eta = self.gains.smc_ht_dob.eta_n;
                 (self.smc(&e, &e_dot, &ra, eta) + ff, x)
             }
@@ -313,14 +329,20 @@ impl Controller {
     /// `smc-ht-dob` with a measurement delay d, x_d and ẋ_d are taken at the
     /// measurement's time t − d (to second order from the reference's derivatives).
     fn errors(&self, state: &LawState) -> (Vector3<f64>, Vector3<f64>) {
-        let (mut rp, mut rv) = (v3(state.last_ref_position_m), v3(state.last_ref_velocity_mps));
+        let (mut rp, mut rv) = (
+            v3(state.last_ref_position_m),
+            v3(state.last_ref_velocity_mps),
+        );
         let d = self.measurement_delay_s;
         if self.kind == LawKind::SmcHtDob && d > 0.0 {
             let ra = v3(state.last_ref_acceleration_mps2);
             rp = rp - rv * d + ra * (0.5 * d * d);
             rv -= ra * d;
         }
-        (rp - v3(state.last_measured_m), rv - v3(state.last_velocity_mps))
+        (
+            rp - v3(state.last_measured_m),
+            rv - v3(state.last_velocity_mps),
+        )
     }
 
     /// Gravity as an acceleration, pointing where G points, m/s².
@@ -333,7 +355,13 @@ impl Controller {
     }
 
     /// Eq. 22 with switching gain `eta_n`.
-    fn smc(&self, e: &Vector3<f64>, e_dot: &Vector3<f64>, ra: &Vector3<f64>, eta_n: f64) -> Vector3<f64> {
+    fn smc(
+        &self,
+        e: &Vector3<f64>,
+        e_dot: &Vector3<f64>,
+        ra: &Vector3<f64>,
+        eta_n: f64,
+    ) -> Vector3<f64> {
         let g = &self.gains.smc_ht;
         let lambda = v3(g.lambda_per_s);
         let s = e_dot + lambda.component_mul(e);

@@ -62,7 +62,10 @@ mod tests {
             let (phi, _) = matrices(f, dt);
             let rho = (-2.0 * PI * f * dt).exp();
             for e in phi.complex_eigenvalues().iter() {
-                assert!((e.norm() - rho).abs() < 1e-3, "{f} Hz at {dt} s: {e} vs {rho}");
+                assert!(
+                    (e.norm() - rho).abs() < 1e-3,
+                    "{f} Hz at {dt} s: {e} vs {rho}"
+                );
             }
         }
     }

@@ -42,7 +42,10 @@ impl StabilityReport {
     pub fn describe(&self, law: LawKind, rate_hz: f64, v: VelocitySource, g: &Gains) -> String {
         let src = match v {
             VelocitySource::Observer => {
-                format!("velocity from the observer at {:.3} Hz", g.velocity_filter.cutoff_hz)
+                format!(
+                    "velocity from the observer at {:.3} Hz",
+                    g.velocity_filter.cutoff_hz
+                )
             }
             VelocitySource::Measured => "velocity measured".to_string(),
         };
@@ -73,7 +76,14 @@ struct AxisLoop {
 }
 
 impl AxisLoop {
-    fn new(gains: &Gains, law: LawKind, robot: &Robot, rate_hz: f64, v: VelocitySource, axis: usize) -> Self {
+    fn new(
+        gains: &Gains,
+        law: LawKind,
+        robot: &Robot,
+        rate_hz: f64,
+        v: VelocitySource,
+        axis: usize,
+    ) -> Self {
         let dt = 1.0 / rate_hz;
         let (phi, gamma) = observer::matrices(gains.velocity_filter.cutoff_hz, dt);
         let s = &gains.smc_ht;
@@ -89,7 +99,11 @@ impl AxisLoop {
             gamma,
             lambda: s.lambda_per_s[axis],
             k_eff: s.k_ns_per_m[axis]
-                + if law == LawKind::SmcHtDob { d.eta_n } else { s.eta_n } / s.epsilon_mps,
+                + if law == LawKind::SmcHtDob {
+                    d.eta_n
+                } else {
+                    s.eta_n
+                } / s.epsilon_mps,
             kp: p.kp_n_per_m[axis],
             ki: p.ki_n_per_ms[axis],
             kd: p.kd_ns_per_m[axis],
@@ -161,21 +175,43 @@ fn spectral_radius(m: &M6) -> f64 {
 }
 
 /// The largest radius over the axes, and where.
-fn radius(gains: &Gains, law: LawKind, robot: &Robot, rate_hz: f64, v: VelocitySource) -> (f64, usize) {
+fn radius(
+    gains: &Gains,
+    law: LawKind,
+    robot: &Robot,
+    rate_hz: f64,
+    v: VelocitySource,
+) -> (f64, usize) {
     (0..3)
-        .map(|a| (spectral_radius(&AxisLoop::new(gains, law, robot, rate_hz, v, a).matrix()), a))
-        .fold((0.0, 0), |best, r| if r.0 > best.0 || r.0.is_nan() { r } else { best })
+        .map(|a| {
+            (
+                spectral_radius(&AxisLoop::new(gains, law, robot, rate_hz, v, a).matrix()),
+                a,
+            )
+        })
+        .fold((0.0, 0), |best, r| {
+            if r.0 > best.0 || r.0.is_nan() {
+                r
+            } else {
+                best
+            }
+        })
 }
 
 /// The keys a law's loop depends on, each with a way to halve it.
 fn keys(law: LawKind) -> Vec<(&'static str, fn(&mut Gains))> {
     let smc: [(&'static str, fn(&mut Gains)); 3] = [
-        ("smc_ht.k_ns_per_m", |g| g.smc_ht.k_ns_per_m.iter_mut().for_each(|v| *v *= 0.5)),
-        ("smc_ht.lambda_per_s", |g| g.smc_ht.lambda_per_s.iter_mut().for_each(|v| *v *= 0.5)),
+        ("smc_ht.k_ns_per_m", |g| {
+            g.smc_ht.k_ns_per_m.iter_mut().for_each(|v| *v *= 0.5)
+        }),
+        ("smc_ht.lambda_per_s", |g| {
+            g.smc_ht.lambda_per_s.iter_mut().for_each(|v| *v *= 0.5)
+        }),
         ("smc_ht.eta_n", |g| g.smc_ht.eta_n *= 0.5),
     ];
-    let cutoff: (&'static str, fn(&mut Gains)) =
-        ("velocity_filter.cutoff_hz", |g| g.velocity_filter.cutoff_hz *= 0.5);
+    let cutoff: (&'static str, fn(&mut Gains)) = ("velocity_filter.cutoff_hz", |g| {
+        g.velocity_filter.cutoff_hz *= 0.5
+    });
     let mut v: Vec<(&'static str, fn(&mut Gains))> = Vec::new();
     match law {
         LawKind::SmcHt => v.extend(smc),
@@ -186,9 +222,15 @@ fn keys(law: LawKind) -> Vec<(&'static str, fn(&mut Gains))> {
             v.push(("smc_ht_dob.mass_rate", |g| g.smc_ht_dob.mass_rate *= 0.5));
         }
         LawKind::Pid => {
-            v.push(("pid.kp_n_per_m", |g| g.pid.kp_n_per_m.iter_mut().for_each(|v| *v *= 0.5)));
-            v.push(("pid.kd_ns_per_m", |g| g.pid.kd_ns_per_m.iter_mut().for_each(|v| *v *= 0.5)));
-            v.push(("pid.ki_n_per_ms", |g| g.pid.ki_n_per_ms.iter_mut().for_each(|v| *v *= 0.5)));
+            v.push(("pid.kp_n_per_m", |g| {
+                g.pid.kp_n_per_m.iter_mut().for_each(|v| *v *= 0.5)
+            }));
+            v.push(("pid.kd_ns_per_m", |g| {
+                g.pid.kd_ns_per_m.iter_mut().for_each(|v| *v *= 0.5)
+            }));
+            v.push(("pid.ki_n_per_ms", |g| {
+                g.pid.ki_n_per_ms.iter_mut().for_each(|v| *v *= 0.5)
+            }));
         }
         LawKind::Olc => {}
     }
@@ -196,8 +238,46 @@ fn keys(law: LawKind) -> Vec<(&'static str, fn(&mut Gains))> {
     v
 }
 
+/// The key to blame for an unstable loop: the one that restores stability with the
+/// smallest reduction on its own (halving it up to 40 times); if none can, the one whose
+/// largest reduction lowers the radius most.
+fn blame(
+    gains: &Gains,
+    law: LawKind,
+    robot: &Robot,
+    rate_hz: f64,
+    v: VelocitySource,
+    r: f64,
+) -> String {
+    let mut best: Option<(usize, &str)> = None;
+    let mut fallback = (r, keys(law).first().map_or("", |k| k.0));
+    for (name, halve) in keys(law) {
+        let mut g = *gains;
+        for n in 1..=40 {
+            halve(&mut g);
+            let (rh, _) = radius(&g, law, robot, rate_hz, v);
+            if rh <= MAX_SPECTRAL_RADIUS {
+                if best.is_none_or(|(m, _)| n < m) {
+                    best = Some((n, name));
+                }
+                break;
+            }
+            if n == 40 && rh < fallback.0 {
+                fallback = (rh, name);
+            }
+        }
+    }
+    best.map_or(fallback.1, |b| b.1).to_string()
+}
+
 /// Checks the sampled loop of `law` with `gains` at `rate_hz` (see the module doc).
-pub fn check(gains: &Gains, law: LawKind, robot: &Robot, rate_hz: f64, v: VelocitySource) -> StabilityReport {
+pub fn check(
+    gains: &Gains,
+    law: LawKind,
+    robot: &Robot,
+    rate_hz: f64,
+    v: VelocitySource,
+) -> StabilityReport {
     if law == LawKind::Olc {
         return StabilityReport {
             stable: true,
@@ -208,19 +288,11 @@ pub fn check(gains: &Gains, law: LawKind, robot: &Robot, rate_hz: f64, v: Veloci
     }
     let (r, axis) = radius(gains, law, robot, rate_hz, v);
     let stable = r <= MAX_SPECTRAL_RADIUS;
-    let mut key = keys(law).first().map_or("", |k| k.0).to_string();
-    if !stable {
-        let mut best = r;
-        for (name, halve) in keys(law) {
-            let mut g = *gains;
-            halve(&mut g);
-            let (rh, _) = radius(&g, law, robot, rate_hz, v);
-            if rh < best {
-                best = rh;
-                key = name.to_string();
-            }
-        }
-    }
+    let key = if stable {
+        keys(law).first().map_or("", |k| k.0).to_string()
+    } else {
+        blame(gains, law, robot, rate_hz, v, r)
+    };
     StabilityReport {
         stable,
         spectral_radius: r,

@@ -192,3 +192,267 @@ fn seeded_instance_continues_without_a_jump() {
     assert_eq!(oa.wrench_n, ob.wrench_n);
     assert_eq!(sa, sb);
 }
+
+fn spec(file: &str, law: LawKind, rate_hz: f64, velocity: VelocitySource) -> LoopSpec<'_> {
+    LoopSpec {
+        file,
+        law,
+        rate_hz,
+        velocity,
+        allow_unstable: false,
+    }
+}
+
+#[test]
+fn an_observer_cutoff_the_rate_cannot_carry_is_lowered_to_rate_over_two_pi_with_a_notice() {
+    let s = spec(
+        "shared/builtin/gains/sim.toml",
+        LawKind::SmcHt,
+        40.0,
+        VelocitySource::Measured,
+    );
+    let f = gains()
+        .for_loop(&robot(), &s)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let limit = 40.0 / (2.0 * std::f64::consts::PI);
+    assert!((f.gains.velocity_filter.cutoff_hz - limit).abs() < 1e-12);
+    assert_eq!(f.notices.len(), 1, "{:?}", f.notices);
+    let n = &f.notices[0];
+    for word in [
+        "sim.toml",
+        "velocity_filter.cutoff_hz",
+        "25 Hz",
+        "40 Hz",
+        "6.366",
+    ] {
+        assert!(n.contains(word), "`{word}` missing from: {n}");
+    }
+    // At 1 kHz the 25 Hz cutoff is carried as it is, without a word.
+    let f = gains()
+        .for_loop(
+            &robot(),
+            &LoopSpec {
+                rate_hz: 1000.0,
+                ..s
+            },
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(f.gains.velocity_filter.cutoff_hz, 25.0);
+    assert!(f.notices.is_empty(), "{:?}", f.notices);
+}
+
+#[test]
+fn gains_the_sampled_loop_cannot_stand_are_refused_naming_the_file_the_key_and_why() {
+    let t = GAINS_SIM.replace(
+        "k_ns_per_m = [30.0, 30.0, 30.0]",
+        "k_ns_per_m = [1e9, 1e9, 1e9]",
+    );
+    let g = Gains::from_toml("huge.toml", &t).unwrap_or_else(|e| panic!("{e}"));
+    let s = spec(
+        "huge.toml",
+        LawKind::SmcHt,
+        1000.0,
+        VelocitySource::Observer,
+    );
+    let e = g
+        .for_loop(&robot(), &s)
+        .err()
+        .unwrap_or_else(|| panic!("accepted"));
+    assert_eq!(
+        (e.file.as_str(), e.key.as_str()),
+        ("huge.toml", "smc_ht.k_ns_per_m")
+    );
+    for word in ["1000 Hz", "unstable", "spectral radius", "allow_unstable"] {
+        assert!(e.reason.contains(word), "`{word}` missing from: {e}");
+    }
+    // PID with an absurd K_p is blamed on K_p.
+    let t = GAINS_SIM.replace(
+        "kp_n_per_m = [150.0, 150.0, 100.0]",
+        "kp_n_per_m = [1e9, 1e9, 1e9]",
+    );
+    let g = Gains::from_toml("huge.toml", &t).unwrap_or_else(|e| panic!("{e}"));
+    let e = g
+        .for_loop(
+            &robot(),
+            &LoopSpec {
+                law: LawKind::Pid,
+                ..s
+            },
+        )
+        .err();
+    assert_eq!(e.map(|e| e.key).as_deref(), Some("pid.kp_n_per_m"));
+}
+
+#[test]
+fn an_expert_override_runs_an_unstable_loop_with_a_notice() {
+    let t = GAINS_SIM.replace(
+        "kd_ns_per_m = [10.0, 10.0, 10.0]",
+        "kd_ns_per_m = [1e9, 1e9, 1e9]",
+    );
+    let s = spec("huge.toml", LawKind::Pid, 1000.0, VelocitySource::Observer);
+    let g = Gains::from_toml("huge.toml", &t).unwrap_or_else(|e| panic!("{e}"));
+    assert!(g.for_loop(&robot(), &s).is_err());
+    let f = g
+        .for_loop(
+            &robot(),
+            &LoopSpec {
+                allow_unstable: true,
+                ..s
+            },
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(!f.stability.stable);
+    assert!(
+        f.notices.iter().any(|n| n.contains("running anyway")),
+        "{:?}",
+        f.notices
+    );
+    // The same from the gains file.
+    let g = Gains::from_toml("huge.toml", &format!("allow_unstable = true\n{t}"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(g.for_loop(&robot(), &s).is_ok());
+}
+
+#[test]
+fn the_stability_bound_is_the_textbook_one_for_a_velocity_loop() {
+    // PID with only K_d and the measured velocity: v⁺ = (1 − K_d·dt/M)·v, stable iff
+    // K_d < 2M/dt (80 N·s/m for 1 kg at 40 Hz). A tiny K_p keeps the position mode inside.
+    let t = |kd: f64| {
+        GAINS_SIM
+            .replace(
+                "kp_n_per_m = [150.0, 150.0, 100.0]",
+                "kp_n_per_m = [0.01, 0.01, 0.01]",
+            )
+            .replace(
+                "ki_n_per_ms = [2.0, 2.0, 0.1]",
+                "ki_n_per_ms = [0.0, 0.0, 0.0]",
+            )
+            .replace(
+                "kd_ns_per_m = [10.0, 10.0, 10.0]",
+                &format!("kd_ns_per_m = [{kd}, {kd}, {kd}]"),
+            )
+    };
+    let s = spec("kd.toml", LawKind::Pid, 40.0, VelocitySource::Measured);
+    for (kd, stable) in [(79.0, true), (81.0, false)] {
+        let g = Gains::from_toml("kd.toml", &t(kd)).unwrap_or_else(|e| panic!("{e}"));
+        let r = stability::check(&g, LawKind::Pid, &robot(), 40.0, VelocitySource::Measured);
+        assert_eq!(r.stable, stable, "K_d {kd}: {r:?}");
+        assert_eq!(g.for_loop(&robot(), &s).is_ok(), stable);
+    }
+}
+
+#[test]
+fn the_shipped_gains_pass_where_they_are_meant_to_run_and_sim_gains_fail_at_40_hz_on_the_observer()
+{
+    let r = robot();
+    for law in LawKind::ALL {
+        for (rate, v) in [
+            (1000.0, VelocitySource::Observer),
+            (40.0, VelocitySource::Measured),
+        ] {
+            let s = spec("sim.toml", law, rate, v);
+            assert!(gains().for_loop(&r, &s).is_ok(), "{law} at {rate} Hz ({v})");
+        }
+    }
+    // The unstable case: the observer at 40 Hz adds too much lag for K + MΛ = 45 N·s/m.
+    let s = spec("sim.toml", LawKind::SmcHt, 40.0, VelocitySource::Observer);
+    let e = gains().for_loop(&r, &s).err().map(|e| e.key);
+    assert_eq!(e.as_deref(), Some("smc_ht.k_ns_per_m"));
+}
+
+#[test]
+fn the_measured_velocity_is_used_when_the_source_says_so_and_the_observer_otherwise() {
+    let rb = robot();
+    let v = Vector3::new(0.05, -0.02, 0.01);
+    let inp = LawInput {
+        measured_velocity_mps: Some(v),
+        ..input(rb.home_m, RefPoint::rest(rb.home_m))
+    };
+    let measured = Controller::new(LawKind::SmcHt, &gains(), &rb)
+        .with_velocity_source(VelocitySource::Measured);
+    let mut s = LawState::default();
+    assert_eq!(measured.step(&mut s, &inp).velocity_est_mps, v);
+    // Without one in the input (or a non-finite one) the observer's estimate is used.
+    let none = LawInput {
+        measured_velocity_mps: None,
+        ..inp
+    };
+    assert_eq!(
+        measured.step(&mut s, &none).velocity_est_mps,
+        Vector3::from(s.filt_velocity_mps)
+    );
+    let observer = Controller::new(LawKind::SmcHt, &gains(), &rb);
+    let mut s = LawState::default();
+    observer.step(&mut s, &inp);
+    assert_eq!(
+        observer.step(&mut s, &inp).velocity_est_mps,
+        Vector3::from(s.filt_velocity_mps)
+    );
+}
+
+#[test]
+fn smc_ht_dob_with_no_estimate_and_the_same_eta_commands_exactly_what_smc_ht_does() {
+    let rb = robot();
+    let mut g = gains();
+    g.smc_ht_dob.eta_n = g.smc_ht.eta_n;
+    let (smc, dob) = (
+        Controller::new(LawKind::SmcHt, &g, &rb),
+        Controller::new(LawKind::SmcHtDob, &g, &rb),
+    );
+    let r = RefPoint {
+        position: rb.home_m + Vector3::new(0.001, 0.0, -0.002),
+        velocity: Vector3::new(0.01, 0.0, 0.0),
+        acceleration: Vector3::new(0.0, 0.0, 0.1),
+    };
+    let inp = input(rb.home_m, r);
+    let (a, b) = (
+        smc.step(&mut LawState::default(), &inp),
+        dob.step(&mut LawState::default(), &inp),
+    );
+    assert_eq!(a.wrench_n, b.wrench_n);
+}
+
+#[test]
+fn smc_ht_dob_estimate_stays_bounded_when_a_cable_saturates_or_tracking_is_lost() {
+    // The platform stuck 50 mm below a moving reference for 20 s (a saturated cable):
+    // whatever the error, every estimate stays inside its bound.
+    let rb = robot();
+    let dob = Controller::new(LawKind::SmcHtDob, &gains(), &rb);
+    let d = dob.gains.smc_ht_dob;
+    let mut s = LawState::default();
+    for k in 0..20_000 {
+        let t = k as f64 * 1e-3;
+        let r = RefPoint {
+            position: rb.home_m + Vector3::new(0.05 * t.sin(), 0.0, 0.0),
+            velocity: Vector3::new(0.05 * t.cos(), 0.0, 0.0),
+            acceleration: Vector3::new(-0.05 * t.sin(), 0.0, 0.0),
+        };
+        dob.step(&mut s, &input(rb.home_m - Vector3::new(0.0, 0.0, 0.05), r));
+    }
+    assert!(s.est_mass_kg.abs() <= d.mass_bound_kg);
+    for i in 0..3 {
+        assert!(s.est_bias_n[i].abs() <= d.bias_bound_n);
+        assert!((0.0..=d.viscous_max_ns_per_m).contains(&s.est_viscous_ns_per_m[i]));
+        assert!((0.0..=d.coulomb_max_n).contains(&s.est_coulomb_n[i]));
+    }
+    // With an error that large (|s| above freeze_above_mps) it does not even move.
+    assert_eq!(s.est_bias_n[2], 0.0, "{s:?}");
+    // A small steady error is learnt...
+    let mut s = LawState::default();
+    let r = RefPoint::rest(rb.home_m);
+    for _ in 0..2000 {
+        dob.step(&mut s, &input(rb.home_m - Vector3::new(0.0, 0.0, 0.001), r));
+    }
+    assert!(s.est_bias_n[2] > 0.0, "{s:?}");
+    // ...but not across a gap in the measurements (tracking lost, then back).
+    let before = s;
+    dob.step(
+        &mut s,
+        &LawInput {
+            dt_s: 0.5,
+            ..input(rb.home_m - Vector3::new(0.0, 0.0, 0.001), r)
+        },
+    );
+    assert_eq!(s.est_bias_n, before.est_bias_n);
+    assert_eq!(s.est_mass_kg, before.est_mass_kg);
+}

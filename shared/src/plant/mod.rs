@@ -52,7 +52,7 @@ pub use world::{World, WORLD_LAB, WORLD_PAPER};
 
 /// How the drives act on the cables.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "kebab-case")]
+#[serde(rename_all = "kebab-case", try_from = "String")]
 pub enum DriveModel {
     /// Servo drives closing a tension loop of finite bandwidth on elastic cables.
     #[default]
@@ -60,6 +60,20 @@ pub enum DriveModel {
     /// Ideal force sources on rigid, massless cables: each tension is its setpoint
     /// (never negative), at once.
     Ideal,
+}
+
+impl TryFrom<String> for DriveModel {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        match s.as_str() {
+            "tension-loop" => Ok(DriveModel::TensionLoop),
+            "ideal" => Ok(DriveModel::Ideal),
+            // The key first, in backticks: config errors name the first one.
+            other => Err(format!(
+                "`drive_model` must be \"tension-loop\" or \"ideal\", got \"{other}\""
+            )),
+        }
+    }
 }
 
 /// The true world, where it differs from the controllers' model.
@@ -186,10 +200,30 @@ impl PlantParams {
         c.non_negative("mocap_delay_s", self.mocap_delay_s)?;
         c.positive("max_substep_s", self.max_substep_s)?;
         for (key, v, max, why) in [
-            ("mass_kg", self.mass_kg, 1000.0, "kg: a platform, not a building"),
-            ("mocap_noise_m", self.mocap_noise_m, 0.1, "m of camera noise"),
-            ("mocap_delay_s", self.mocap_delay_s, 1.0, "s of camera delay"),
-            ("max_substep_s", self.max_substep_s, 0.01, "s per integration substep"),
+            (
+                "mass_kg",
+                self.mass_kg,
+                1000.0,
+                "kg: a platform, not a building",
+            ),
+            (
+                "mocap_noise_m",
+                self.mocap_noise_m,
+                0.1,
+                "m of camera noise",
+            ),
+            (
+                "mocap_delay_s",
+                self.mocap_delay_s,
+                1.0,
+                "s of camera delay",
+            ),
+            (
+                "max_substep_s",
+                self.max_substep_s,
+                0.01,
+                "s per integration substep",
+            ),
         ] {
             if v > max {
                 return c.fail(key, format!("must be at most {max} ({why}), got {v}"));

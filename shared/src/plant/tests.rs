@@ -71,8 +71,8 @@ fn a_net_force_accelerates_the_platform_like_a_free_mass() {
     // accelerates it at ~1 m/s² (not pinned by stiff cables).
     let r = robot();
     let mut p = Plant::new(&r, PlantParams::ideal(&r), r.home_m);
-    let mut s = TensionSolver::new(6, TensionSettings::from_robot(&r))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let mut s =
+        TensionSolver::new(6, TensionSettings::from_robot(&r)).unwrap_or_else(|e| panic!("{e}"));
     let dt = 1e-3;
     for _ in 0..200 {
         let (x, _) = p.truth();
@@ -117,4 +117,79 @@ fn camera_noise_has_the_configured_sigma_and_delay() {
     let sd = (sum2 / n as f64).sqrt();
     assert!((sd - 0.2e-3).abs() < 0.01e-3, "σ = {sd}");
     assert_eq!(p.history.len(), 4, "3 ticks of delay plus the current one");
+}
+
+#[test]
+fn the_lab_world_file_is_the_default_plant_with_the_observer() {
+    let w = World::from_arg("lab").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(w.plant, PlantParams::lab_default());
+    assert_eq!(w.velocity, crate::control::VelocitySource::Observer);
+    assert_eq!(w.rate_hz, None);
+    assert_eq!(w.measurement_delay_s, 2e-3);
+    // At 1 kHz the camera is 2 ticks late; at 200 Hz its 2 ms round to none.
+    assert_eq!(w.measurement_delay_at(1000.0), 2e-3);
+    assert_eq!(w.measurement_delay_at(200.0), 0.0);
+}
+
+#[test]
+fn the_paper_world_has_ideal_drives_no_camera_the_true_velocity_and_a_stated_mass_error() {
+    let w = World::from_arg("paper").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(w.plant.drive_model, DriveModel::Ideal);
+    assert_eq!((w.plant.mocap_noise_m, w.plant.mocap_delay_s), (0.0, 0.0));
+    assert_eq!(w.velocity, crate::control::VelocitySource::Measured);
+    assert_eq!(w.rate_hz, Some(40.0));
+    assert_eq!(w.plant.mass_kg, 1.02);
+    assert!(w.plant.viscous_ns_per_m > 0.0 && w.plant.coulomb_n > 0.0);
+}
+
+#[test]
+fn a_bad_world_file_is_refused_naming_the_key() {
+    let ok = "name = \"w\"\nvelocity_source = \"observer\"\n";
+    for (text, key) in [
+        (format!("{ok}speed = 1\n"), "speed"),
+        (
+            "name = \"w\"\nvelocity_source = \"psychic\"\n".to_string(),
+            "velocity_source",
+        ),
+        (format!("{ok}rate_hz = -40.0\n"), "rate_hz"),
+        (format!("{ok}[plant]\nmass_kg = 1e308\n"), "mass_kg"),
+        (
+            format!("{ok}[plant]\ndrive_model = \"magic\"\n"),
+            "drive_model",
+        ),
+        ("velocity_source = \"observer\"\n".to_string(), "name"),
+    ] {
+        let e = World::from_toml("w.toml", &text).err();
+        assert_eq!(
+            e.as_ref().map(|e| e.key.as_str()),
+            Some(key),
+            "{text}: {e:?}"
+        );
+        assert!(e.is_some_and(|e| e.file.starts_with("w.toml")));
+    }
+}
+
+#[test]
+fn a_plant_file_overrides_only_the_keys_it_gives() {
+    let paper = World::from_arg("paper").unwrap_or_else(|e| panic!("{e}"));
+    let p = PlantParams::parse_over("p.toml", "mass_kg = 1.3\n", &paper.plant)
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(p.mass_kg, 1.3);
+    assert_eq!(p.drive_model, DriveModel::Ideal);
+    assert_eq!(p.mocap_noise_m, 0.0);
+    let e = PlantParams::parse_over("p.toml", "mass_kgs = 1.3\n", &paper.plant).err();
+    assert_eq!(e.map(|e| e.key).as_deref(), Some("mass_kgs"));
+}
+
+#[test]
+fn ideal_drives_apply_each_setpoint_at_once_and_never_push() {
+    let r = robot();
+    let params = PlantParams {
+        drive_model: DriveModel::Ideal,
+        ..PlantParams::ideal(&r)
+    };
+    let mut p = Plant::new(&r, params, r.home_m);
+    let f = [5.0, -2.0, 7.5, 10.0, 12.0, 9.0];
+    p.step(&f, 1e-3);
+    assert_eq!(p.measured_tensions_n(), &[5.0, 0.0, 7.5, 10.0, 12.0, 9.0]);
 }

@@ -70,6 +70,11 @@ impl World {
         match arg {
             "lab" => Self::from_toml("shared/builtin/worlds/lab.toml", WORLD_LAB),
             "paper" => Self::from_toml("shared/builtin/worlds/paper.toml", WORLD_PAPER),
+            path if !Path::new(path).exists() => Err(ConfigError::new(
+                path,
+                "<world>",
+                "neither a built-in world (`lab`, `paper`) nor a world file that exists",
+            )),
             path => Self::load(Path::new(path)),
         }
     }
@@ -106,7 +111,10 @@ impl World {
             Some(d) => {
                 c.non_negative("measurement_delay_s", d)?;
                 if d > 1.0 {
-                    return c.fail("measurement_delay_s", format!("must be at most 1 s, got {d}"));
+                    return c.fail(
+                        "measurement_delay_s",
+                        format!("must be at most 1 s, got {d}"),
+                    );
                 }
                 d
             }
