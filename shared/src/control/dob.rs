@@ -91,7 +91,7 @@ pub fn adapt(
     ra: &Vector3<f64>,
     dt: f64,
 ) {
-    if !(dt > 0.0 && dt <= d.freeze_gap_s) || !s.iter().all(|v| v.is_finite()) {
+    if !(dt > 0.0 && dt <= d.freeze_gap_s && s.iter().all(|v| v.is_finite())) {
         return;
     }
     let mut dm = 0.0;

@@ -206,8 +206,11 @@ pub struct Controller {
     /// paper's laws compare it with the reference of now, as the paper does.
     pub measurement_delay_s: f64,
     /// (dt, Φ, Γ) of the velocity observer for the last period seen.
-    filter_cache: Cell<Option<(f64, Matrix3<f64>, Vector3<f64>)>>,
+    filter_cache: Cell<Option<ObserverCache>>,
 }
+
+/// (dt, Φ, Γ) of the observer for one period.
+type ObserverCache = (f64, Matrix3<f64>, Vector3<f64>);
 
 fn v3(a: [f64; 3]) -> Vector3<f64> {
     Vector3::from(a)

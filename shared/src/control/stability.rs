@@ -20,6 +20,8 @@ use nalgebra::{Matrix3, SMatrix, SVector, Schur, Vector3};
 
 type M6 = SMatrix<f64, 6, 6>;
 type V6 = SVector<f64, 6>;
+/// A gains key and a way to halve it.
+type Knob = (&'static str, fn(&mut Gains));
 
 /// Largest spectral radius accepted as stable.
 pub const MAX_SPECTRAL_RADIUS: f64 = 1.0 - 1e-9;
@@ -199,8 +201,8 @@ fn radius(
 }
 
 /// The keys a law's loop depends on, each with a way to halve it.
-fn keys(law: LawKind) -> Vec<(&'static str, fn(&mut Gains))> {
-    let smc: [(&'static str, fn(&mut Gains)); 3] = [
+fn keys(law: LawKind) -> Vec<Knob> {
+    let smc: [Knob; 3] = [
         ("smc_ht.k_ns_per_m", |g| {
             g.smc_ht.k_ns_per_m.iter_mut().for_each(|v| *v *= 0.5)
         }),
@@ -209,10 +211,10 @@ fn keys(law: LawKind) -> Vec<(&'static str, fn(&mut Gains))> {
         }),
         ("smc_ht.eta_n", |g| g.smc_ht.eta_n *= 0.5),
     ];
-    let cutoff: (&'static str, fn(&mut Gains)) = ("velocity_filter.cutoff_hz", |g| {
+    let cutoff: Knob = ("velocity_filter.cutoff_hz", |g| {
         g.velocity_filter.cutoff_hz *= 0.5
     });
-    let mut v: Vec<(&'static str, fn(&mut Gains))> = Vec::new();
+    let mut v: Vec<Knob> = Vec::new();
     match law {
         LawKind::SmcHt => v.extend(smc),
         LawKind::SmcHtDob => {
