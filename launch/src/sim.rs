@@ -78,39 +78,14 @@ pub fn run_sim(a: SimArgs) -> Result<()> {
     }
     let trajectory = Trajectory::from_arg(&a.trajectory, &robot)?;
     check_feasible(&robot, &trajectory, 1.0 / rate.min(100.0)).context("refusing to run")?;
-    let laws: Vec<LawKind> = if a.compare {
-        LawKind::ALL.to_vec()
-    } else {
-        vec![a.law]
-    };
-    let file = Gains::file_for_arg(&a.gains);
-    // Every law's gains are fitted and checked before anything runs.
-    let mut setups = Vec::new();
-    for law in laws {
-        let spec = LoopSpec {
-            file: &file,
-            law,
-            rate_hz: rate,
-            velocity: world.velocity,
-            allow_unstable: a.allow_unstable_gains,
-        };
-        let fitted = gains
-            .for_loop(&robot, &spec)
-            .with_context(|| format!("refusing to run {law} at {rate} Hz"))?;
-        let setup = RunSetup::new(law, fitted.gains, trajectory.clone(), rate, &world);
-        setups.push((setup, fitted.notices));
-    }
-    let mut notices: Vec<String> = Vec::new();
-    for (_, n) in &setups {
-        for m in n {
-            if !notices.contains(m) {
-                notices.push(m.clone());
-            }
-        }
-    }
+    let setups = fit_all(&a, &robot, &gains, &world, rate, &trajectory)?;
     if !a.json {
-        for m in &notices {
-            eprintln!("note: {m}");
+        let mut shown: Vec<&String> = Vec::new();
+        for m in setups.iter().flat_map(|(_, n)| n) {
+            if !shown.contains(&m) {
+                eprintln!("note: {m}");
+                shown.push(m);
+            }
         }
     }
     let mut reports = Vec::new();
@@ -127,22 +102,67 @@ pub fn run_sim(a: SimArgs) -> Result<()> {
         reports.push(run(&robot, setup)?);
     }
     if a.json {
-        for (r, (_, n)) in reports.iter().zip(&setups) {
-            let mut v = serde_json::to_value(r)?;
-            v["robot"] = json!(robot.name);
-            v["gains"] = json!(a.gains);
-            v["world"] = json!(world.name);
-            v["notices"] = json!(n);
-            if a.compare {
-                v["vs_pid_pct"] = improvement(r, find(&reports, "pid"), false);
-                v["vs_olc_pct"] = improvement(r, find(&reports, "olc"), false);
-                v["vs_pid_truth_pct"] = improvement(r, find(&reports, "pid"), true);
-                v["vs_olc_truth_pct"] = improvement(r, find(&reports, "olc"), true);
-            }
-            println!("{}", serde_json::to_string(&v)?);
-        }
+        print_json(&a, &robot, &world, &reports, &setups)
     } else {
         print_table(&robot, &a, &world, rate, &trajectory, &reports);
+        Ok(())
+    }
+}
+
+/// Every law's gains fitted to the loop and checked before anything runs.
+fn fit_all(
+    a: &SimArgs,
+    robot: &Robot,
+    gains: &Gains,
+    world: &World,
+    rate: f64,
+    trajectory: &Trajectory,
+) -> Result<Vec<(RunSetup, Vec<String>)>> {
+    let laws: Vec<LawKind> = if a.compare {
+        LawKind::ALL.to_vec()
+    } else {
+        vec![a.law]
+    };
+    let file = Gains::file_for_arg(&a.gains);
+    let mut setups = Vec::new();
+    for law in laws {
+        let spec = LoopSpec {
+            file: &file,
+            law,
+            rate_hz: rate,
+            velocity: world.velocity,
+            allow_unstable: a.allow_unstable_gains,
+        };
+        let fitted = gains
+            .for_loop(robot, &spec)
+            .with_context(|| format!("refusing to run {law} at {rate} Hz"))?;
+        let setup = RunSetup::new(law, fitted.gains, trajectory.clone(), rate, world);
+        setups.push((setup, fitted.notices));
+    }
+    Ok(setups)
+}
+
+/// One JSON object per run, one per line.
+fn print_json(
+    a: &SimArgs,
+    robot: &Robot,
+    world: &World,
+    reports: &[RunReport],
+    setups: &[(RunSetup, Vec<String>)],
+) -> Result<()> {
+    for (r, (_, n)) in reports.iter().zip(setups) {
+        let mut v = serde_json::to_value(r)?;
+        v["robot"] = json!(robot.name);
+        v["gains"] = json!(a.gains);
+        v["world"] = json!(world.name);
+        v["notices"] = json!(n);
+        if a.compare {
+            v["vs_pid_pct"] = improvement(r, find(reports, "pid"), false);
+            v["vs_olc_pct"] = improvement(r, find(reports, "olc"), false);
+            v["vs_pid_truth_pct"] = improvement(r, find(reports, "pid"), true);
+            v["vs_olc_truth_pct"] = improvement(r, find(reports, "olc"), true);
+        }
+        println!("{}", serde_json::to_string(&v)?);
     }
     Ok(())
 }

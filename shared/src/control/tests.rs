@@ -20,6 +20,12 @@ fn presets_hold_the_papers_gains() {
     assert_eq!(e.smc_ht.k_ns_per_m, [4.0; 3]);
     assert_eq!((e.smc_ht.eta_n, e.smc_ht.epsilon_mps), (0.1, 0.02));
     assert_eq!(e.pid.kp_n_per_m, [7.5, 7.5, 5.0]);
+    // The sim file spells out smc-ht-dob's defaults; a file without the section gets them.
+    assert_eq!(g.smc_ht_dob, DobGains::default());
+    let bare = GAINS_SIM.split("[smc_ht_dob]").next().unwrap_or_default();
+    let b = Gains::from_toml("bare.toml", bare).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(b.smc_ht_dob, DobGains::default());
+    assert!(!b.allow_unstable);
 }
 
 #[test]
