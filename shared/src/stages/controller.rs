@@ -132,6 +132,7 @@ impl ControllerStage {
                 acceleration: r.acceleration_mps2.into(),
             },
             dt_s: cx.clock().dt_s() * gap.min(MAX_GAP_TICKS) as f64,
+            measured_velocity_mps: None,
         };
         let o = self.law.step(&mut self.state, &input);
         let mode = if self.active {
