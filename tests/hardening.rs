@@ -368,12 +368,16 @@ fn a_failed_start_prints_the_error_alone() -> Result<(), String> {
 fn no_control_tick_after_the_arm_fails_the_run_with_the_reason() -> Result<(), String> {
     let _g = heavy();
     let dir = Scratch::new("hard-notick")?;
+    // driveio's watchdog (50 ms) would catch the silent camera first, as it must;
+    // here it is made lenient so the no-tick rule, the launcher's own backstop, shows.
     let silent = launch_without(
         &dir,
         "silent.toml",
-        &["mocap"],
+        &["mocap", "driveio"],
         "[[process]]\nname = \"mocap\"\nrole = \"mocap\"\nbinary = \"/bin/sh\"\n\
-         args = [\"-c\", \"exec sleep 120\"]\nwait_ready = false\n",
+         args = [\"-c\", \"exec sleep 120\"]\nwait_ready = false\n\
+         [[process]]\nname = \"driveio\"\nrole = \"driveio\"\nbinary = \"taut-driveio\"\n\
+         args = [\"--rate\", \"{rate}\", \"--watchdog-periods\", \"100000\"]\n",
     )?;
     let mut args = up_args(
         &unique_prefix("notick"),

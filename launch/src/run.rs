@@ -219,7 +219,9 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
         if w.children || sup.next_restart().is_some_and(|t| t <= Instant::now()) {
             notes.extend(sup.poll().into_iter().map(Note::Child));
         }
+        let mut beats = false;
         while let Some(h) = self.ports.health.receive()? {
+            beats = true;
             let name = h.name_str();
             if name == LAUNCHER {
                 continue;
@@ -230,6 +232,12 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
                 }
             }
             self.beats.insert(name, h);
+        }
+        if beats {
+            // A process that (re)started since the last command gets the newest one, its
+            // history (`system/command` keeps one): a restarted stage must know the set
+            // is armed. A no-op when nobody new subscribed.
+            self.ports.command.update_connections()?;
         }
         if w.request {
             self.serve_requests(&mut notes)?;
@@ -556,6 +564,26 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
         }
     }
 
+    /// Keeps the set running and supervised for `for_`, or until a new Ctrl-C.
+    fn linger(&mut self, sup: &mut Supervisor, for_: Duration) -> Result<()> {
+        let until = Instant::now() + for_;
+        loop {
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(());
+            }
+            for n in self.step(sup, left)? {
+                match n {
+                    Note::Interrupt => return Ok(()),
+                    Note::Child(ev) => {
+                        self.on_child(sup, ev)?;
+                    }
+                    Note::Fault | Note::StopRequest => {}
+                }
+            }
+        }
+    }
+
     /// The ordered stop: (after a fault, its controlled stop first) Stop, settle,
     /// Shutdown, then every process in reverse start order.
     pub fn ordered_stop(
@@ -567,6 +595,9 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
         let settle = Duration::from_secs_f64(timing::STOP_SETTLE_S);
         if *end == End::Fault {
             let _ = self.settle(sup, settle);
+            // The aftermath goes into the log too: the set holds, supervised, for a while
+            // after the controlled stop (a restarted process shows how it came back).
+            let _ = self.linger(sup, Duration::from_secs_f64(timing::FAULT_RECORD_S));
         }
         self.stopping = true;
         if let Ok(t) = self.send(Command::Stop) {

@@ -107,6 +107,11 @@ pub const FIRST_TICK_TIMEOUT_S: f64 = 5.0;
 /// the reference to rest before the drives are made safe anyway, s.
 pub const STOP_SETTLE_S: f64 = 3.0;
 
+/// After a latched fault and its controlled stop, the launcher keeps the set running,
+/// holding and supervised, for this long before the ordered stop, so the log records
+/// the aftermath (a restarted process coming back in standby, the hold), s.
+pub const FAULT_RECORD_S: f64 = 1.0;
+
 /// A client of the launcher's request channel (`taut stop`) waits this long for the
 /// launcher's first answer, s. A request that takes longer (the ordered stop) is
 /// answered at once with `Accepted` and the time it may take, then with `Done`.

@@ -287,9 +287,14 @@ impl RunLog {
                 (format!("{}->{}", STAGES[i], STAGES[i + 1]), d)
             })
             .collect();
+        // One drive command per tick: the first, made from that tick's setpoint (driveio
+        // repeats the last one on a stop or a watchdog trip); none without a measurement
+        // (the safe command driveio sends at start).
+        let mut seen = std::collections::BTreeSet::new();
         let end_to_end_us = self
             .samples(&topics::DRIVE_COMMAND)
             .iter()
+            .filter(|d| d.sample.header.t_meas_ns > 0 && seen.insert(d.sample.header.tick))
             .map(|d| us(d.sample.header.t_pub_ns, d.sample.header.t_meas_ns))
             .collect();
         ChainLatency {

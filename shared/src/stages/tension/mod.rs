@@ -147,14 +147,18 @@ impl TensionStage {
         }
     }
 
-    /// Holds gravity at `at`.
+    /// Holds gravity at `at`. A hold of a valid pose counts towards the hold timeout (a
+    /// controller that does not command); a stale or lost pose is the camera's matter,
+    /// which mocap latches on its own (FAULTS 8).
     fn hold(&mut self, at: &Pose, cx: &mut Context<TensionSetpoint>) {
         fill_structure_matrix(&self.robot, &at.position_m.into(), &mut self.j);
         let mut sol = self.solver.solve(&self.j, &self.robot.gravity_load());
         sol.status = TensionStatus::Hold;
         cx.publish(Self::setpoint(&sol, at.header, 0));
         self.gate.held(at.header.tick);
-        if self.armed {
+        if at.status() != Ok(PoseStatus::Valid) {
+            self.held_run = 0;
+        } else if self.armed {
             self.held_run += 1;
             if self.held_run >= self.latch_ticks && !self.latched {
                 cx.latch_fault(FaultKind::HoldTimeout, self.held_run as f64);
