@@ -62,6 +62,9 @@ pub struct RunDefaults {
     pub trajectory: String,
     /// Gains: sim, exp or a file. Default sim.
     pub gains: String,
+    /// The simulated world: lab, paper or a world file (the sim's plant; the law's
+    /// velocity source and measurement latency). Default lab.
+    pub world: String,
     /// Control rate, Hz, within taut::timing::MIN_RATE_HZ..=MAX_RATE_HZ (10 ..= 10000).
     /// Default 1000.
     pub rate_hz: f64,
@@ -80,6 +83,7 @@ impl Default for RunDefaults {
             law: "smc-ht".into(),
             trajectory: "spiral-sim".into(),
             gains: "sim".into(),
+            world: "lab".into(),
             rate_hz: 1000.0,
             lockstep: false,
             ready_timeout_s: 20.0,
@@ -442,6 +446,7 @@ pub struct Vars {
     pub law: String,
     pub trajectory: String,
     pub gains: String,
+    pub world: String,
     pub rate: String,
     pub log: String,
     pub lockstep: bool,
@@ -457,6 +462,7 @@ impl Vars {
             "{law}" => Some(self.law.clone()),
             "{trajectory}" => Some(self.trajectory.clone()),
             "{gains}" => Some(self.gains.clone()),
+            "{world}" => Some(self.world.clone()),
             "{rate}" => Some(self.rate.clone()),
             "{log}" => Some(self.log.clone()),
             "{lockstep}" => Some(if self.lockstep { "--lockstep" } else { "" }.to_string()),

@@ -119,6 +119,7 @@ fn vars() -> Vars {
         robot: Some("r.toml".into()),
         law: "pid".into(),
         trajectory: "triangle".into(),
+        world: "lab".into(),
         gains: "sim".into(),
         rate: "500".into(),
         log: "x.mcap".into(),

@@ -19,7 +19,8 @@ use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-use taut::control::{Gains, LawKind};
+use taut::control::{Gains, LawKind, LoopSpec};
+use taut::plant::World;
 use taut::timing;
 use taut::trajectory::{check_feasible, Trajectory};
 
@@ -38,6 +39,9 @@ pub struct UpArgs {
     /// Gains: sim, exp or a file (overrides the launch file).
     #[arg(long)]
     pub gains: Option<String>,
+    /// The simulated world: lab, paper or a world file (overrides the launch file).
+    #[arg(long)]
+    pub world: Option<String>,
     /// Control rate, Hz, from 10 to 10000 (overrides the launch file).
     #[arg(long)]
     pub rate: Option<f64>,
@@ -119,7 +123,8 @@ fn plan(a: &UpArgs) -> Result<Plan> {
     let law = a.law.clone().unwrap_or_else(|| run.law.clone());
     law.parse::<LawKind>().map_err(|e| anyhow!("--law: {e}"))?;
     let gains = a.gains.clone().unwrap_or_else(|| run.gains.clone());
-    Gains::from_arg(&gains)?;
+    let world = a.world.clone().unwrap_or_else(|| run.world.clone());
+    let world_model = World::from_arg(&world).context("--world")?;
     let rate_hz = match a.rate {
         Some(r) => taut::service::check_rate(r).map_err(|why| anyhow!("--rate: {why}"))?,
         None => run.rate_hz,
@@ -130,6 +135,18 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         .clone()
         .or_else(|| (!run.robot.is_empty()).then(|| launch.resolve(&run.robot)));
     let robot = load_robot(&robot_path)?;
+    // The gains must suit the loop they run in: refused before anything starts.
+    let law_kind: LawKind = law.parse().map_err(|e| anyhow!("--law: {e}"))?;
+    let spec = LoopSpec {
+        file: &Gains::file_for_arg(&gains),
+        law: law_kind,
+        rate_hz,
+        velocity: world_model.velocity,
+        allow_unstable: false,
+    };
+    Gains::from_arg(&gains)?
+        .for_loop(&robot, &spec)
+        .with_context(|| format!("refusing to run {law} at {rate_hz} Hz"))?;
     let trajectory = a
         .trajectory
         .clone()
@@ -154,6 +171,7 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         law,
         trajectory,
         gains,
+        world,
         rate: format!("{rate_hz}"),
         log: log.display().to_string(),
         lockstep: a.lockstep || run.lockstep,

@@ -2,54 +2,69 @@
 //!
 //! Its logic is [`taut::stages::controller`]: it starts in standby and drives only once
 //! an operator command selects its slot, so a restarted controller never takes control
-//! by itself.
+//! by itself. The gains are fitted to the loop first (an observer cutoff the rate cannot
+//! carry is lowered, with a notice) and refused if the sampled loop is unstable.
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use taut::control::{Controller, Gains, LawKind};
+use taut::control::{Controller, Gains, LawKind, LoopSpec};
 use taut::msg::{Slot, WrenchCommand};
 use taut::node::{now_ns, NodeBuilder, Ports};
+use taut::plant::World;
 use taut::service::CommonArgs;
 use taut::stages::controller::{ControllerIn, ControllerStage};
 use taut::topics;
 
 #[derive(Parser, Debug)]
-#[command(about = "Controller: one control law (smc-ht, pid, olc) publishing wrench commands.")]
+#[command(about = "Controller: one control law (smc-ht, pid, olc, smc-ht-dob) publishing wrench commands.")]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
-    /// Control law: smc-ht | pid | olc.
+    /// Control law: smc-ht | pid | olc | smc-ht-dob.
     #[arg(long, default_value = "smc-ht")]
     law: String,
     /// Gains: sim | exp | a TOML file.
     #[arg(long, default_value = "sim")]
     gains: String,
+    /// The world the law runs in: lab | paper | a world file. It says where the law's
+    /// velocity comes from and the measurement latency the law is told.
+    #[arg(long, default_value = "lab")]
+    world: String,
+    /// Run gains whose sampled loop is unstable at this rate (an expert's override).
+    #[arg(long)]
+    allow_unstable_gains: bool,
     /// Controller slot: a (`wrench/a`) or b (`wrench/b`).
     #[arg(long, default_value = "a")]
     slot: Slot,
 }
 
 fn main() -> Result<()> {
-    let args = Args::parse();
-    let robot = args.common.robot()?;
-    let kind: LawKind = args
-        .law
-        .parse()
-        .map_err(|e: String| anyhow::anyhow!("--law: {e}"))?;
-    let gains = Gains::from_arg(&args.gains).context("loading the gains")?;
+    let a = Args::parse();
+    let robot = a.common.robot()?;
+    let law: LawKind = a.law.parse().map_err(|e: String| anyhow::anyhow!("--law: {e}"))?;
+    let world = World::from_arg(&a.world).context("--world")?;
+    let file = Gains::file_for_arg(&a.gains);
+    let spec = LoopSpec {
+        file: &file,
+        law,
+        rate_hz: a.common.rate,
+        velocity: world.velocity,
+        allow_unstable: a.allow_unstable_gains,
+    };
+    let fitted = Gains::from_arg(&a.gains)?.for_loop(&robot, &spec)?;
+    fitted.notices.iter().for_each(|n| eprintln!("controller: {n}"));
+    let controller = Controller::new(law, &fitted.gains, &robot)
+        .with_velocity_source(world.velocity)
+        .with_measurement_delay(world.measurement_delay_at(a.common.rate));
     // Unique per process start: the pid and the low bits of the start time.
     let id = (u64::from(std::process::id()) << 32) ^ (now_ns() & 0xffff_ffff);
-    let mut stage = ControllerStage::new(Controller::new(kind, &gains, &robot), args.slot, id);
+    let mut stage = ControllerStage::new(controller, a.slot, id);
 
-    let node = NodeBuilder::new(&format!("controller-{}", args.slot))
-        .create()
-        .context("starting the node")?;
+    let node = NodeBuilder::new(&format!("controller-{}", a.slot)).create()?;
     let ports = Ports::new()
         .input(&node, &topics::REFERENCE, ControllerIn::Reference)?
         .input(&node, &topics::POSE, ControllerIn::Pose)?
-        .output(&node, &topics::wrench(args.slot), |c: &WrenchCommand| {
-            Some(*c)
-        })?;
-    taut::node::run(&node, args.common.clock(), &mut stage, ports)?;
+        .output(&node, &topics::wrench(a.slot), |c: &WrenchCommand| Some(*c))?;
+    taut::node::run(&node, a.common.clock(), &mut stage, ports)?;
     Ok(())
 }

@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use std::path::PathBuf;
 use taut::node::{NodeBuilder, Ports};
-use taut::plant::PlantParams;
+use taut::plant::World;
 use taut::service::CommonArgs;
 use taut::stages::sim::{SimOptions, SimOut, SimStage};
 use taut::topics;
@@ -19,7 +19,10 @@ use taut::topics;
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
-    /// Plant file (TOML, true-world mismatch); default: the built-in lab world.
+    /// The world: lab | paper | a world file (its plant, drives and camera).
+    #[arg(long, default_value = "lab")]
+    world: String,
+    /// Plant file (TOML): its keys override the world's plant.
     #[arg(long)]
     plant: Option<PathBuf>,
     /// Stop after this much simulated time once armed, s.
@@ -39,11 +42,11 @@ fn main() -> Result<()> {
     let dt = a.common.dt_s();
     let opts = SimOptions::from_flags(a.duration, a.lose_tracking_at, a.lose_tracking_for, dt)?;
     let robot = a.common.robot()?;
-    let params = match &a.plant {
-        Some(p) => PlantParams::load(p).context("loading the plant")?,
-        None => PlantParams::lab_default(),
-    };
-    let mut stage = SimStage::new(robot, params, opts);
+    let mut world = World::from_arg(&a.world).context("--world")?;
+    if let Some(p) = &a.plant {
+        world = world.with_plant_file(p).context("loading the plant")?;
+    }
+    let mut stage = SimStage::new(robot, world.plant, opts);
 
     let node = NodeBuilder::new("sim")
         .create()
