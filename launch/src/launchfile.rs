@@ -257,11 +257,12 @@ impl ProcessSpec {
 }
 
 /// The placeholders a launch file may use.
-pub const PLACEHOLDERS: [&str; 11] = [
+pub const PLACEHOLDERS: [&str; 12] = [
     "{robot}",
     "{law}",
     "{trajectory}",
     "{gains}",
+    "{world}",
     "{rate}",
     "{log}",
     "{lockstep}",

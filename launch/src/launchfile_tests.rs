@@ -182,3 +182,12 @@ fn attachments_expand_after_an_attach_flag_or_alone_and_drop_without_a_file() {
         ]
     );
 }
+
+#[test]
+fn every_listed_placeholder_has_a_value_and_no_other_one_does() {
+    let v = vars();
+    for ph in PLACEHOLDERS {
+        assert!(v.value(ph).is_some(), "{ph} is listed but has no value");
+    }
+    assert!(v.value("{standby}").is_none());
+}

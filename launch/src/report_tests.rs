@@ -13,12 +13,16 @@ const TICKS: u64 = 200;
 const RUN: std::ops::Range<u64> = 20..180;
 const DROPPED_POSES: [u64; 2] = [50, 51];
 
+/// The monotonic time of tick 0, ns (a measurement time is never 0: that marks a sample
+/// with no measurement, such as driveio's first safe command).
+const T0_NS: u64 = 1_000_000_000;
+
 fn hdr(seq: u64, tick: u64, pub_after_us: u64) -> Header {
     Header {
         seq,
         tick,
-        t_meas_ns: tick * 1_000_000,
-        t_pub_ns: tick * 1_000_000 + pub_after_us * 1000,
+        t_meas_ns: T0_NS + tick * 1_000_000,
+        t_pub_ns: T0_NS + tick * 1_000_000 + pub_after_us * 1000,
     }
 }
 
@@ -140,7 +144,7 @@ fn write_tick(log: &mut McapLog, ch: &[Ch; 9], k: u64, pose_seq: &mut u64, fault
             if let Some(f) = fault.filter(|f| *name == "driveio" && k >= *f) {
                 h.fault = FaultKind::DriveWatchdog.wire();
                 h.fault_tick = f;
-                h.fault_time_ns = f * 1_000_000 + 500_000;
+                h.fault_time_ns = T0_NS + f * 1_000_000 + 500_000;
                 h.fault_value = 52.0;
             }
             log.write(ch[8], &h, now).expect("health");

@@ -16,7 +16,9 @@ use taut::stages::controller::{ControllerIn, ControllerStage};
 use taut::topics;
 
 #[derive(Parser, Debug)]
-#[command(about = "Controller: one control law (smc-ht, pid, olc, smc-ht-dob) publishing wrench commands.")]
+#[command(
+    about = "Controller: one control law (smc-ht, pid, olc, smc-ht-dob) publishing wrench commands."
+)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
@@ -41,7 +43,10 @@ struct Args {
 fn main() -> Result<()> {
     let a = Args::parse();
     let robot = a.common.robot()?;
-    let law: LawKind = a.law.parse().map_err(|e: String| anyhow::anyhow!("--law: {e}"))?;
+    let law: LawKind = a
+        .law
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!("--law: {e}"))?;
     let world = World::from_arg(&a.world).context("--world")?;
     let file = Gains::file_for_arg(&a.gains);
     let spec = LoopSpec {
@@ -52,7 +57,10 @@ fn main() -> Result<()> {
         allow_unstable: a.allow_unstable_gains,
     };
     let fitted = Gains::from_arg(&a.gains)?.for_loop(&robot, &spec)?;
-    fitted.notices.iter().for_each(|n| eprintln!("controller: {n}"));
+    fitted
+        .notices
+        .iter()
+        .for_each(|n| eprintln!("controller: {n}"));
     let controller = Controller::new(law, &fitted.gains, &robot)
         .with_velocity_source(world.velocity)
         .with_measurement_delay(world.measurement_delay_at(a.common.rate));
