@@ -235,6 +235,14 @@ pub fn format_summary(s: &Summary) -> String {
         c.hold,
         unknown.unwrap_or_default()
     );
+    if let Some(p) = &s.solve_time_us {
+        w!(
+            "solve µs       p50 {:8.2}  p99 {:8.2}  max {:8.1}",
+            p.p50,
+            p.p99,
+            p.max
+        );
+    }
     w!("deadline miss  {}", s.deadline_misses);
     for (n, d) in s.deadline_misses_by_node.iter().filter(|(_, d)| **d > 0) {
         w!("  {n:<13}{d}");

@@ -215,7 +215,7 @@ struct Accum {
     saturated: u64,
     infeasible: u64,
     max_residual: f64,
-    solve_us: Vec<f64>,
+    solve_us: crate::stats::Histogram,
     drive_limited: u64,
     prev_setpoint: Vec<f64>,
     step_sq: f64,
@@ -239,7 +239,7 @@ impl Accum {
             saturated: 0,
             infeasible: 0,
             max_residual: 0.0,
-            solve_us: Vec::new(),
+            solve_us: crate::stats::Histogram::new(),
             drive_limited: 0,
             prev_setpoint: Vec::new(),
             step_sq: 0.0,
@@ -284,22 +284,16 @@ impl Accum {
             }
         }
         self.max_residual = self.max_residual.max(residual);
-        self.solve_us.push(us);
+        self.solve_us.record_us(us);
     }
 
-    fn report(mut self, setup: &RunSetup, ticks: u64, dt: f64) -> RunReport {
+    fn report(self, setup: &RunSetup, ticks: u64, dt: f64) -> RunReport {
         let c = self.count.max(1.0);
         let rmse = (self.se / c).map(f64::sqrt) * 1e3;
         let rmse_t = (self.se_truth / c).map(f64::sqrt) * 1e3;
-        self.solve_us.sort_by(f64::total_cmp);
-        let pct = |q: f64| {
-            let n = self.solve_us.len();
-            if n == 0 {
-                0.0
-            } else {
-                self.solve_us[((n as f64 - 1.0) * q).round() as usize]
-            }
-        };
+        // The one percentile implementation: `taut report` gives the same figures for the
+        // same solve times.
+        let pct = |q: f64| self.solve_us.quantile_us(q);
         RunReport {
             law: setup.law.to_string(),
             trajectory: setup.trajectory.name().to_string(),

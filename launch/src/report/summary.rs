@@ -111,6 +111,9 @@ pub struct Summary {
     pub tension_status: StatusCounts,
     /// Setpoints that are not the QP optimum nor a hold: fallback + saturated + infeasible.
     pub fallbacks: u64,
+    /// Time tension took to solve each setpoint that is not a hold, µs (the same
+    /// percentiles `taut sim` prints for its solves).
+    pub solve_time_us: Option<Percentiles>,
     /// Last `drive/feedback.deadline_misses` (else the sum over health).
     pub deadline_misses: u64,
     /// Last `health.deadline_misses` per node.
@@ -192,6 +195,7 @@ pub fn summarize(log: &RunLog) -> anyhow::Result<Summary> {
         ),
         tension_status,
         fallbacks: tension_status.fallback + tension_status.saturated + tension_status.infeasible,
+        solve_time_us: percentiles_us(&solve_times(log)),
         deadline_misses,
         deadline_misses_by_node: by_node,
         latency_us: percentiles_us(&latency.end_to_end_us),
@@ -205,6 +209,15 @@ pub fn summarize(log: &RunLog) -> anyhow::Result<Summary> {
         messages: log.messages.clone(),
         attachments: attachments(log),
     })
+}
+
+/// The solve time of every setpoint that came from a solve (not a hold), µs.
+fn solve_times(log: &RunLog) -> Vec<f64> {
+    log.samples(&topics::TENSION)
+        .iter()
+        .filter(|s| s.sample.status() != Ok(TensionStatus::Hold))
+        .map(|s| s.sample.solve_time_us)
+        .collect()
 }
 
 fn faults(log: &RunLog) -> Vec<Fault> {
