@@ -207,7 +207,7 @@ fn create_under_a_file_fails_naming_the_path() {
 #[test]
 fn create_in_a_read_only_directory_fails_naming_the_path() {
     // Root ignores permission bits, so use the kernel's sysfs there.
-    let path = if unsafe { libc::geteuid() } == 0 {
+    let path = if rustix::process::geteuid().is_root() {
         PathBuf::from("/sys/taut-run.mcap")
     } else {
         use std::os::unix::fs::PermissionsExt;

@@ -9,9 +9,11 @@ use crate::bins::ensure_built;
 
 /// Sends signal `sig` to process `pid` (the tests' one wrapper around kill(2)).
 pub fn signal(pid: u32, sig: i32) {
-    if let Ok(p) = i32::try_from(pid) {
-        // SAFETY: kill(2) on a process id; no memory is involved.
-        unsafe { libc::kill(p, sig) };
+    let pid = i32::try_from(pid)
+        .ok()
+        .and_then(rustix::process::Pid::from_raw);
+    if let (Some(pid), Some(sig)) = (pid, rustix::process::Signal::from_named_raw(sig)) {
+        let _ = rustix::process::kill_process(pid, sig);
     }
 }
 

@@ -2,6 +2,12 @@
 //! that a source owns (so its caller attaches one fd to its WaitSet), a
 //! non-blocking TCP connect, a UDP socket with `SO_REUSEADDR`, and a TCP
 //! connection with input and output buffers.
+//!
+//! The one module of the library that calls the C socket API directly (epoll,
+//! non-blocking connect, `SO_REUSEADDR` before bind, which std cannot do), so
+//! the one that allows `unsafe`: every block names its invariant in a
+//! `SAFETY:` comment.
+#![allow(unsafe_code)]
 
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, SocketAddrV4, TcpStream, UdpSocket};

@@ -31,6 +31,9 @@ use hold::HoldGate;
 use nalgebra::Matrix3xX;
 
 /// What the tension stage takes.
+// The samples are fixed-size `Copy` values moved once per tick; boxing the
+// larger one would put an allocation on the control path.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy)]
 pub enum TensionIn {
     /// A controller's command, from its slot's topic.
