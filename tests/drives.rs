@@ -39,7 +39,7 @@ fn probe_reports_every_symbol_the_feedback_and_the_round_trip_and_writes_nothing
     let v = json(&r);
     assert_eq!(v["ok"], Value::Bool(true), "{r}");
     let syms = v["symbols"].as_object().cloned().unwrap_or_default();
-    assert_eq!(syms.len(), 7, "{r}");
+    assert_eq!(syms.len(), 8, "{r}");
     let sp = &syms["GVL_Taut.setpoint_n"];
     assert_eq!(sp["type"], "ARRAY [1..6] OF LREAL");
     assert_eq!(sp["size"], 48);

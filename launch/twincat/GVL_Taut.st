@@ -14,6 +14,8 @@ VAR_GLOBAL
     setpoint_n     : ARRAY [1..6] OF LREAL;  (* tension setpoint per cable, N *)
     heartbeat      : UDINT;                  (* +1 every taut tick: watched below *)
     enable         : BOOL;                   (* TRUE only while taut is armed *)
+    tick           : ULINT;                  (* taut's control tick of these setpoints;
+                                                optional in the map, only stored here *)
 
     (* Read by taut every tick, in one ADS sum-read. *)
     tension_n      : ARRAY [1..6] OF LREAL;  (* measured tension per cable, N *)

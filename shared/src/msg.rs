@@ -317,11 +317,21 @@ pub struct SensorFrame {
     pub cable_length_m: [f64; MAX_CABLES],
 }
 
-/// `drive/feedback`: driveio's report of the drive side.
+/// What driveio's drives are: the simulator's topics, or a PLC over an ADS link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum DriveLinkKind {
+    /// The simulator's topics (`drive/command`, `sim/sensors`): no link figures.
+    Sim = 0,
+    /// A TwinCAT PLC (or the simulator's own ADS server) over ADS.
+    Ads = 1,
+}
+
+/// `drive/feedback`: driveio's report of the drive side, one per tick with a measurement.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("taut.DriveFeedback.v1")]
+#[type_name("taut.DriveFeedback.v2")]
 #[repr(C)]
 pub struct DriveFeedback {
     pub header: Header,
@@ -336,6 +346,22 @@ pub struct DriveFeedback {
     pub clamped_total: u64,
     /// Setpoints that arrived later than one period after their measurement.
     pub deadline_misses: u64,
+    /// [`DriveLinkKind`] as u32: which drives; the link figures below are an ADS link's
+    /// (all zero for the simulator's topics).
+    pub link: u32,
+    /// The PLC's status word as read this tick (bit 0 enabled, 1 watchdog tripped,
+    /// 2 drive error).
+    pub plc_status: u32,
+    /// The PLC's heartbeat as read this tick.
+    pub plc_heartbeat: u32,
+    pub _pad: u32,
+    /// Round trip of this tick's ADS sum-read (the feedback), µs.
+    pub read_rtt_us: f64,
+    /// Round trip of this tick's ADS sum-write (the command), µs; 0 when none was sent
+    /// (a latched link fault).
+    pub write_rtt_us: f64,
+    /// ADS calls so far slower than the link's overrun budget (within its timeout).
+    pub link_overruns: u64,
 }
 
 /// `sim/truth`: the simulated platform's true state, for evaluation only.
@@ -820,6 +846,7 @@ u32_enum!(TensionStatus {
     Hold
 });
 u32_enum!(DriveState { Safe, Armed, Fault });
+u32_enum!(DriveLinkKind { Sim, Ads });
 u32_enum!(NodeState {
     Starting,
     Ready,
@@ -883,6 +910,7 @@ getter!(WrenchCommand, mode, ControllerMode);
 getter!(TensionSetpoint, status, TensionStatus);
 getter!(DriveCommand, state, DriveState);
 getter!(DriveFeedback, state, DriveState);
+getter!(DriveFeedback, link, DriveLinkKind);
 getter!(Health, state, NodeState);
 getter!(Health, fault, FaultKind);
 getter!(SystemCommand, command, Command);
@@ -1075,6 +1103,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<CameraFrame>() % 8, 0);
         assert_eq!(core::mem::size_of::<WrenchCommand>() % 8, 0);
         assert_eq!(core::mem::size_of::<Health>() % 8, 0);
+        assert_eq!(core::mem::size_of::<DriveFeedback>() % 8, 0);
         assert_eq!(core::mem::size_of::<LauncherRequest>() % 8, 0);
         assert_eq!(core::mem::size_of::<LauncherResponse>() % 8, 0);
     }

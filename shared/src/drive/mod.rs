@@ -8,8 +8,8 @@
 //! re-arms. Time is passed in; nothing here sleeps.
 //!
 //! The drives sit behind [`DriveBackend`], chosen by a [`spec::DriveSpec`] string:
-//! the simulator (the default: its drives are the `drive/command` and `sim/sensors`
-//! topics themselves, the driveio stage's ports) or [`ads::AdsBackend`] (a TwinCAT PLC
+//! the simulator (the default, [`SimTopics`]: its drives are the `drive/command` and
+//! `sim/sensors` topics themselves, the driveio stage's ports) or [`ads::AdsBackend`] (a TwinCAT PLC
 //! over ADS, with its [`symbols::SymbolMap`]; never run against a real TwinCAT yet,
 //! only against [`ads_server`], the project's own fake PLC).
 
@@ -331,9 +331,10 @@ pub struct LinkStats {
     pub plc_status: u32,
 }
 
-/// The hardware side of driveio. Each tick: [`Self::command`] then [`Self::feedback`]
-/// (an ADS backend: one round trip each). Every stop path calls [`Self::disable`].
-pub trait DriveBackend {
+/// The hardware side of driveio. Each tick the driveio stage calls [`Self::feedback`]
+/// (the measurement of the tick), then [`Self::command`] (an ADS backend: one round trip
+/// each). Every stop path calls [`Self::disable`].
+pub trait DriveBackend: std::fmt::Debug {
     /// Sends one command to the drives. Never blocks past the backend's timeout.
     fn command(&mut self, cmd: &DriveCommand) -> Result<(), BackendError>;
     /// The newest sensor frame, if any. Never blocks past the backend's timeout.
@@ -348,6 +349,25 @@ pub trait DriveBackend {
     /// The link's figures (ADS round trips, overruns); `None` for the simulator.
     fn link_stats(&self) -> Option<LinkStats> {
         None
+    }
+}
+
+/// The simulator's drives: the `drive/command` and `sim/sensors` topics themselves, which
+/// the driveio stage publishes and takes through its ports. So every call here is done
+/// already: a command goes out on `drive/command` as the stage's record of it, and the
+/// sensors come in on `sim/sensors`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SimTopics;
+
+impl DriveBackend for SimTopics {
+    fn command(&mut self, _cmd: &DriveCommand) -> Result<(), BackendError> {
+        Ok(())
+    }
+    fn feedback(&mut self) -> Result<Option<SensorFrame>, BackendError> {
+        Ok(None)
+    }
+    fn disable(&mut self) -> Result<(), BackendError> {
+        Ok(())
     }
 }
 

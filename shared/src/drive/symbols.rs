@@ -5,10 +5,12 @@
 //!
 //! Written each tick (one ADS sum-write): `write.setpoint_n` (ARRAY [1..N] OF LREAL, N),
 //! `write.heartbeat` (UDINT, +1 every tick), `write.enable` (BOOL, TRUE only while
-//! armed). Read each tick (one ADS sum-read): `read.tension` (ARRAY [1..N] OF LREAL in N,
-//! or ARRAY [1..N] OF INT of raw EL3064 counts), `read.cable_length_m` (ARRAY [1..N] OF
-//! LREAL, m), `read.status` (UDINT, [`PlcStatus`]), `read.plc_heartbeat` (UDINT, +1 every
-//! PLC cycle).
+//! armed), and, optionally, `write.tick` (ULINT, the control tick the setpoints belong
+//! to: the simulator needs it to match each setpoint to its tick; a real PLC may log it,
+//! or the map leaves it out with `tick = ""`). Read each tick (one ADS sum-read):
+//! `read.tension` (ARRAY [1..N] OF LREAL in N, or ARRAY [1..N] OF INT of raw EL3064
+//! counts), `read.cable_length_m` (ARRAY [1..N] OF LREAL, m), `read.status` (UDINT,
+//! [`PlcStatus`]), `read.plc_heartbeat` (UDINT, +1 every PLC cycle).
 
 use super::plc_type::{Elem, PlcType};
 use crate::config::{load_toml, parse_toml, Checker, ConfigError};
@@ -44,6 +46,11 @@ pub struct WriteSymbols {
     pub heartbeat: String,
     /// Drives enabled: BOOL, TRUE only while driveio is armed. Default `GVL_Taut.enable`.
     pub enable: String,
+    /// The control tick the setpoints belong to: ULINT. Optional: `""` leaves it out of
+    /// the sum-write (a PLC that lacks it); the simulator's ADS server needs it, to
+    /// match each setpoint to its tick (deterministic lockstep over ADS). The shipped PLC
+    /// side only stores it, for its own logs. Default `GVL_Taut.tick`.
+    pub tick: String,
 }
 
 /// Variables taut reads every tick, in one ADS sum-read.
@@ -101,6 +108,7 @@ impl Default for WriteSymbols {
             setpoint_n: "GVL_Taut.setpoint_n".into(),
             heartbeat: "GVL_Taut.heartbeat".into(),
             enable: "GVL_Taut.enable".into(),
+            tick: "GVL_Taut.tick".into(),
         }
     }
 }
@@ -146,6 +154,8 @@ pub enum Role {
     Setpoint,
     Heartbeat,
     Enable,
+    /// Optional (see [`WriteSymbols::tick`]).
+    Tick,
     Tension,
     CableLength,
     Status,
@@ -153,8 +163,8 @@ pub enum Role {
 }
 
 impl Role {
-    /// Written each tick, in this order.
-    pub const WRITTEN: [Role; 3] = [Role::Setpoint, Role::Heartbeat, Role::Enable];
+    /// Written each tick, in this order (`Tick` only when the map names it).
+    pub const WRITTEN: [Role; 4] = [Role::Setpoint, Role::Heartbeat, Role::Enable, Role::Tick];
     /// Read each tick, in this order.
     pub const READ: [Role; 4] = [
         Role::Tension,
@@ -162,16 +172,22 @@ impl Role {
         Role::Status,
         Role::PlcHeartbeat,
     ];
-    /// Every role, written first.
-    pub const ALL: [Role; 7] = [
+    /// Every role, written first (see [`SymbolMap::roles`] for those a map uses).
+    pub const ALL: [Role; 8] = [
         Role::Setpoint,
         Role::Heartbeat,
         Role::Enable,
+        Role::Tick,
         Role::Tension,
         Role::CableLength,
         Role::Status,
         Role::PlcHeartbeat,
     ];
+
+    /// Its place in [`Role::ALL`].
+    pub fn index(self) -> usize {
+        Role::ALL.iter().position(|r| *r == self).unwrap_or(0)
+    }
 
     /// The map's key for this role.
     pub fn key(self) -> &'static str {
@@ -179,6 +195,7 @@ impl Role {
             Role::Setpoint => "write.setpoint_n",
             Role::Heartbeat => "write.heartbeat",
             Role::Enable => "write.enable",
+            Role::Tick => "write.tick",
             Role::Tension => "read.tension",
             Role::CableLength => "read.cable_length_m",
             Role::Status => "read.status",
@@ -241,12 +258,24 @@ impl SymbolMap {
         Ok(m)
     }
 
+    /// The roles this map uses, written first: every role but an optional one it leaves
+    /// out (`write.tick = ""`).
+    pub fn roles(&self) -> impl Iterator<Item = Role> + '_ {
+        Role::ALL.into_iter().filter(|r| self.uses(*r))
+    }
+
+    /// Whether the map uses `r` (every role but an optional one left out).
+    pub fn uses(&self, r: Role) -> bool {
+        r != Role::Tick || !self.write.tick.is_empty()
+    }
+
     /// The symbol name of a role.
     pub fn name(&self, r: Role) -> &str {
         match r {
             Role::Setpoint => &self.write.setpoint_n,
             Role::Heartbeat => &self.write.heartbeat,
             Role::Enable => &self.write.enable,
+            Role::Tick => &self.write.tick,
             Role::Tension => &self.read.tension,
             Role::CableLength => &self.read.cable_length_m,
             Role::Status => &self.read.status,
@@ -264,6 +293,7 @@ impl SymbolMap {
             },
             Role::Heartbeat | Role::Status | Role::PlcHeartbeat => PlcType::Scalar(Elem::Udint),
             Role::Enable => PlcType::Scalar(Elem::Bool),
+            Role::Tick => PlcType::Scalar(Elem::Ulint),
         }
     }
 
@@ -288,7 +318,7 @@ impl SymbolMap {
     /// Checks every name and timing value.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker { file: &self.source };
-        for r in Role::ALL {
+        for r in self.roles() {
             let name = self.name(r);
             if name.trim().is_empty() {
                 return c.fail(r.key(), "must name a PLC symbol, got an empty string");
@@ -299,6 +329,7 @@ impl SymbolMap {
             if let Some(other) = Role::ALL
                 .iter()
                 .take_while(|o| **o != r)
+                .filter(|o| self.uses(**o))
                 .find(|o| self.name(**o).eq_ignore_ascii_case(name))
             {
                 return c.fail(
@@ -365,6 +396,19 @@ mod tests {
             }),
             Ok(SymbolMap::default())
         );
+    }
+
+    #[test]
+    fn the_tick_is_written_by_default_and_a_map_may_leave_it_out() {
+        let m = SymbolMap::default();
+        assert!(m.roles().any(|r| r == Role::Tick));
+        assert_eq!(m.expected(Role::Tick, 6).name(), "ULINT");
+        let m = SymbolMap::from_toml("m.toml", "[write]\ntick = \"\"\n");
+        let roles: Vec<Role> = m.map(|m| m.roles().collect()).unwrap_or_default();
+        assert_eq!(roles.len(), Role::ALL.len() - 1);
+        assert!(!roles.contains(&Role::Tick));
+        let e = SymbolMap::from_toml("m.toml", "[write]\ntick = \"GVL_Taut.enable\"\n");
+        assert_eq!(e.err().map(|e| e.key), Some("write.tick".to_string()));
     }
 
     #[test]

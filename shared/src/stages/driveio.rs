@@ -2,24 +2,40 @@
 //!
 //! Every setpoint is clamped to [f_min, f_max], rate-limited and checked for NaN by
 //! [`DriveLimiter`] without trusting upstream (FAULTS 10, 12); a setpoint published
-//! more than one period after its measurement counts as a deadline miss. What goes to
-//! the drives is published on `drive/command` (for the simulator that topic *is* the
-//! drives; for real drives it is the record of what was handed to them).
+//! more than one period after its measurement counts as a deadline miss. The drives sit
+//! behind a [`DriveBackend`]: the simulator's topics ([`SimTopics`], the default: the
+//! `drive/command` topic *is* the drives and `sim/sensors` their sensors) or a PLC over
+//! ADS. Whatever the backend, every command handed to it is published on
+//! `drive/command` as the record of what the drives were told (a command the link could
+//! not deliver is recorded in the Fault state it left the drives in).
 //!
+//! - **Each tick** (a setpoint): the backend's feedback first (ADS: one sum-read, the
+//!   measurement of this tick: in lockstep the sim cannot have stepped yet, so it is
+//!   deterministic), its limits checked, then the command (ADS: one sum-write), then
+//!   `drive/feedback` with the link's figures (round trips, overruns, the PLC's
+//!   heartbeat and status).
 //! - **Arming** happens at the operator's Arm tick, with the first setpoint of that
-//!   tick. A driveio that starts while the set is armed (a restart: the Arm is history)
-//!   stays safe until an operator re-arms (FAULTS 2).
+//!   tick; a backend with a latched fault must [`DriveBackend::recover`] first (ADS:
+//!   reconnect and check every symbol again), else the Arm is refused and the fault
+//!   stays. A driveio that starts while the set is armed (a restart: the Arm is
+//!   history) stays safe until an operator re-arms (FAULTS 2).
 //! - **Watchdog**: no setpoint within the watchdog while armed → the safe state (hold
 //!   the last output) and a latched `DriveWatchdog` fault, at the deadline itself, not
 //!   at the next setpoint (FAULTS 2, 5).
+//! - **The drive link** (FAULTS 24): a backend error latches `DriveLink` (value: the
+//!   error's [`BackendError::code`]) and the safe state; the backend has written
+//!   `enable := FALSE` already. driveio keeps running, safe, until an operator re-arms.
 //! - **Measured tensions** outside [f_min, f_max] for [`LIMIT_TICKS`] sensor frames in a
 //!   row while armed latch a `TensionLimit` fault and the safe state.
-//! - Stop, Standby and shutdown go safe, holding the current output.
+//! - Stop, Standby, shutdown and every latched fault go safe, holding the current
+//!   output, and disable the drives ([`DriveBackend::disable`]; ADS: `enable := FALSE`).
+//!
+//! A link fault's full reason goes to stderr (the process's log), once per fault.
 
-use crate::drive::DriveLimiter;
+use crate::drive::{BackendError, DriveBackend, DriveLimiter, SimTopics};
 use crate::msg::{
-    Command, DriveCommand, DriveFeedback, DriveState, FaultKind, Header, NodeState, SensorFrame,
-    TensionSetpoint,
+    Command, DriveCommand, DriveFeedback, DriveLinkKind, DriveState, FaultKind, Header,
+    NodeState, SensorFrame, TensionSetpoint,
 };
 use crate::stage::{Context, Order, Stage, StageError};
 use crate::timing::HOLD_TICKS;
@@ -32,14 +48,14 @@ pub const LIMIT_TICKS: u64 = HOLD_TICKS;
 pub enum DriveIn {
     /// A tension setpoint.
     Setpoint(TensionSetpoint),
-    /// What the drives measured.
+    /// What the drives measured (the simulator's `sim/sensors`).
     Sensors(SensorFrame),
 }
 
 /// What the driveio stage publishes.
 #[derive(Debug, Clone, Copy)]
 pub enum DriveOut {
-    /// To the drives (`drive/command`).
+    /// To the drives (`drive/command`): the record of what the backend was handed.
     Command(DriveCommand),
     /// Its report of the drive side (`drive/feedback`).
     Feedback(DriveFeedback),
@@ -49,26 +65,115 @@ pub enum DriveOut {
 #[derive(Debug)]
 pub struct DriveioStage {
     limiter: DriveLimiter,
+    backend: Box<dyn DriveBackend>,
     f_min_n: f64,
     f_max_n: f64,
     last_header: Header,
     out_of_limits: u64,
+    /// Whether this tick's command reached the backend (for its round trip).
+    wrote: bool,
 }
 
 impl DriveioStage {
-    /// A stage around `limiter`, checking measured tensions against [f_min, f_max].
+    /// A stage around `limiter` on the simulator's topics, checking measured tensions
+    /// against [f_min, f_max].
     pub fn new(limiter: DriveLimiter, f_min_n: f64, f_max_n: f64) -> Self {
+        Self::with_backend(limiter, Box::new(SimTopics), f_min_n, f_max_n)
+    }
+
+    /// A stage around `limiter` driving `backend`.
+    pub fn with_backend(
+        limiter: DriveLimiter,
+        backend: Box<dyn DriveBackend>,
+        f_min_n: f64,
+        f_max_n: f64,
+    ) -> Self {
         Self {
             limiter,
+            backend,
             f_min_n,
             f_max_n,
             last_header: Header::default(),
             out_of_limits: 0,
+            wrote: false,
         }
     }
 
-    fn command(&self, cx: &mut Context<DriveOut>) {
+    /// Hands the limiter's command to the backend and publishes the record of it.
+    fn command(&mut self, cx: &mut Context<DriveOut>) {
+        let cmd = self.limiter.command(self.last_header);
+        self.wrote = match self.backend.command(&cmd) {
+            Ok(()) => true,
+            Err(e) => {
+                self.link_fault(e, cx);
+                false
+            }
+        };
         cx.publish(DriveOut::Command(self.limiter.command(self.last_header)));
+    }
+
+    /// Disables the drives (a stop path); a failure is a link fault.
+    fn disable(&mut self, cx: &mut Context<DriveOut>) {
+        if let Err(e) = self.backend.disable() {
+            self.link_fault(e, cx);
+        }
+    }
+
+    /// Latches a drive-link fault: the safe state, `DriveLink` with the error's code.
+    fn link_fault(&mut self, e: BackendError, cx: &mut Context<DriveOut>) {
+        let already = matches!(e, BackendError::Latched(_));
+        if already && self.limiter.state() == DriveState::Fault {
+            return; // latched and reported when it happened
+        }
+        self.limiter.latch_fault();
+        cx.latch_fault(FaultKind::DriveLink, f64::from(e.code()));
+        eprintln!(
+            "driveio: drive link fault at tick {} (code {}): {e}; the drives are safe until an operator re-arms",
+            cx.tick(),
+            e.code()
+        );
+    }
+
+    /// The backend's measurement for the setpoint of `header` (ADS: one sum-read).
+    fn read_feedback(&mut self, header: Header, cx: &mut Context<DriveOut>) -> Option<SensorFrame> {
+        match self.backend.feedback() {
+            Ok(Some(mut f)) => {
+                f.header = Header {
+                    tick: header.tick,
+                    ..f.header
+                };
+                Some(f)
+            }
+            Ok(None) => None,
+            Err(e) => {
+                self.link_fault(e, cx);
+                None
+            }
+        }
+    }
+
+    fn publish_feedback(&self, f: &SensorFrame, cx: &mut Context<DriveOut>) {
+        let mut fb = DriveFeedback {
+            header: f.header.downstream(),
+            n_cables: f.n_cables,
+            state: self.limiter.state().wire(),
+            tension_n: f.tension_n,
+            cable_length_m: f.cable_length_m,
+            clamped_total: self.limiter.clamped(),
+            deadline_misses: cx.health().deadline_misses,
+            ..DriveFeedback::default()
+        };
+        if let Some(ls) = self.backend.link_stats() {
+            fb.link = DriveLinkKind::Ads.wire();
+            fb.plc_status = ls.plc_status;
+            fb.plc_heartbeat = ls.plc_heartbeat;
+            fb.read_rtt_us = ls.last_read_rtt_ns as f64 * 1e-3;
+            if self.wrote {
+                fb.write_rtt_us = ls.last_write_rtt_ns as f64 * 1e-3;
+            }
+            fb.link_overruns = ls.overruns;
+        }
+        cx.publish(DriveOut::Feedback(fb));
     }
 
     fn settle(&self, cx: &mut Context<DriveOut>) {
@@ -87,7 +192,8 @@ impl DriveioStage {
         }
     }
 
-    fn check_limits(&mut self, f: &SensorFrame, cx: &mut Context<DriveOut>) {
+    /// Checks the measured tensions; true when this frame latched a `TensionLimit`.
+    fn check_limits(&mut self, f: &SensorFrame, cx: &mut Context<DriveOut>) -> bool {
         let n = (f.n_cables as usize).min(f.tension_n.len());
         let worst = f.tension_n[..n]
             .iter()
@@ -99,11 +205,40 @@ impl DriveioStage {
                 if self.out_of_limits >= LIMIT_TICKS {
                     self.limiter.latch_fault();
                     cx.latch_fault(FaultKind::TensionLimit, t);
-                    self.command(cx);
+                    return true;
                 }
             }
             _ => self.out_of_limits = 0,
         }
+        false
+    }
+
+    /// The safe state at once: the command (safe or faulted) and `enable := FALSE`.
+    fn go_safe(&mut self, cx: &mut Context<DriveOut>) {
+        self.command(cx);
+        self.disable(cx);
+    }
+
+    /// One tick: feedback, limits, command, the report.
+    fn tick(&mut self, sp: &TensionSetpoint, cx: &mut Context<DriveOut>) {
+        let now = cx.now_ns();
+        if !cx.lockstep() && now.saturating_sub(sp.header.t_meas_ns) > cx.clock().period_ns() {
+            cx.count_deadline_misses(1);
+        }
+        if self.limiter.on_setpoint(sp, now).is_err() {
+            cx.count_rejected(1);
+        }
+        self.last_header = sp.header.downstream();
+        let fb = self.read_feedback(sp.header, cx);
+        let latched = fb.as_ref().is_some_and(|f| self.check_limits(f, cx));
+        self.command(cx);
+        if latched {
+            self.disable(cx);
+        }
+        if let Some(f) = fb {
+            self.publish_feedback(&f, cx);
+        }
+        cx.count_tick();
     }
 }
 
@@ -112,38 +247,19 @@ impl Stage for DriveioStage {
     type Out = DriveOut;
 
     fn start(&mut self, cx: &mut Context<DriveOut>) -> Result<(), StageError> {
-        // The drives hold the safe tensions from the start.
+        // The drives hold the safe tensions from the start, disabled.
         self.command(cx);
         Ok(())
     }
 
     fn step(&mut self, input: DriveIn, cx: &mut Context<DriveOut>) -> Result<(), StageError> {
-        let now = cx.now_ns();
         match input {
-            DriveIn::Setpoint(sp) => {
-                if !cx.lockstep()
-                    && now.saturating_sub(sp.header.t_meas_ns) > cx.clock().period_ns()
-                {
-                    cx.count_deadline_misses(1);
-                }
-                if self.limiter.on_setpoint(&sp, now).is_err() {
-                    cx.count_rejected(1);
-                }
-                self.last_header = sp.header.downstream();
-                self.command(cx);
-                cx.count_tick();
-            }
+            DriveIn::Setpoint(sp) => self.tick(&sp, cx),
             DriveIn::Sensors(f) => {
-                self.check_limits(&f, cx);
-                cx.publish(DriveOut::Feedback(DriveFeedback {
-                    header: f.header.downstream(),
-                    n_cables: f.n_cables,
-                    state: self.limiter.state().wire(),
-                    tension_n: f.tension_n,
-                    cable_length_m: f.cable_length_m,
-                    clamped_total: self.limiter.clamped(),
-                    deadline_misses: cx.health().deadline_misses,
-                }));
+                if self.check_limits(&f, cx) {
+                    self.go_safe(cx);
+                }
+                self.publish_feedback(&f, cx);
             }
         }
         self.settle(cx);
@@ -156,7 +272,7 @@ impl Stage for DriveioStage {
         let since_ms = self.limiter.since_setpoint_ns(now) as f64 * 1e-6;
         if self.limiter.check_watchdog(now) {
             cx.latch_fault(FaultKind::DriveWatchdog, since_ms);
-            self.command(cx);
+            self.go_safe(cx);
         }
         self.settle(cx);
         Ok(())
@@ -164,21 +280,28 @@ impl Stage for DriveioStage {
 
     fn on_command(&mut self, o: &Order, cx: &mut Context<DriveOut>) -> Result<(), StageError> {
         match o.command {
-            Command::Arm if !o.history => {
-                self.limiter.arm();
-                self.out_of_limits = 0;
-                cx.clear_fault();
-            }
+            Command::Arm if !o.history => match self.backend.recover() {
+                Ok(()) => {
+                    self.limiter.arm();
+                    self.out_of_limits = 0;
+                    cx.clear_fault();
+                }
+                Err(e) => {
+                    // The link is still broken: the Arm is refused, the drives stay safe.
+                    self.link_fault(e, cx);
+                    self.command(cx);
+                }
+            },
             Command::Arm => {
                 // Started into an armed set: the drives went safe when the predecessor
                 // died; that is a fault, and only an operator's re-arm clears it.
                 self.limiter.latch_fault();
                 cx.latch_fault(FaultKind::Restarted, 0.0);
-                self.command(cx);
+                self.go_safe(cx);
             }
             Command::Stop | Command::Standby => {
                 self.limiter.disarm();
-                self.command(cx);
+                self.go_safe(cx);
             }
             // A relayed fault: the drives follow tension, which holds.
             _ => {}
@@ -189,7 +312,7 @@ impl Stage for DriveioStage {
 
     fn stop(&mut self, cx: &mut Context<DriveOut>) {
         self.limiter.disarm();
-        self.command(cx);
+        self.go_safe(cx);
     }
 }
 
@@ -305,3 +428,7 @@ mod tests {
         Ok(())
     }
 }
+
+#[cfg(test)]
+#[path = "driveio_link_tests.rs"]
+mod link_tests;

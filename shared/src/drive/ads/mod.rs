@@ -9,7 +9,8 @@
 //! every symbol of the [`SymbolMap`] up, check its type and size against the map and
 //! the robot (N cables), and take a handle; any mismatch refuses the start, naming the
 //! symbol, the expected and the actual type, and the files. Each tick: one sum-write
-//! (setpoints, heartbeat + 1, enable) in [`DriveBackend::command`] and one sum-read
+//! (setpoints, heartbeat + 1, enable, and the tick if the map names it) in
+//! [`DriveBackend::command`] and one sum-read
 //! (tensions, cable lengths, status, PLC heartbeat) in [`DriveBackend::feedback`]: at
 //! most two round trips, each timed ([`LinkStats`]); slower than `link.overrun_us`
 //! counts as an overrun.
@@ -105,8 +106,8 @@ pub struct AdsBackend {
     map: SymbolMap,
     robot_file: String,
     n: usize,
-    /// Handles by `Role::ALL` order.
-    handles: [u32; 7],
+    /// Handles by `Role::ALL` order (0 for a role the map leaves out).
+    handles: [u32; Role::ALL.len()],
     read_set: ReadSet,
     read_names: [String; 4],
     scale: TensionScale,
@@ -168,7 +169,7 @@ pub(crate) fn open_checked(
         });
     }
     let mut checks = Vec::with_capacity(Role::ALL.len());
-    for r in Role::ALL {
+    for r in map.roles() {
         checks.push(link.check_symbol(map, r, n)?);
     }
     Ok((link, checks))
@@ -213,10 +214,7 @@ impl AdsBackend {
             link.release(handle_list);
             return Err(e);
         }
-        let mut handles = [0u32; 7];
-        for (h, c) in handles.iter_mut().zip(&checks) {
-            *h = c.handle.unwrap_or_default();
-        }
+        let handles = handles_by_role(&checks);
         let tension_elem = map.expected(Role::Tension, n).elem().size();
         let read_names = Role::READ.map(|r| map.name(r).to_string());
         Ok(Self {
@@ -225,7 +223,7 @@ impl AdsBackend {
             robot_file: robot.source.clone(),
             n,
             read_set: ReadSet {
-                handles: [handles[3], handles[4], handles[5], handles[6]],
+                handles: Role::READ.map(|r| handles[r.index()]),
                 n,
                 tension_elem,
             },
@@ -284,6 +282,10 @@ impl AdsBackend {
         .map(|_| ())
     }
 
+    fn handle(&self, r: Role) -> u32 {
+        self.handles[r.index()]
+    }
+
     fn sum_write(&mut self, cmd: &DriveCommand, enable: bool) -> Result<(), BackendError> {
         let n = self.n;
         if !all_finite(&cmd.tension_n[..n]) {
@@ -298,13 +300,17 @@ impl AdsBackend {
         let hb = self.heartbeat.wrapping_add(1);
         let hb_bytes = hb.to_le_bytes();
         let en = [u8::from(enable)];
+        let tick = cmd.header.tick.to_le_bytes();
         let g = index::RW_SYMVAL_BYHANDLE;
         let mut reqs = [
-            WriteRequest::new(g, self.handles[0], &sp),
-            WriteRequest::new(g, self.handles[1], &hb_bytes),
-            WriteRequest::new(g, self.handles[2], &en),
+            WriteRequest::new(g, self.handle(Role::Setpoint), &sp),
+            WriteRequest::new(g, self.handle(Role::Heartbeat), &hb_bytes),
+            WriteRequest::new(g, self.handle(Role::Enable), &en),
+            WriteRequest::new(g, self.handle(Role::Tick), &tick),
         ];
-        let ((), rtt) = self.link.call("sum-write", |d| d.write_multi(&mut reqs))?;
+        let used = if self.map.uses(Role::Tick) { 4 } else { 3 };
+        let reqs = &mut reqs[..used];
+        let ((), rtt) = self.link.call("sum-write", |d| d.write_multi(reqs))?;
         for (r, role) in reqs.iter().zip(Role::WRITTEN) {
             if let Err(e) = r.ensure() {
                 let e = link::classify("sum-write", e, rtt, self.link.timeout);
@@ -390,7 +396,7 @@ impl DriveBackend for AdsBackend {
 
     fn disable(&mut self) -> Result<(), BackendError> {
         self.stats.disable_attempts += 1;
-        let first = Self::write_disable(&self.link, self.handles[2]);
+        let first = Self::write_disable(&self.link, self.handle(Role::Enable));
         let res = match first {
             Ok(()) => Ok(()),
             // The link may be broken or carry a late answer: once more, on a fresh one.
@@ -401,7 +407,7 @@ impl DriveBackend for AdsBackend {
                     reason: chk.problem.unwrap_or_default(),
                 })?;
                 Self::write_disable(&l, h)?;
-                self.handles[2] = h;
+                self.handles[Role::Enable.index()] = h;
                 self.link = l;
                 Ok(())
             }),
@@ -422,15 +428,8 @@ impl DriveBackend for AdsBackend {
         if let Some(e) = mismatch(&self.map, &robot_file, self.n, &checks) {
             return Err(e);
         }
-        for (h, c) in self.handles.iter_mut().zip(&checks) {
-            *h = c.handle.unwrap_or_default();
-        }
-        self.read_set.handles = [
-            self.handles[3],
-            self.handles[4],
-            self.handles[5],
-            self.handles[6],
-        ];
+        self.handles = handles_by_role(&checks);
+        self.read_set.handles = Role::READ.map(|r| self.handles[r.index()]);
         self.link = link;
         self.watch = PlcWatch::new(self.map.link.plc_heartbeat_timeout_ms * 1_000_000);
         self.fault = None;
@@ -445,7 +444,17 @@ impl DriveBackend for AdsBackend {
 impl Drop for AdsBackend {
     fn drop(&mut self) {
         if self.disable().is_ok() {
-            self.link.release(self.handles);
+            let used: Vec<u32> = self.map.roles().map(|r| self.handle(r)).collect();
+            self.link.release(used);
         }
     }
+}
+
+/// The handles of `checks` by `Role::ALL` order (0 where there is none).
+fn handles_by_role(checks: &[SymbolCheck]) -> [u32; Role::ALL.len()] {
+    let mut h = [0u32; Role::ALL.len()];
+    for c in checks {
+        h[c.role.index()] = c.handle.unwrap_or_default();
+    }
+    h
 }

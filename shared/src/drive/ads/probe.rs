@@ -94,7 +94,7 @@ pub fn probe(target: &AdsTarget, map: &SymbolMap, robot: &Robot, reads: usize) -
             return r;
         }
     }
-    for role in Role::ALL {
+    for role in map.roles() {
         match link.check_symbol(map, role, n) {
             Ok(c) => r.symbols.push(c),
             Err(e) => {

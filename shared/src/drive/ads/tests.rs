@@ -16,6 +16,7 @@ const TN: &str = "GVL_Taut.tension_n";
 const LEN: &str = "GVL_Taut.cable_length_m";
 const ST: &str = "GVL_Taut.status";
 const PHB: &str = "GVL_Taut.plc_heartbeat";
+const TICK: &str = "GVL_Taut.tick";
 
 /// A map with generous timing, so that a busy machine never trips it by accident.
 fn map() -> SymbolMap {
@@ -36,7 +37,7 @@ fn robot() -> Robot {
 /// The fake PLC with every variable of `m` for `n` cables, at their right types.
 fn plc(m: &SymbolMap, n: usize) -> AdsServer {
     let s = AdsServer::loopback(&[]).unwrap_or_else(|e| panic!("fake PLC: {e}"));
-    for r in Role::ALL {
+    for r in m.roles() {
         s.set_type(m.name(r), m.expected(r, n));
     }
     s.set_f64s(TN, &[10.0, 11.0, 12.0, 13.0, 14.0, 15.0]);
@@ -89,16 +90,32 @@ fn symbols_resolve_and_each_tick_is_one_sum_write_and_one_sum_read() {
     assert_eq!(s.f64s(SP), Some(vec![20.0, 21.0, 22.0, 23.0, 24.0, 25.0]));
     assert_eq!(s.u32(HB), Some(3), "the heartbeat counts every tick");
     assert_eq!(s.bool(EN), Some(true));
+    assert_eq!(s.u64(TICK), Some(3), "the tick of the setpoints");
     let st = s.stats();
     assert_eq!(
         (st.sum_writes, st.sum_reads),
         (3, 3),
         "one sum-write and one sum-read a tick"
     );
-    assert_eq!(st.var_writes, 9);
+    assert_eq!(st.var_writes, 12, "setpoints, heartbeat, enable, tick");
     let ls = b.link_stats().unwrap_or_default();
     assert_eq!(ls.calls, 6);
     assert!(ls.last_read_rtt_ns > 0 && ls.last_write_rtt_ns > 0);
+}
+
+#[test]
+fn a_map_without_the_tick_writes_three_variables_and_needs_no_tick_symbol() {
+    let mut m = map();
+    m.write.tick = String::new();
+    let s = plc(&m, 6);
+    assert_eq!(s.raw(TICK), None, "the PLC has no tick variable");
+    let mut b = connect(&s, &m);
+    b.command(&cmd(7, DriveState::Armed, 20.0))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.stats().var_writes, 3);
+    assert_eq!(s.u32(HB), Some(1));
+    drop(b);
+    assert_eq!(s.stats().handles_released, 7);
 }
 
 #[test]
@@ -121,7 +138,7 @@ fn enable_is_true_only_while_armed_and_false_after_an_ordered_stop_and_on_drop()
     drop(b);
     assert_eq!(s.bool(EN), Some(false), "Drop disables");
     assert_eq!(s.writes_of(EN), before + 1);
-    assert_eq!(s.stats().handles_released, 7, "Drop releases every handle");
+    assert_eq!(s.stats().handles_released, 8, "Drop releases every handle");
 }
 
 #[test]
@@ -424,7 +441,7 @@ fn the_probe_checks_every_symbol_and_reads_a_thousand_times_without_writing() {
     s.set_u32(PHB, 41);
     let r = probe(&target(&s), &m, &robot(), 1000);
     assert!(r.ok(), "{:?}", r.failure);
-    assert_eq!(r.symbols.len(), 7);
+    assert_eq!(r.symbols.len(), 8);
     assert_eq!(r.reads, 1000);
     assert_eq!(r.tension_n, vec![10.0, 11.0, 12.0, 13.0, 14.0, 15.0]);
     assert_eq!(r.plc_heartbeat, Some(41));
@@ -437,7 +454,7 @@ fn the_probe_checks_every_symbol_and_reads_a_thousand_times_without_writing() {
         st.write_commands, st.handles_released,
         "its only writes release handles"
     );
-    assert_eq!(st.handles_released, 7);
+    assert_eq!(st.handles_released, 8);
     assert_eq!(st.sum_reads, 1000);
 }
 

@@ -12,7 +12,11 @@
 //! Threads: one accepts connections, one serves each connection. The owner (a test,
 //! the simulator's periodic loop) only takes the state's lock for a copy in or out and
 //! never blocks on a client; [`AdsServer::wait_write`] is there for a loop that wants
-//! to wait for a client's write, with a timeout.
+//! to wait for a client's write, with a timeout, and [`AdsServer::write_events`] for a
+//! loop that waits on file descriptors (an eventfd, signalled once per request that
+//! wrote a variable). [`AdsServer::snapshot`] and [`AdsServer::set_many`] copy several
+//! variables out or in under one lock, so a whole sum-write or a whole frame is seen
+//! at once, never half of one.
 
 pub mod service;
 #[cfg(test)]
@@ -23,8 +27,9 @@ use service::{Answer, State, AMS_HEADER_LEN};
 pub use service::{Fault, ServerStats};
 use std::io::{self, Read, Write};
 use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
+use std::os::fd::OwnedFd;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, OnceLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -42,6 +47,8 @@ struct Shared {
     stop: AtomicBool,
     /// Open connections by id, to close them on a fault or at the end.
     conns: Mutex<Vec<(u64, TcpStream)>>,
+    /// Signalled (+1) after every request that wrote a variable, once asked for.
+    events: OnceLock<OwnedFd>,
 }
 
 impl Shared {
@@ -51,6 +58,14 @@ impl Shared {
     }
     fn conns(&self) -> MutexGuard<'_, Vec<(u64, TcpStream)>> {
         self.conns.lock().unwrap_or_else(|p| p.into_inner())
+    }
+    /// Tells the owner's loop that variables were written (never blocks: a full
+    /// counter is already a wake-up).
+    fn signal_written(&self) {
+        self.written.notify_all();
+        if let Some(fd) = self.events.get() {
+            let _ = rustix::io::write(fd, &1u64.to_ne_bytes());
+        }
     }
 }
 
@@ -80,6 +95,7 @@ impl AdsServer {
             written: Condvar::new(),
             stop: AtomicBool::new(false),
             conns: Mutex::new(Vec::new()),
+            events: OnceLock::new(),
         });
         let sh = Arc::clone(&shared);
         let accept = std::thread::Builder::new()
@@ -206,6 +222,55 @@ impl AdsServer {
         self.raw(name).filter(|b| b.len() == 1).map(|b| b[0] != 0)
     }
 
+    /// Variable `name` as a ULINT.
+    pub fn u64(&self, name: &str) -> Option<u64> {
+        self.raw(name)
+            .and_then(|b| <[u8; 8]>::try_from(b.as_slice()).ok())
+            .map(u64::from_le_bytes)
+    }
+
+    /// The raw bytes of every variable of `names` (`None` for an unknown one) and the
+    /// write count, all under one lock: one consistent picture, never half a sum-write.
+    pub fn snapshot(&self, names: &[&str]) -> (u64, Vec<Option<Vec<u8>>>) {
+        let st = self.shared.lock();
+        let vals = names
+            .iter()
+            .map(|n| st.var(n).map(|v| v.data.clone()))
+            .collect();
+        (st.write_seq, vals)
+    }
+
+    /// Sets several variables under one lock (the PLC's side: a client reads all of them
+    /// from the same cycle). Returns the names that are unknown or of another size; the
+    /// others are set.
+    pub fn set_many(&self, vals: &[(&str, &[u8])]) -> Vec<String> {
+        let mut st = self.shared.lock();
+        let mut bad = Vec::new();
+        for (name, bytes) in vals {
+            match st.var_mut(name) {
+                Some(v) if v.data.len() == bytes.len() => v.data.copy_from_slice(bytes),
+                _ => bad.push((*name).to_string()),
+            }
+        }
+        bad
+    }
+
+    /// A file descriptor that becomes readable after every request that wrote a
+    /// variable (an eventfd: reading it clears it), for a loop that waits on file
+    /// descriptors. Each call returns a new descriptor of the same eventfd.
+    pub fn write_events(&self) -> io::Result<OwnedFd> {
+        use rustix::event::{eventfd, EventfdFlags};
+        if self.shared.events.get().is_none() {
+            let fd = eventfd(0, EventfdFlags::NONBLOCK | EventfdFlags::CLOEXEC)?;
+            // Another thread may have set it first: then that one is used.
+            let _ = self.shared.events.set(fd);
+        }
+        match self.shared.events.get() {
+            Some(fd) => fd.try_clone(),
+            None => Err(io::Error::other("the write eventfd could not be kept")),
+        }
+    }
+
     /// The count of variable writes so far (a sequence number for [`Self::wait_write`]).
     pub fn write_seq(&self) -> u64 {
         self.shared.lock().write_seq
@@ -302,7 +367,7 @@ fn serve_connection(mut s: TcpStream, sh: &Arc<Shared>) {
             (a, (st.write_seq != before).then_some(()))
         };
         if seq.is_some() {
-            sh.written.notify_all();
+            sh.signal_written();
         }
         match answer {
             Answer::Drop => break,
