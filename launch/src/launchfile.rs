@@ -24,7 +24,7 @@
 //! `taut-<role>`, else its name `<role>`; else it has none (a helper process).
 //!
 //! **Placeholders** in `args`: `{robot}`, `{law}`, `{trajectory}`, `{gains}`, `{rate}`,
-//! `{log}` (values); `{lockstep}` (→ `--lockstep` or dropped); and the run's files for
+//! `{log}`, `{drives}` (values); `{lockstep}` (→ `--lockstep` or dropped); and the run's files for
 //! the logger's MCAP attachments, `{robot_attach}`, `{gains_attach}`, `{launch_attach}`,
 //! `{trajectory_attach}`, each → `NAME=PATH` after an `--attach` argument, or
 //! `--attach=NAME=PATH` standing alone (`PATH` may be `builtin:lab-6c3d`, `builtin:sim`,
@@ -70,6 +70,9 @@ pub struct RunDefaults {
     pub rate_hz: f64,
     /// Lockstep mode (the sim waits for each tick's command). Default false.
     pub lockstep: bool,
+    /// driveio's drives: `sim` (the simulator's topics) or `ads:HOST/NET.ID:PORT` (a
+    /// TwinCAT PLC, or the simulator serving ADS on this machine). Default sim.
+    pub drives: String,
     /// How long every process has to report ready, s. Default 20.
     pub ready_timeout_s: f64,
     /// How long a process has to exit after SIGTERM before it is killed, s. Default 3.
@@ -86,6 +89,7 @@ impl Default for RunDefaults {
             world: "lab".into(),
             rate_hz: 1000.0,
             lockstep: false,
+            drives: "sim".into(),
             ready_timeout_s: 20.0,
             stop_grace_s: 3.0,
         }
@@ -257,7 +261,7 @@ impl ProcessSpec {
 }
 
 /// The placeholders a launch file may use.
-pub const PLACEHOLDERS: [&str; 12] = [
+pub const PLACEHOLDERS: [&str; 13] = [
     "{robot}",
     "{law}",
     "{trajectory}",
@@ -266,6 +270,7 @@ pub const PLACEHOLDERS: [&str; 12] = [
     "{rate}",
     "{log}",
     "{lockstep}",
+    "{drives}",
     "{robot_attach}",
     "{gains_attach}",
     "{launch_attach}",
@@ -451,6 +456,8 @@ pub struct Vars {
     pub rate: String,
     pub log: String,
     pub lockstep: bool,
+    /// The drive spec (`sim` or `ads:...`).
+    pub drives: String,
     pub attach: Attachments,
 }
 
@@ -467,6 +474,7 @@ impl Vars {
             "{rate}" => Some(self.rate.clone()),
             "{log}" => Some(self.log.clone()),
             "{lockstep}" => Some(if self.lockstep { "--lockstep" } else { "" }.to_string()),
+            "{drives}" => Some(self.drives.clone()),
             "{robot_attach}" => att("robot", &self.attach.robot),
             "{gains_attach}" => att("gains", &self.attach.gains),
             "{launch_attach}" => att("launch", &self.attach.launch),

@@ -124,6 +124,7 @@ fn vars() -> Vars {
         rate: "500".into(),
         log: "x.mcap".into(),
         lockstep: false,
+        drives: "sim".into(),
         attach: Attachments {
             robot: Some("builtin:lab-6c3d".into()),
             gains: Some("builtin:sim".into()),

@@ -48,6 +48,11 @@ pub struct UpArgs {
     /// Robot file (overrides the launch file).
     #[arg(long)]
     pub robot: Option<PathBuf>,
+    /// driveio's drives: `sim` (the simulator's topics) or `ads:HOST/NET.ID:PORT`, e.g.
+    /// `ads:127.0.0.1/5.80.201.232.1.1:851` for the simulator serving ADS (overrides the
+    /// launch file).
+    #[arg(long)]
+    pub drives: Option<String>,
     /// Lockstep: the sim advances only when each tick's drive command has arrived;
     /// deterministic and as fast as the chain allows.
     #[arg(long)]
@@ -130,6 +135,10 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         None => run.rate_hz,
     };
     let duration = a.duration.map(parse_duration).transpose()?;
+    let drives = a.drives.clone().unwrap_or_else(|| run.drives.clone());
+    drives
+        .parse::<taut::drive::spec::DriveSpec>()
+        .context("--drives")?;
     let robot_path = a
         .robot
         .clone()
@@ -175,6 +184,7 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         rate: format!("{rate_hz}"),
         log: log.display().to_string(),
         lockstep: a.lockstep || run.lockstep,
+        drives,
         attach,
     };
     Ok(Plan {

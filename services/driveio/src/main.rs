@@ -1,12 +1,19 @@
 //! taut-driveio: the last, independent check before the drives: clamp, rate limit,
 //! watchdog, arming.
 //!
-//! Its logic is [`taut::stages::driveio`]; the drives are the simulator's
-//! (`drive/command` out, `sim/sensors` in).
+//! Its logic is [`taut::stages::driveio`]; its drives are chosen by `--drives`: the
+//! simulator's topics (`sim`, the default: `drive/command` out, `sim/sensors` in) or a
+//! TwinCAT PLC over ADS (`ads:HOST/NET.ID:PORT`, with the symbol map of
+//! `--drives-map`), which it connects to and checks before it reports ready.
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use taut::drive::{DriveLimiter, DriveSettings};
+use std::path::PathBuf;
+use std::time::Duration;
+use taut::drive::ads::AdsBackend;
+use taut::drive::spec::DriveSpec;
+use taut::drive::symbols::SymbolMap;
+use taut::drive::{DriveBackend, DriveLimiter, DriveSettings, SimTopics};
 use taut::kinematics::structure_matrix;
 use taut::node::{NodeBuilder, Ports};
 use taut::service::CommonArgs;
@@ -28,6 +35,38 @@ struct Args {
     /// state and a latched fault (lockstep: 1 s). Default: `taut::timing`'s 50.
     #[arg(long, default_value_t = timing::DRIVE_WATCHDOG_PERIODS)]
     watchdog_periods: u64,
+    /// The drives: `sim` (the simulator's topics) or `ads:HOST[:TCP_PORT]/NET.ID:AMS_PORT`
+    /// (a TwinCAT PLC, or the simulator serving ADS). Default sim.
+    #[arg(long, default_value = "sim")]
+    drives: String,
+    /// Symbol map of an ADS target (TOML). Default: the built-in names of
+    /// launch/twincat/symbols.toml.
+    #[arg(long)]
+    drives_map: Option<PathBuf>,
+}
+
+/// How long an ADS target may stay unreachable at start (it may still be starting).
+const CONNECT_WITHIN: Duration = Duration::from_secs(5);
+
+/// The backend `--drives` names, connected and checked.
+fn backend(
+    spec: &DriveSpec,
+    a: &Args,
+    robot: &taut::robot::Robot,
+) -> Result<Box<dyn DriveBackend>> {
+    Ok(match spec {
+        DriveSpec::Sim => Box::new(SimTopics),
+        DriveSpec::Ads(t) => {
+            let map = match &a.drives_map {
+                Some(p) => SymbolMap::load(p)?,
+                None => SymbolMap::default(),
+            };
+            let b = AdsBackend::connect_within(t, &map, robot, CONNECT_WITHIN)
+                .with_context(|| format!("connecting to the drives at {t}"))?;
+            eprintln!("driveio: drives at {t}, symbols of {} checked", map.source);
+            Box::new(b)
+        }
+    })
 }
 
 fn main() -> Result<()> {
@@ -53,14 +92,20 @@ fn main() -> Result<()> {
         &robot.gravity_load(),
     );
     let limiter = DriveLimiter::new(s, &hold.tension_n[..n]);
-    let mut stage = DriveioStage::new(limiter, robot.f_min_n, robot.f_max_n);
+    let spec: DriveSpec = args.drives.parse().context("--drives")?;
+    let backend = backend(&spec, &args, &robot)?;
+    let on_topics = spec == DriveSpec::Sim;
+    let mut stage = DriveioStage::with_backend(limiter, backend, robot.f_min_n, robot.f_max_n);
 
     let node = NodeBuilder::new("driveio")
         .create()
         .context("starting the node")?;
-    let ports = Ports::new()
-        .input(&node, &topics::TENSION, DriveIn::Setpoint)?
-        .input(&node, &topics::SIM_SENSORS, DriveIn::Sensors)?
+    let mut ports = Ports::new().input(&node, &topics::TENSION, DriveIn::Setpoint)?;
+    if on_topics {
+        // Over ADS the measurements come with each tick's sum-read instead.
+        ports = ports.input(&node, &topics::SIM_SENSORS, DriveIn::Sensors)?;
+    }
+    let ports = ports
         .output(&node, &topics::DRIVE_COMMAND, |o| match o {
             DriveOut::Command(c) => Some(*c),
             DriveOut::Feedback(_) => None,

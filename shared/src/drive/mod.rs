@@ -16,6 +16,7 @@
 pub mod ads;
 pub mod ads_server;
 pub mod plc_type;
+pub mod sim_plc;
 pub mod spec;
 pub mod symbols;
 

@@ -14,7 +14,14 @@
 //!
 //! Each frame is the camera (`camera`), the force sensors and encoders
 //! (`sim/sensors`) and the true state (`sim/truth`).
+//!
+//! **Drives over ADS** ([`SimStage::with_ads`]): the sim serves its drives as a PLC
+//! ([`SimPlc`]); each step takes the setpoints (and their tick) driveio wrote over ADS
+//! instead of the `drive/command` record, and each frame's tensions and cable lengths
+//! go to the PLC variables driveio reads. In lockstep the record's arrival still
+//! triggers the step: driveio publishes it after its sum-write has been answered.
 
+use crate::drive::sim_plc::{AdsFault, SimPlc};
 use crate::msg::{
     all_finite, CameraFrame, Command, DriveCommand, Header, NodeState, SensorFrame, Truth,
     MAX_CABLES,
@@ -128,6 +135,10 @@ pub struct SimStage {
     /// The newest drive command received.
     latest: Option<DriveCommand>,
     timer: Option<SimClock>,
+    /// The drives served over ADS, if so.
+    ads: Option<SimPlc>,
+    /// Fault injection: this fault at this armed tick.
+    ads_fault: Option<(u64, AdsFault)>,
 }
 
 impl SimStage {
@@ -145,7 +156,22 @@ impl SimStage {
             armed_at: None,
             latest: None,
             timer: None,
+            ads: None,
+            ads_fault: None,
         }
+    }
+
+    /// The same stage with its drives served over ADS by `plc`; `fault`: inject this at
+    /// this armed tick.
+    pub fn with_ads(mut self, plc: SimPlc, fault: Option<(u64, AdsFault)>) -> Self {
+        self.ads = Some(plc);
+        self.ads_fault = fault;
+        self
+    }
+
+    /// The drives served over ADS, if so.
+    pub fn ads(&self) -> Option<&SimPlc> {
+        self.ads.as_ref()
     }
 
     /// Publishes frame `self.k` and moves to the next tick.
@@ -174,6 +200,9 @@ impl SimStage {
         s.n_cables = n as u32;
         s.tension_n[..n].copy_from_slice(&self.plant.measured_tensions_n()[..n]);
         s.cable_length_m[..n].copy_from_slice(&self.plant.cable_lengths_m()[..n]);
+        if let Some(p) = &self.ads {
+            p.publish(&s);
+        }
         cx.publish(SimOut::Sensors(s));
         let (p, v) = self.plant.truth();
         cx.publish(SimOut::Truth(Truth {
@@ -188,6 +217,9 @@ impl SimStage {
     /// published tick if it came (else the setpoints hold and it counts as a miss).
     fn advance(&mut self, cx: &mut Context<SimOut>) {
         let want = self.k.saturating_sub(1);
+        if let Some(p) = &self.ads {
+            self.latest = p.command();
+        }
         match self.latest.take() {
             Some(c) if c.header.tick == want && all_finite(&c.tension_n) => {
                 let n = self.setpoints.len();
@@ -199,6 +231,12 @@ impl SimStage {
         cx.count_tick();
         let a = self.armed.map_or(1, |a| a + 1);
         self.armed = Some(a);
+        if let (Some(p), Some((at, f))) = (&self.ads, self.ads_fault) {
+            if a == at {
+                eprintln!("sim: injecting the ADS fault {f:?} at armed tick {a} (tick {})", self.k);
+                p.inject(f);
+            }
+        }
         self.publish(cx);
         if self
             .opts

@@ -198,6 +198,26 @@ pub(crate) fn mismatch(
 }
 
 impl AdsBackend {
+    /// [`Self::connect`], tried again every 50 ms while the target is unreachable (a
+    /// PLC, or the simulator serving ADS, still starting), for at most `within`. Any
+    /// other refusal is returned at once.
+    pub fn connect_within(
+        target: &AdsTarget,
+        map: &SymbolMap,
+        robot: &Robot,
+        within: std::time::Duration,
+    ) -> Result<Self, BackendError> {
+        let until = std::time::Instant::now() + within;
+        loop {
+            match Self::connect(target, map, robot) {
+                Err(BackendError::Unreachable { .. }) if std::time::Instant::now() < until => {
+                    std::thread::sleep(std::time::Duration::from_millis(50));
+                }
+                other => return other,
+            }
+        }
+    }
+
     /// Connects to `target`, checks the PLC and every symbol of `map` against `robot`,
     /// and takes the handles. Nothing is written.
     pub fn connect(
