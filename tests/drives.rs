@@ -1,11 +1,15 @@
-//! `taut drives probe` as a user runs it: the real binary against the project's fake
-//! ADS server (started in this test process, on the loopback).
+//! The ADS drive backend as a user runs it: `taut drives probe` (the real binary
+//! against the project's fake ADS server, started in this test process, on the
+//! loopback), and `taut up --drives ads:...`: the whole process set with driveio
+//! talking ADS to the simulator serving its drives (`taut-sim --drives`), real time.
 
 use serde_json::Value;
 use taut::drive::ads_server::{AdsServer, Fault};
 use taut::drive::plc_type::{Elem, PlcType};
 use taut::drive::symbols::{Role, SymbolMap};
-use taut_tests::{run_taut, Scratch, TautRun};
+use taut::msg::{Command, DriveLinkKind, DriveState};
+use taut::topics;
+use taut_tests::{launch_file, run_taut, run_to_end, Ended, Scratch, TautRun};
 
 /// A fake PLC with the default symbols for the lab robot's 6 cables.
 fn fake_plc() -> AdsServer {
@@ -107,4 +111,194 @@ fn probe_fails_with_the_reason_when_unreachable_without_route_or_not_running() {
         !r.status.success() && r.stderr.contains("six numbers"),
         "{r}"
     );
+}
+
+/// A drive spec for the simulator serving ADS on a free loopback port.
+fn sim_ads_spec() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap_or_else(|e| panic!("no free port: {e}"));
+    format!("ads:127.0.0.1:{port}/5.80.201.232.1.1:851")
+}
+
+/// The shipped launch file with extra arguments for the sim.
+fn sim_launch(dir: &Scratch, extra: &str) -> String {
+    let args = format!(
+        "[\"--robot\", \"{{robot}}\", \"--rate\", \"{{rate}}\", \"{{lockstep}}\", \"--world\", \
+         \"{{world}}\", \"--drives\", \"{{drives}}\", {extra}]"
+    );
+    launch_file(&dir.dir, &[("sim", "args", &args)], "").unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The sim's output file of a run.
+fn sim_output(end: &Ended) -> String {
+    let log = end.log_path.with_extension("sim.log");
+    std::fs::read_to_string(&log).unwrap_or_else(|e| panic!("{}: {e}", log.display()))
+}
+
+/// What the sim's ADS server says taut left `enable` at: (value at the end, the tick
+/// it first fell from TRUE to FALSE).
+fn enable_at_end(sim: &str) -> (Option<bool>, Option<u64>) {
+    let Some(line) = sim.lines().find(|l| l.contains("ADS enable at the end")) else {
+        return (None, None);
+    };
+    let value = line
+        .contains("at the end: FALSE")
+        .then_some(false)
+        .or(line.contains("at the end: TRUE").then_some(true));
+    let fell = line
+        .split("first fell to FALSE: at tick ")
+        .nth(1)
+        .and_then(|t| t.trim_end_matches(')').trim().parse().ok());
+    (value, fell)
+}
+
+/// Guarantee: `taut up --drives ads:...` runs the whole set in real time with driveio
+/// talking ADS to the simulator: it completes (exit 0), every tick driveio handled
+/// (every drive command before the stop) has a `drive/feedback` from the ADS backend
+/// with both round trips measured (one sum-read, one sum-write), the sim's drives moved
+/// the platform (it tracks: RMSE finite and bounded by the robot's workspace), and the
+/// sim's server saw `enable` TRUE while armed and FALSE at the end. Figures printed:
+/// the ADS round trips p50/p99 per tick (read, write) from the log.
+#[test]
+fn a_real_time_run_over_ads_against_the_sim_completes_with_every_tick_over_the_link() {
+    let spec = sim_ads_spec();
+    let end = run_to_end("ads-rt", &["--drives", &spec, "--duration", "3"], |_| Ok(()))
+        .unwrap_or_else(|e| panic!("{e}"));
+    end.succeeded().unwrap_or_else(|e| panic!("{e}"));
+    let log = end.log().unwrap_or_else(|e| panic!("{e}"));
+    let fb = log.samples(&topics::DRIVE_FEEDBACK);
+    assert!(fb.len() >= 1000, "only {} drive/feedback samples", fb.len());
+    let by_tick = log.first_per_tick(&topics::DRIVE_FEEDBACK);
+    let mut reads = Vec::new();
+    let mut writes = Vec::new();
+    let commands = log.samples(&topics::DRIVE_COMMAND);
+    let armed: Vec<u64> = commands
+        .iter()
+        .filter(|c| c.sample.state() == Ok(DriveState::Armed))
+        .map(|c| c.sample.header.tick)
+        .collect();
+    assert!(armed.len() >= 1000, "only {} armed drive commands", armed.len());
+    for k in &armed {
+        let f = by_tick
+            .get(k)
+            .unwrap_or_else(|| panic!("no drive/feedback for the armed tick {k}"));
+        assert_eq!(f.link(), Ok(DriveLinkKind::Ads), "tick {k}");
+        assert!(
+            f.read_rtt_us > 0.0 && f.write_rtt_us > 0.0,
+            "tick {k}: round trips {} / {} µs",
+            f.read_rtt_us,
+            f.write_rtt_us
+        );
+        reads.push(f.read_rtt_us);
+        writes.push(f.write_rtt_us);
+    }
+    let rmse = taut_tests::axes(&end.json["rmse_mm"]).unwrap_or_else(|| panic!("{}", end.run));
+    assert!(rmse.iter().all(|e| e.is_finite() && *e < 50.0), "rmse {rmse:?}");
+    let (value, fell) = enable_at_end(&sim_output(&end));
+    assert_eq!(value, Some(false), "enable at the end:\n{}", sim_output(&end));
+    assert!(fell.is_some(), "enable never went TRUE then FALSE");
+    let pct = |v: &mut Vec<f64>, q: f64| {
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * q) as usize]
+    };
+    eprintln!(
+        "ADS per tick, {} ticks: sum-read p50 {:.0} p99 {:.0} µs, sum-write p50 {:.0} p99 {:.0} µs, \
+         overruns {}, rmse {rmse:?} mm, latency {}",
+        armed.len(),
+        pct(&mut reads, 0.5),
+        pct(&mut reads, 0.99),
+        pct(&mut writes, 0.5),
+        pct(&mut writes, 0.99),
+        fb.last().map_or(0, |f| f.sample.link_overruns),
+        end.json["latency_us"]
+    );
+}
+
+/// The tick of the launcher's first Stop command in the log.
+fn stop_tick(end: &Ended) -> Option<u64> {
+    let log = end.log().ok()?;
+    log.samples(&topics::SYSTEM_COMMAND)
+        .iter()
+        .find(|c| c.sample.command() == Ok(Command::Stop))
+        .map(|c| c.sample.header.tick.max(c.sample.at_tick))
+}
+
+/// Guarantee: when the ADS server stalls (an answer 500 ms late, far past the link's
+/// 10 ms timeout) or drops every connection mid-run, driveio latches `DriveLink` with
+/// the error's code (2 timed out, 1 the link broke), the run ends non-zero with the
+/// fault at the top of its summary, and the server saw `enable` fall to FALSE after the
+/// fault and before the launcher's ordered stop: driveio wrote it on the fault path (on
+/// a fresh connection), not only when the set stopped. No drive command after the
+/// fault is Armed. A regression: a stall that only slows the loop, a fault that is not
+/// latched, or drives left enabled until shutdown.
+#[test]
+fn a_stalled_or_dropped_ads_server_latches_drive_link_and_enable_goes_false_at_once() {
+    for (fault, code) in [("stall", 2), ("drop", 1)] {
+        let dir = Scratch::new(&format!("ads-{fault}-launch")).unwrap_or_else(|e| panic!("{e}"));
+        let launch = sim_launch(
+            &dir,
+            &format!("\"--ads-fault\", \"{fault}\", \"--ads-fault-at\", \"1.0\""),
+        );
+        let spec = sim_ads_spec();
+        let end = run_to_end(
+            &format!("ads-{fault}"),
+            &[&launch, "--drives", &spec, "--duration", "4"],
+            |_| Ok(()),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        end.faulted("driveio", &format!("drive link failed (code {code})"))
+            .unwrap_or_else(|e| panic!("{fault}: {e}"));
+        let sim = sim_output(&end);
+        assert!(sim.contains("injecting the ADS fault"), "{fault}: {sim}");
+        let fault_tick = end.json["faults"][0]["tick"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{fault}: no fault tick: {}", end.json));
+        let (value, fell) = enable_at_end(&sim);
+        assert_eq!(value, Some(false), "{fault}: {sim}");
+        let fell = fell.unwrap_or_else(|| panic!("{fault}: enable never fell: {sim}"));
+        let stop = stop_tick(&end).unwrap_or(u64::MAX);
+        assert!(
+            fell >= fault_tick && fell < stop,
+            "{fault}: enable fell at tick {fell}, the fault at {fault_tick}, the stop at {stop}"
+        );
+        let log = end.log().unwrap_or_else(|e| panic!("{e}"));
+        let armed_after = log
+            .samples(&topics::DRIVE_COMMAND)
+            .iter()
+            .filter(|c| c.sample.header.tick > fault_tick)
+            .filter(|c| c.sample.state() == Ok(DriveState::Armed))
+            .count();
+        assert_eq!(armed_after, 0, "{fault}: armed drive commands after the fault");
+        eprintln!("{fault}: DriveLink at tick {fault_tick}, enable FALSE seen at tick {fell}, stop at {stop}");
+    }
+}
+
+/// Guarantee: a PLC variable of the wrong type (the sim serves `setpoint_n` as
+/// ARRAY [1..6] OF REAL) refuses the start: `taut up` exits non-zero before the Arm,
+/// and the error names the symbol, the expected and the actual type, and the map file.
+/// No setpoint was ever written.
+#[test]
+fn a_mistyped_plc_symbol_refuses_the_start_naming_symbol_types_and_file() {
+    let dir = Scratch::new("ads-mistype-launch").unwrap_or_else(|e| panic!("{e}"));
+    let launch = sim_launch(
+        &dir,
+        "\"--ads-mistype\", \"GVL_Taut.setpoint_n=ARRAY [1..6] OF REAL\"",
+    );
+    let spec = sim_ads_spec();
+    let end = run_to_end("ads-mistype", &[&launch, "--drives", &spec], |_| Ok(()))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(!end.run.status.success(), "started:\n{}", end.run);
+    let said = end.run.to_string();
+    for want in [
+        "GVL_Taut.setpoint_n",
+        "expected ARRAY [1..6] OF LREAL",
+        "ARRAY [1..6] OF REAL",
+        "<built-in symbol map>",
+    ] {
+        assert!(said.contains(want), "`{want}` missing:\n{said}");
+    }
+    let (_, fell) = enable_at_end(&sim_output(&end));
+    assert_eq!(fell, None, "enable was never TRUE");
 }

@@ -249,6 +249,17 @@ pub fn format_summary(s: &Summary) -> String {
             w!("  {hop:<16}{}", pct(p));
         }
     }
+    if let Some(l) = &s.drive_link {
+        let p = |v: &Option<taut::stats::Percentiles>| v.as_ref().map_or("-".into(), pct);
+        w!(
+            "drive link     {} over {} ticks, overruns {}",
+            l.kind,
+            l.ticks,
+            l.overruns
+        );
+        w!("  sum-read µs   {}", p(&l.read_rtt_us));
+        w!("  sum-write µs  {}", p(&l.write_rtt_us));
+    }
     w!("topic             samples  missing  gaps  dup  resets  publishers");
     for (t, q) in &s.seq {
         w!(

@@ -13,12 +13,14 @@
 //!   `health.deadline_misses` per node.
 //! - Latency (µs, [`taut::stats`]): end to end and per hop ([`RunLog::chain_latency`]).
 //! - Sequence gaps per topic and publisher ([`RunLog::sequences`]).
+//! - The drive link (ADS drives only): the round trips of each tick's sum-read and
+//!   sum-write (`drive/feedback`, µs) and the overruns counted.
 
 use std::collections::{BTreeMap, BTreeSet};
 
 use serde::Serialize;
 use taut::mcaplog::RUN_METADATA;
-use taut::msg::{FaultKind, TensionStatus, MAX_CABLES};
+use taut::msg::{DriveLinkKind, FaultKind, TensionStatus, MAX_CABLES};
 use taut::runlog::{RunLog, SeqStats, TrackPoint};
 use taut::stats::{percentiles_us, Percentiles};
 use taut::topics;
@@ -65,6 +67,22 @@ pub struct Fault {
     pub value: f64,
     /// A person's words, e.g. "drive watchdog: no setpoint for 52 ms".
     pub reason: String,
+}
+
+/// driveio's link to its drives, when it is an ADS link (from `drive/feedback`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DriveLink {
+    /// `ads`.
+    pub kind: String,
+    /// Ticks whose feedback came over the link.
+    pub ticks: u64,
+    /// Round trip of each tick's sum-read (the feedback), µs.
+    pub read_rtt_us: Option<Percentiles>,
+    /// Round trip of each tick's sum-write (the command), µs; ticks without one (a
+    /// latched link fault) left out.
+    pub write_rtt_us: Option<Percentiles>,
+    /// Calls slower than the link's overrun budget, the last count.
+    pub overruns: u64,
 }
 
 /// A file stored in the log.
@@ -119,6 +137,8 @@ pub struct Summary {
     pub latency_us: Option<Percentiles>,
     /// Per hop, µs.
     pub latency_hops_us: BTreeMap<String, Percentiles>,
+    /// The ADS drive link's figures; `None` for the simulator's topics.
+    pub drive_link: Option<DriveLink>,
     /// Missing samples per topic.
     pub seq_gaps: BTreeMap<String, u64>,
     /// Sequence details per topic.
@@ -200,6 +220,7 @@ pub fn summarize(log: &RunLog) -> anyhow::Result<Summary> {
             .iter()
             .filter_map(|(name, v)| Some((name.clone(), percentiles_us(v)?)))
             .collect(),
+        drive_link: drive_link(log),
         seq_gaps: seq.iter().map(|(k, s)| (k.clone(), s.missing)).collect(),
         seq,
         messages: log.messages.clone(),
@@ -220,6 +241,28 @@ fn faults(log: &RunLog) -> Vec<Fault> {
             reason: f.describe(),
         })
         .collect()
+}
+
+fn drive_link(log: &RunLog) -> Option<DriveLink> {
+    let ads: Vec<_> = log
+        .samples(&topics::DRIVE_FEEDBACK)
+        .iter()
+        .filter(|f| f.sample.link() == Ok(DriveLinkKind::Ads))
+        .collect();
+    let last = ads.last()?;
+    let reads: Vec<f64> = ads.iter().map(|f| f.sample.read_rtt_us).collect();
+    let writes: Vec<f64> = ads
+        .iter()
+        .map(|f| f.sample.write_rtt_us)
+        .filter(|w| *w > 0.0)
+        .collect();
+    Some(DriveLink {
+        kind: "ads".into(),
+        ticks: ads.len() as u64,
+        read_rtt_us: percentiles_us(&reads),
+        write_rtt_us: percentiles_us(&writes),
+        overruns: last.sample.link_overruns,
+    })
 }
 
 fn attachments(log: &RunLog) -> Vec<AttachmentInfo> {

@@ -128,8 +128,11 @@ fn main() -> Result<()> {
     if let Some(p) = stage.ads() {
         let e = p.enable_seen();
         let word = |b: bool| if b { "TRUE" } else { "FALSE" };
+        let fell = e
+            .fell_at_tick
+            .map_or("never".to_string(), |k| format!("at tick {k}"));
         eprintln!(
-            "sim: ADS enable at the end: {} ({} writes, TRUE at some point: {})",
+            "sim: ADS enable at the end: {} ({} writes, TRUE at some point: {}, first fell to FALSE: {fell})",
             word(e.value),
             e.writes,
             if e.ever_true { "yes" } else { "no" }

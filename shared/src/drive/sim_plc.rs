@@ -68,6 +68,9 @@ pub struct EnableSeen {
     pub writes: u64,
     /// Whether it was ever TRUE.
     pub ever_true: bool,
+    /// The sim tick at which it was first seen falling from TRUE to FALSE
+    /// ([`SimPlc::watch_enable`]).
+    pub fell_at_tick: Option<u64>,
 }
 
 /// The simulator's drives over ADS.
@@ -78,6 +81,9 @@ pub struct SimPlc {
     stop: Arc<AtomicBool>,
     task: Option<JoinHandle<()>>,
     ever_true: Arc<AtomicBool>,
+    /// `enable` at the last [`Self::watch_enable`], and the first fall seen.
+    was_enabled: bool,
+    fell_at_tick: Option<u64>,
 }
 
 impl std::fmt::Debug for SimPlc {
@@ -188,6 +194,8 @@ impl SimPlc {
             stop,
             task: Some(task),
             ever_true,
+            was_enabled: false,
+            fell_at_tick: None,
         })
     }
 
@@ -263,6 +271,18 @@ impl SimPlc {
         });
     }
 
+    /// Looks at `enable` at sim tick `tick`; returns the tick when this is its first
+    /// fall from TRUE to FALSE.
+    pub fn watch_enable(&mut self, tick: u64) -> Option<u64> {
+        let now = self.server.bool(self.map.name(Role::Enable)).unwrap_or(false);
+        let fell = self.was_enabled && !now && self.fell_at_tick.is_none();
+        self.was_enabled = now;
+        if fell {
+            self.fell_at_tick = Some(tick);
+        }
+        fell.then_some(tick)
+    }
+
     /// `enable` as taut left it.
     pub fn enable_seen(&self) -> EnableSeen {
         let name = self.map.name(Role::Enable);
@@ -270,6 +290,7 @@ impl SimPlc {
             value: self.server.bool(name).unwrap_or(false),
             writes: self.server.writes_of(name),
             ever_true: self.ever_true.load(Ordering::Relaxed),
+            fell_at_tick: self.fell_at_tick,
         }
     }
 }

@@ -217,8 +217,11 @@ impl SimStage {
     /// published tick if it came (else the setpoints hold and it counts as a miss).
     fn advance(&mut self, cx: &mut Context<SimOut>) {
         let want = self.k.saturating_sub(1);
-        if let Some(p) = &self.ads {
+        if let Some(p) = self.ads.as_mut() {
             self.latest = p.command();
+            if let Some(k) = p.watch_enable(want) {
+                eprintln!("sim: ADS enable fell TRUE -> FALSE, seen at tick {k}");
+            }
         }
         match self.latest.take() {
             Some(c) if c.header.tick == want && all_finite(&c.tension_n) => {
