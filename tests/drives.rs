@@ -277,7 +277,8 @@ fn a_stalled_or_dropped_ads_server_latches_drive_link_and_enable_goes_false_at_o
 
 /// Guarantee: a PLC variable of the wrong type (the sim serves `setpoint_n` as
 /// ARRAY [1..6] OF REAL) refuses the start: `taut up` exits non-zero before the Arm,
-/// and the error names the symbol, the expected and the actual type, and the map file.
+/// driveio's error names the symbol, the expected and the actual type, and the map
+/// file (here the built-in one).
 /// No setpoint was ever written.
 #[test]
 fn a_mistyped_plc_symbol_refuses_the_start_naming_symbol_types_and_file() {
@@ -290,7 +291,14 @@ fn a_mistyped_plc_symbol_refuses_the_start_naming_symbol_types_and_file() {
     let end = run_to_end("ads-mistype", &[&launch, "--drives", &spec], |_| Ok(()))
         .unwrap_or_else(|e| panic!("{e}"));
     assert!(!end.run.status.success(), "started:\n{}", end.run);
-    let said = end.run.to_string();
+    assert!(
+        end.run.stderr.contains("`driveio` failed to start"),
+        "{}",
+        end.run
+    );
+    // driveio's own output (the launcher shows only its tail).
+    let out = end.log_path.with_extension("driveio.log");
+    let said = std::fs::read_to_string(&out).unwrap_or_else(|e| panic!("{}: {e}", out.display()));
     for want in [
         "GVL_Taut.setpoint_n",
         "expected ARRAY [1..6] OF LREAL",
