@@ -122,14 +122,27 @@ fn sim_ads_spec() -> String {
     format!("ads:127.0.0.1:{port}/5.80.201.232.1.1:851")
 }
 
-/// The shipped launch file with extra arguments for the sim.
-fn sim_launch(dir: &Scratch, extra: &str) -> String {
-    let args = format!(
-        "[\"--robot\", \"{{robot}}\", \"--rate\", \"{{rate}}\", \"{{lockstep}}\", \"--world\", \
-         \"{{world}}\", \"--drives\", \"{{drives}}\", {extra}]"
-    );
-    launch_file(&dir.dir, &[("sim", "args", &args)], "").unwrap_or_else(|e| panic!("{e}"))
+/// The shipped launch file with the symbol map [`TEST_MAP`] for the sim and driveio, and
+/// `extra` arguments for the sim.
+///
+/// The map keeps the default names but gives the link 200 ms (not 10) before a call is
+/// a fault, and the PLC heartbeat 1 s: these tests run real processes on a loaded
+/// shared machine, where a 10 ms scheduling stall inside a call happens; that a late
+/// call is a fault is tested with a 500 ms stall, and with 10 ms in the unit tests.
+fn ads_launch(dir: &Scratch, extra: &str) -> String {
+    let map = dir.path("symbols.toml");
+    std::fs::write(&map, TEST_MAP).unwrap_or_else(|e| panic!("{e}"));
+    let map = map.display().to_string();
+    let common = "\"--robot\", \"{robot}\", \"--rate\", \"{rate}\", \"{lockstep}\"";
+    let drives = format!("\"--drives\", \"{{drives}}\", \"--drives-map\", \"{map}\"");
+    let sim = format!("[{common}, \"--world\", \"{{world}}\", {drives}{extra}]");
+    let driveio = format!("[{common}, {drives}]");
+    launch_file(&dir.dir, &[("sim", "args", &sim), ("driveio", "args", &driveio)], "")
+        .unwrap_or_else(|e| panic!("{e}"))
 }
+
+/// The symbol map of these tests (see [`ads_launch`]).
+const TEST_MAP: &str = "[link]\ntimeout_ms = 200\noverrun_us = 1000\nplc_heartbeat_timeout_ms = 1000\n";
 
 /// The sim's output file of a run.
 fn sim_output(end: &Ended) -> String {
@@ -163,9 +176,15 @@ fn enable_at_end(sim: &str) -> (Option<bool>, Option<u64>) {
 /// the ADS round trips p50/p99 per tick (read, write) from the log.
 #[test]
 fn a_real_time_run_over_ads_against_the_sim_completes_with_every_tick_over_the_link() {
+    let dir = Scratch::new("ads-rt-launch").unwrap_or_else(|e| panic!("{e}"));
+    let launch = ads_launch(&dir, "");
     let spec = sim_ads_spec();
-    let end = run_to_end("ads-rt", &["--drives", &spec, "--duration", "3"], |_| Ok(()))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let end = run_to_end(
+        "ads-rt",
+        &[&launch, "--drives", &spec, "--duration", "3"],
+        |_| Ok(()),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
     end.succeeded().unwrap_or_else(|e| panic!("{e}"));
     let log = end.log().unwrap_or_else(|e| panic!("{e}"));
     let fb = log.samples(&topics::DRIVE_FEEDBACK);
@@ -225,8 +244,8 @@ fn stop_tick(end: &Ended) -> Option<u64> {
         .map(|c| c.sample.header.tick.max(c.sample.at_tick))
 }
 
-/// Guarantee: when the ADS server stalls (an answer 500 ms late, far past the link's
-/// 10 ms timeout) or drops every connection mid-run, driveio latches `DriveLink` with
+/// Guarantee: when the ADS server stalls (an answer 500 ms late, past the link's
+/// timeout) or drops every connection mid-run, driveio latches `DriveLink` with
 /// the error's code (2 timed out, 1 the link broke), the run ends non-zero with the
 /// fault at the top of its summary, and the server saw `enable` fall to FALSE after the
 /// fault and before the launcher's ordered stop: driveio wrote it on the fault path (on
@@ -237,9 +256,9 @@ fn stop_tick(end: &Ended) -> Option<u64> {
 fn a_stalled_or_dropped_ads_server_latches_drive_link_and_enable_goes_false_at_once() {
     for (fault, code) in [("stall", 2), ("drop", 1)] {
         let dir = Scratch::new(&format!("ads-{fault}-launch")).unwrap_or_else(|e| panic!("{e}"));
-        let launch = sim_launch(
+        let launch = ads_launch(
             &dir,
-            &format!("\"--ads-fault\", \"{fault}\", \"--ads-fault-at\", \"1.0\""),
+            &format!(", \"--ads-fault\", \"{fault}\", \"--ads-fault-at\", \"1.0\""),
         );
         let spec = sim_ads_spec();
         let end = run_to_end(
@@ -278,14 +297,14 @@ fn a_stalled_or_dropped_ads_server_latches_drive_link_and_enable_goes_false_at_o
 /// Guarantee: a PLC variable of the wrong type (the sim serves `setpoint_n` as
 /// ARRAY [1..6] OF REAL) refuses the start: `taut up` exits non-zero before the Arm,
 /// driveio's error names the symbol, the expected and the actual type, and the map
-/// file (here the built-in one).
+/// file.
 /// No setpoint was ever written.
 #[test]
 fn a_mistyped_plc_symbol_refuses_the_start_naming_symbol_types_and_file() {
     let dir = Scratch::new("ads-mistype-launch").unwrap_or_else(|e| panic!("{e}"));
-    let launch = sim_launch(
+    let launch = ads_launch(
         &dir,
-        "\"--ads-mistype\", \"GVL_Taut.setpoint_n=ARRAY [1..6] OF REAL\"",
+        ", \"--ads-mistype\", \"GVL_Taut.setpoint_n=ARRAY [1..6] OF REAL\"",
     );
     let spec = sim_ads_spec();
     let end = run_to_end("ads-mistype", &[&launch, "--drives", &spec], |_| Ok(()))
@@ -303,10 +322,71 @@ fn a_mistyped_plc_symbol_refuses_the_start_naming_symbol_types_and_file() {
         "GVL_Taut.setpoint_n",
         "expected ARRAY [1..6] OF LREAL",
         "ARRAY [1..6] OF REAL",
-        "<built-in symbol map>",
+        "symbols.toml",
     ] {
         assert!(said.contains(want), "`{want}` missing:\n{said}");
     }
     let (_, fell) = enable_at_end(&sim_output(&end));
     assert_eq!(fell, None, "enable was never TRUE");
+}
+
+/// Guarantee: in lockstep, the whole set with driveio over ADS to the simulator gives
+/// the same run as on the simulator's topics: at every trajectory time both logs have,
+/// the true platform position is the same to 1e-12 m (measured: identical), and so is the
+/// summary's tracking error to 1e-9 mm; because each setpoint reaches the sim with its
+/// tick over ADS and each tick's feedback is read before the sim steps. A regression: a
+/// setpoint applied a tick late or early, or bytes mangled on the way.
+#[test]
+fn lockstep_over_ads_equals_the_run_on_the_sims_topics() {
+    let dir = Scratch::new("ads-ls-launch").unwrap_or_else(|e| panic!("{e}"));
+    let launch = ads_launch(&dir, "");
+    let spec = sim_ads_spec();
+    let ads = run_to_end(
+        "ads-ls",
+        &[&launch, "--drives", &spec, "--lockstep"],
+        |_| Ok(()),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    ads.succeeded().unwrap_or_else(|e| panic!("{e}"));
+    let sim = run_to_end("ads-ls-sim", &[&launch, "--lockstep"], |_| Ok(()))
+        .unwrap_or_else(|e| panic!("{e}"));
+    sim.succeeded().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(ads.json["drive_link"]["kind"], "ads", "{}", ads.json);
+    assert_eq!(sim.json["drive_link"], Value::Null);
+    // By time along the trajectory (µs): the two runs arm at different ticks.
+    let truth = |e: &Ended| -> std::collections::BTreeMap<i64, [f64; 3]> {
+        let log = e.log().unwrap_or_else(|e| panic!("{e}"));
+        log.tracking()
+            .iter()
+            .filter_map(|p| Some(((p.t_traj_s * 1e6).round() as i64, p.truth_m?)))
+            .collect()
+    };
+    let (a, b) = (truth(&ads), truth(&sim));
+    let mut common = 0;
+    let mut worst = 0.0f64;
+    for (k, pa) in &a {
+        let Some(pb) = b.get(k) else { continue };
+        common += 1;
+        for (x, y) in pa.iter().zip(pb) {
+            worst = worst.max((x - y).abs());
+        }
+        assert!(
+            pa.iter().zip(pb).all(|(x, y)| (x - y).abs() <= 1e-12),
+            "t = {k} µs: over ADS {pa:?}, on topics {pb:?}"
+        );
+    }
+    assert!(common >= 5000, "only {common} ticks in both logs");
+    for key in ["rmse_mm", "rmse_truth_mm"] {
+        let x = taut_tests::axes(&ads.json[key]).unwrap_or_else(|| panic!("{key}: {}", ads.json));
+        let y = taut_tests::axes(&sim.json[key]).unwrap_or_else(|| panic!("{key}: {}", sim.json));
+        assert!(
+            x.iter().zip(&y).all(|(p, q)| (p - q).abs() <= 1e-9),
+            "{key}: over ADS {x:?}, on topics {y:?}"
+        );
+    }
+    eprintln!(
+        "lockstep over ADS vs topics: {common} ticks compared, largest position difference \
+         {worst:e} m, rmse {:?} mm",
+        taut_tests::axes(&ads.json["rmse_mm"])
+    );
 }
