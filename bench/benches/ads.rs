@@ -1,5 +1,5 @@
 //! ADS link benchmark: the drive backend against the project's fake ADS server on the
-//! loopback. Per tick one sum-write (setpoints, heartbeat, enable) and one sum-read
+//! loopback. Per tick one sum-write (setpoints, heartbeat, enable, tick) and one sum-read
 //! (tensions, lengths, status, PLC heartbeat), as driveio does; printed side by side:
 //! the sum-write, the sum-read, the whole tick, and the probe's read loop. It prints
 //! figures and never fails on a time. These are loopback figures with the fake server,
@@ -66,7 +66,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let ls = b.link_stats().unwrap_or_default();
     drop(b);
     println!("ADS backend against the fake ADS server on the loopback, {ticks} ticks, µs:");
-    row("sum-write (3 variables)", &figures(&w));
+    row("sum-write (4 variables)", &figures(&w));
     row("sum-read (4 variables)", &figures(&r));
     row("tick (write + read)", &figures(&t));
     println!(
