@@ -137,12 +137,17 @@ fn ads_launch(dir: &Scratch, extra: &str) -> String {
     let drives = format!("\"--drives\", \"{{drives}}\", \"--drives-map\", \"{map}\"");
     let sim = format!("[{common}, \"--world\", \"{{world}}\", {drives}{extra}]");
     let driveio = format!("[{common}, {drives}]");
-    launch_file(&dir.dir, &[("sim", "args", &sim), ("driveio", "args", &driveio)], "")
-        .unwrap_or_else(|e| panic!("{e}"))
+    launch_file(
+        &dir.dir,
+        &[("sim", "args", &sim), ("driveio", "args", &driveio)],
+        "",
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// The symbol map of these tests (see [`ads_launch`]).
-const TEST_MAP: &str = "[link]\ntimeout_ms = 200\noverrun_us = 1000\nplc_heartbeat_timeout_ms = 1000\n";
+const TEST_MAP: &str =
+    "[link]\ntimeout_ms = 200\noverrun_us = 1000\nplc_heartbeat_timeout_ms = 1000\n";
 
 /// The sim's output file of a run.
 fn sim_output(end: &Ended) -> String {
@@ -198,7 +203,11 @@ fn a_real_time_run_over_ads_against_the_sim_completes_with_every_tick_over_the_l
         .filter(|c| c.sample.state() == Ok(DriveState::Armed))
         .map(|c| c.sample.header.tick)
         .collect();
-    assert!(armed.len() >= 1000, "only {} armed drive commands", armed.len());
+    assert!(
+        armed.len() >= 1000,
+        "only {} armed drive commands",
+        armed.len()
+    );
     for k in &armed {
         let f = by_tick
             .get(k)
@@ -214,9 +223,17 @@ fn a_real_time_run_over_ads_against_the_sim_completes_with_every_tick_over_the_l
         writes.push(f.write_rtt_us);
     }
     let rmse = taut_tests::axes(&end.json["rmse_mm"]).unwrap_or_else(|| panic!("{}", end.run));
-    assert!(rmse.iter().all(|e| e.is_finite() && *e < 50.0), "rmse {rmse:?}");
+    assert!(
+        rmse.iter().all(|e| e.is_finite() && *e < 50.0),
+        "rmse {rmse:?}"
+    );
     let (value, fell) = enable_at_end(&sim_output(&end));
-    assert_eq!(value, Some(false), "enable at the end:\n{}", sim_output(&end));
+    assert_eq!(
+        value,
+        Some(false),
+        "enable at the end:\n{}",
+        sim_output(&end)
+    );
     assert!(fell.is_some(), "enable never went TRUE then FALSE");
     let pct = |v: &mut Vec<f64>, q: f64| {
         v.sort_by(f64::total_cmp);
@@ -289,7 +306,10 @@ fn a_stalled_or_dropped_ads_server_latches_drive_link_and_enable_goes_false_at_o
             .filter(|c| c.sample.header.tick > fault_tick)
             .filter(|c| c.sample.state() == Ok(DriveState::Armed))
             .count();
-        assert_eq!(armed_after, 0, "{fault}: armed drive commands after the fault");
+        assert_eq!(
+            armed_after, 0,
+            "{fault}: armed drive commands after the fault"
+        );
         eprintln!("{fault}: DriveLink at tick {fault_tick}, enable FALSE seen at tick {fell}, stop at {stop}");
     }
 }

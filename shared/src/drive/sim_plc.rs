@@ -154,8 +154,8 @@ impl SimPlc {
     /// and port, as driveio's spec names them) and starts the PLC task. The host must
     /// be an address of this machine.
     pub fn serve(target: &AdsTarget, map: &SymbolMap, n: usize) -> io::Result<Self> {
-        let server = AdsServer::start(&target.socket(), target.net_id, target.ams_port)
-            .map_err(|e| {
+        let server =
+            AdsServer::start(&target.socket(), target.net_id, target.ams_port).map_err(|e| {
                 io::Error::new(
                     e.kind(),
                     format!("serving ADS at {} ({target}): {e}", target.socket()),
@@ -218,7 +218,11 @@ impl SimPlc {
     /// state `enable` says (Armed or Safe). `None` before taut wrote any setpoint.
     pub fn command(&self) -> Option<DriveCommand> {
         let m = &self.map;
-        let names = [m.name(Role::Setpoint), m.name(Role::Tick), m.name(Role::Enable)];
+        let names = [
+            m.name(Role::Setpoint),
+            m.name(Role::Tick),
+            m.name(Role::Enable),
+        ];
         let (_, v) = self.server.snapshot(&names);
         if self.server.writes_of(names[0]) == 0 {
             return None;
@@ -274,7 +278,10 @@ impl SimPlc {
     /// Looks at `enable` at sim tick `tick`; returns the tick when this is its first
     /// fall from TRUE to FALSE.
     pub fn watch_enable(&mut self, tick: u64) -> Option<u64> {
-        let now = self.server.bool(self.map.name(Role::Enable)).unwrap_or(false);
+        let now = self
+            .server
+            .bool(self.map.name(Role::Enable))
+            .unwrap_or(false);
         let fell = self.was_enabled && !now && self.fell_at_tick.is_none();
         self.was_enabled = now;
         if fell {
@@ -342,10 +349,13 @@ mod tests {
         s.cable_length_m[..6].fill(0.75);
         plc.publish(&s);
         assert_eq!(plc.command(), None, "nothing written yet");
-        let mut b = AdsBackend::connect(&spec_of(&plc), &map, &robot)
-            .unwrap_or_else(|e| panic!("{e}"));
+        let mut b =
+            AdsBackend::connect(&spec_of(&plc), &map, &robot).unwrap_or_else(|e| panic!("{e}"));
         let f = b.feedback().unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(f.map(|f| f.tension_n[..6].to_vec()), Some(s.tension_n[..6].to_vec()));
+        assert_eq!(
+            f.map(|f| f.tension_n[..6].to_vec()),
+            Some(s.tension_n[..6].to_vec())
+        );
         let mut c = DriveCommand {
             n_cables: 6,
             state: DriveState::Armed as u32,
@@ -372,8 +382,8 @@ mod tests {
         let robot = Robot::lab_default().unwrap_or_else(|e| panic!("{e}"));
         let map = SymbolMap::default();
         let plc = SimPlc::serve(&target(), &map, 6).unwrap_or_else(|e| panic!("{e}"));
-        let mut b = AdsBackend::connect(&spec_of(&plc), &map, &robot)
-            .unwrap_or_else(|e| panic!("{e}"));
+        let mut b =
+            AdsBackend::connect(&spec_of(&plc), &map, &robot).unwrap_or_else(|e| panic!("{e}"));
         let mut c = DriveCommand {
             n_cables: 6,
             state: DriveState::Armed as u32,

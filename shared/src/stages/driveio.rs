@@ -34,8 +34,8 @@
 
 use crate::drive::{BackendError, DriveBackend, DriveLimiter, SimTopics};
 use crate::msg::{
-    Command, DriveCommand, DriveFeedback, DriveLinkKind, DriveState, FaultKind, Header,
-    NodeState, SensorFrame, TensionSetpoint,
+    Command, DriveCommand, DriveFeedback, DriveLinkKind, DriveState, FaultKind, Header, NodeState,
+    SensorFrame, TensionSetpoint,
 };
 use crate::stage::{Context, Order, Stage, StageError};
 use crate::timing::HOLD_TICKS;

@@ -147,11 +147,19 @@ fn calls(log: &Rc<RefCell<Log>>) -> Vec<String> {
 fn each_tick_reads_the_feedback_then_commands_and_reports_the_link_figures(
 ) -> Result<(), StageError> {
     let (mut h, log) = stage()?;
-    assert_eq!(calls(&log), ["command(Some(Safe))"], "start: safe, disabled");
+    assert_eq!(
+        calls(&log),
+        ["command(Some(Safe))"],
+        "start: safe, disabled"
+    );
     h.command(Command::Arm, Slot::A, 1);
     let out = h.step(setpoint(1), 1, MS)?;
     assert_eq!(calls(&log), ["recover", "feedback", "command(Some(Armed))"]);
-    assert_eq!(commands(&out), [DriveState::Armed], "the record of the command");
+    assert_eq!(
+        commands(&out),
+        [DriveState::Armed],
+        "the record of the command"
+    );
     let fb = feedback(&out);
     assert_eq!(fb.len(), 1);
     assert_eq!(fb[0].header.tick, 1, "the feedback is this tick's");
@@ -191,7 +199,11 @@ fn a_link_error_latches_drive_link_with_its_code_and_driveio_keeps_running_safe(
         let out = h.step(setpoint(k), k, k * MS)?;
         assert_eq!(commands(&out), [DriveState::Fault]);
     }
-    assert_eq!(h.cx.fault().map(|f| f.tick), Some(2), "the first fault stays");
+    assert_eq!(
+        h.cx.fault().map(|f| f.tick),
+        Some(2),
+        "the first fault stays"
+    );
     assert_eq!(h.cx.health().state, NodeState::Fault);
     Ok(())
 }
@@ -208,7 +220,11 @@ fn a_failed_read_latches_before_the_command_so_this_ticks_command_is_already_saf
     });
     calls(&log);
     let out = h.step(setpoint(2), 2, 2 * MS)?;
-    assert_eq!(h.cx.fault().map(|f| f.value), Some(1.0), "a broken link is code 1");
+    assert_eq!(
+        h.cx.fault().map(|f| f.value),
+        Some(1.0),
+        "a broken link is code 1"
+    );
     assert_eq!(commands(&out), [DriveState::Fault]);
     assert!(feedback(&out).is_empty(), "no measurement this tick");
     assert_eq!(calls(&log), ["feedback", "command(Some(Fault))"]);

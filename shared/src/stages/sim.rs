@@ -236,7 +236,10 @@ impl SimStage {
         self.armed = Some(a);
         if let (Some(p), Some((at, f))) = (&self.ads, self.ads_fault) {
             if a == at {
-                eprintln!("sim: injecting the ADS fault {f:?} at armed tick {a} (tick {})", self.k);
+                eprintln!(
+                    "sim: injecting the ADS fault {f:?} at armed tick {a} (tick {})",
+                    self.k
+                );
                 p.inject(f);
             }
         }
