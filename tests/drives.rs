@@ -410,3 +410,42 @@ fn lockstep_over_ads_equals_the_run_on_the_sims_topics() {
         taut_tests::axes(&ads.json["rmse_mm"])
     );
 }
+
+/// Guarantee: when the ADS server dies mid-run (every connection closed, every new one
+/// refused), driveio latches `DriveLink` (code 1, the link broke) and the run exits
+/// non-zero naming it; taut can no longer write `enable` FALSE, and the PLC side's own
+/// watchdog on taut's heartbeat (the requirement of `launch/twincat/README.md`) is
+/// what trips: the sim's PLC task reports it. No drive command after the fault is
+/// Armed. A regression: a dead link that does not latch, or a PLC stand-in without
+/// its watchdog.
+#[test]
+fn a_killed_ads_server_latches_drive_link_and_the_plc_watchdog_trips() {
+    let dir = Scratch::new("ads-kill-launch").unwrap_or_else(|e| panic!("{e}"));
+    let launch = ads_launch(
+        &dir,
+        ", \"--ads-fault\", \"kill\", \"--ads-fault-at\", \"1.0\"",
+    );
+    let spec = sim_ads_spec();
+    let end = run_to_end(
+        "ads-kill",
+        &[&launch, "--drives", &spec, "--duration", "4"],
+        |_| Ok(()),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    end.faulted("driveio", "drive link failed (code 1)")
+        .unwrap_or_else(|e| panic!("{e}"));
+    let sim = sim_output(&end);
+    assert!(sim.contains("injecting the ADS fault Kill"), "{sim}");
+    assert!(sim.contains("the PLC watchdog tripped"), "{sim}");
+    let fault_tick = end.json["faults"][0]["tick"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no fault tick: {}", end.json));
+    let log = end.log().unwrap_or_else(|e| panic!("{e}"));
+    let armed_after = log
+        .samples(&topics::DRIVE_COMMAND)
+        .iter()
+        .filter(|c| c.sample.header.tick > fault_tick)
+        .filter(|c| c.sample.state() == Ok(DriveState::Armed))
+        .count();
+    assert_eq!(armed_after, 0, "armed drive commands after the fault");
+}

@@ -45,6 +45,9 @@ pub enum AdsFault {
     Stall,
     /// Answer the next request with ADS error 0x0710 (symbol not found).
     Error,
+    /// The ADS server dies: every connection closed and every new one refused from
+    /// now on (the PLC task runs on, so its watchdog sees taut's heartbeat stop).
+    Kill,
 }
 
 impl std::str::FromStr for AdsFault {
@@ -54,7 +57,10 @@ impl std::str::FromStr for AdsFault {
             "drop" => Ok(Self::Drop),
             "stall" => Ok(Self::Stall),
             "error" => Ok(Self::Error),
-            _ => Err(format!("unknown ADS fault `{s}`: drop | stall | error")),
+            "kill" => Ok(Self::Kill),
+            _ => Err(format!(
+                "unknown ADS fault `{s}`: drop | stall | error | kill"
+            )),
         }
     }
 }
@@ -81,6 +87,10 @@ pub struct SimPlc {
     stop: Arc<AtomicBool>,
     task: Option<JoinHandle<()>>,
     ever_true: Arc<AtomicBool>,
+    /// The PLC watchdog is tripped now.
+    tripped: Arc<AtomicBool>,
+    /// Whether [`Self::watch_trip`] has reported a trip.
+    trip_told: bool,
     /// `enable` at the last [`Self::watch_enable`], and the first fall seen.
     was_enabled: bool,
     fell_at_tick: Option<u64>,
@@ -111,6 +121,12 @@ fn u64_of(b: &Option<Vec<u8>>) -> Option<u64> {
         .map(u64::from_le_bytes)
 }
 
+/// What the PLC task tells the sim.
+struct Flags {
+    ever_true: Arc<AtomicBool>,
+    tripped: Arc<AtomicBool>,
+}
+
 /// The PLC task's state between cycles.
 struct Watch {
     last_hb: Option<u32>,
@@ -119,7 +135,7 @@ struct Watch {
 }
 
 /// One PLC cycle: the PLC heartbeat, the watchdog on taut's, the status word.
-fn plc_cycle(s: &AdsServer, map: &SymbolMap, w: &mut Watch, ever_true: &AtomicBool) {
+fn plc_cycle(s: &AdsServer, map: &SymbolMap, w: &mut Watch, flags: &Flags) {
     let names = [
         map.name(Role::Heartbeat),
         map.name(Role::Enable),
@@ -135,13 +151,14 @@ fn plc_cycle(s: &AdsServer, map: &SymbolMap, w: &mut Watch, ever_true: &AtomicBo
         w.since = now;
     }
     if enable {
-        ever_true.store(true, Ordering::Relaxed);
+        flags.ever_true.store(true, Ordering::Relaxed);
         if now.duration_since(w.since) > HEARTBEAT_WATCHDOG {
             w.tripped = true;
         }
     } else {
         w.tripped = false; // taut holds enable FALSE before it re-arms
     }
+    flags.tripped.store(w.tripped, Ordering::Relaxed);
     let status = u32::from(enable && !w.tripped) | (u32::from(w.tripped) << 1);
     let _ = s.set_many(&[
         (map.name(Role::PlcHeartbeat), &plc_hb.to_le_bytes()),
@@ -168,12 +185,12 @@ impl SimPlc {
         let server = Arc::new(server);
         let stop = Arc::new(AtomicBool::new(false));
         let ever_true = Arc::new(AtomicBool::new(false));
-        let (s, m, st, ev) = (
-            Arc::clone(&server),
-            map.clone(),
-            Arc::clone(&stop),
-            Arc::clone(&ever_true),
-        );
+        let tripped = Arc::new(AtomicBool::new(false));
+        let (s, m, st) = (Arc::clone(&server), map.clone(), Arc::clone(&stop));
+        let flags = Flags {
+            ever_true: Arc::clone(&ever_true),
+            tripped: Arc::clone(&tripped),
+        };
         let task = std::thread::Builder::new()
             .name("sim-plc".into())
             .spawn(move || {
@@ -183,7 +200,7 @@ impl SimPlc {
                     tripped: false,
                 };
                 while !st.load(Ordering::Relaxed) {
-                    plc_cycle(&s, &m, &mut w, &ev);
+                    plc_cycle(&s, &m, &mut w, &flags);
                     std::thread::sleep(PLC_CYCLE);
                 }
             })?;
@@ -194,6 +211,8 @@ impl SimPlc {
             stop,
             task: Some(task),
             ever_true,
+            tripped,
+            trip_told: false,
             was_enabled: false,
             fell_at_tick: None,
         })
@@ -272,6 +291,10 @@ impl SimPlc {
                 count: 1,
                 symbol: None,
             },
+            AdsFault::Kill => {
+                self.server.inject(Fault::RefuseRoute);
+                Fault::DropConnection
+            }
         });
     }
 
@@ -288,6 +311,15 @@ impl SimPlc {
             self.fell_at_tick = Some(tick);
         }
         fell.then_some(tick)
+    }
+
+    /// Whether the PLC watchdog tripped (taut's heartbeat stopped while `enable` was
+    /// TRUE): true the first time it is seen tripped.
+    pub fn watch_trip(&mut self) -> bool {
+        let now = self.tripped.load(Ordering::Relaxed);
+        let first = now && !self.trip_told;
+        self.trip_told |= now;
+        first
     }
 
     /// `enable` as taut left it.

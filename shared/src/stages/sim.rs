@@ -222,6 +222,11 @@ impl SimStage {
             if let Some(k) = p.watch_enable(want) {
                 eprintln!("sim: ADS enable fell TRUE -> FALSE, seen at tick {k}");
             }
+            if p.watch_trip() {
+                eprintln!(
+                    "sim: the PLC watchdog tripped, seen at tick {want}: taut's heartbeat stopped while enable was TRUE; a real PLC switches the drives off"
+                );
+            }
         }
         match self.latest.take() {
             Some(c) if c.header.tick == want && all_finite(&c.tension_n) => {
