@@ -434,3 +434,54 @@ fn a_taut_log_without_samples_has_no_summary_and_says_so() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_ads_run_reports_its_link_round_trips_and_overruns_and_a_sim_run_none() {
+    let dir = scratch("link");
+    let _ = std::fs::create_dir_all(&dir);
+    let path = dir.join("run.mcap");
+    let mut log = McapLog::create(&path, &[("robot", "lab".to_string())]).expect("create");
+    let ch = log
+        .channel::<DriveFeedback>(topics::DRIVE_FEEDBACK.name)
+        .expect("ch");
+    for k in 1..=100u64 {
+        let fb = DriveFeedback {
+            header: hdr(k, k, 60),
+            n_cables: 6,
+            link: taut::msg::DriveLinkKind::Ads.wire(),
+            read_rtt_us: k as f64,
+            // The last ten ticks sent no command (a latched link fault).
+            write_rtt_us: if k > 90 { 0.0 } else { 2.0 * k as f64 },
+            link_overruns: k / 50,
+            ..Default::default()
+        };
+        log.write(ch, &fb, T0_NS + k * 1_000_000).expect("feedback");
+    }
+    log.finish().expect("finish");
+    let s = summarize(&path).expect("summary");
+    let l = s.drive_link.clone().expect("an ADS link");
+    assert_eq!((l.kind.as_str(), l.ticks, l.overruns), ("ads", 100, 2));
+    let (r, w) = (
+        l.read_rtt_us.expect("reads"),
+        l.write_rtt_us.expect("writes"),
+    );
+    assert_eq!(
+        (r.n, w.n),
+        (100, 90),
+        "ticks without a command are left out"
+    );
+    assert!(near(r.p50, 50.0) && near(w.max, 180.0), "{r:?} {w:?}");
+    let text = format_summary(&s);
+    assert!(
+        text.contains("drive link     ads over 100 ticks, overruns 2"),
+        "{text}"
+    );
+    assert!(text.contains("  sum-read µs   p50"), "{text}");
+    // The synthetic run is on the sim's topics: no link figures, no line.
+    let sim = dir.join("sim.mcap");
+    synthetic_log(&sim);
+    let s = summarize(&sim).expect("summary");
+    assert_eq!(s.drive_link, None);
+    assert!(!format_summary(&s).contains("drive link"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
