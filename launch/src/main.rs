@@ -3,6 +3,7 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod drives;
 mod launchfile;
 mod plot;
@@ -42,6 +43,9 @@ enum Cmd {
     Drives(drives::DrivesArgs),
     /// Stop a running `taut up` in order, as Ctrl-C does, and print its answer.
     Stop(stop::StopArgs),
+    /// One process of a `taut bench` baseline chain (started by `taut bench`).
+    #[command(hide = true)]
+    BenchChain(bench::chain::ChainArgs),
 }
 
 fn main() {
@@ -52,6 +56,7 @@ fn main() {
         Cmd::Report(a) => report::run_report(a),
         Cmd::Drives(a) => drives::run_drives(a),
         Cmd::Stop(a) => stop::run_stop(a),
+        Cmd::BenchChain(a) => bench::chain::run_chain(a),
     };
     if let Err(e) = res {
         eprintln!("taut: error: {e:#}");

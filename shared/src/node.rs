@@ -70,6 +70,9 @@ pub enum NodeError {
     /// The selected wake strategy is not implemented yet.
     #[error("wake strategy `{0}` is not implemented yet")]
     Unsupported(&'static str),
+    /// A real-time setting was refused and the strict flag is set.
+    #[error(transparent)]
+    Realtime(#[from] realtime::Refused),
 }
 
 /// Monotonic time in ns (CLOCK_MONOTONIC). Never the wall clock (FAULTS 20).
@@ -83,9 +86,37 @@ pub fn now_ns() -> u64 {
 pub enum WakeStrategy {
     /// Block on the inputs' event listeners (WaitSet) with a timeout. No spinning.
     Event,
-    /// Periodic loop: sleep until just before the input is due, then poll. Seam only:
-    /// selecting it is refused with [`NodeError::Unsupported`] for now.
+    /// Periodic loop: sleep on an absolute timer until just before the input is due,
+    /// then poll it (see [`lowlat`]). Falls back to events where there is no period
+    /// (before the Arm, in lockstep).
     LowLatency,
+}
+
+impl WakeStrategy {
+    /// The spelling of `TAUT_WAKE` and `--mode`.
+    pub fn key(self) -> &'static str {
+        match self {
+            Self::Event => "event",
+            Self::LowLatency => "low-latency",
+        }
+    }
+
+    /// The wire value in `health.wake`.
+    pub fn wire(self) -> u32 {
+        match self {
+            Self::Event => 0,
+            Self::LowLatency => 1,
+        }
+    }
+
+    /// From the wire value in `health.wake`.
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Event),
+            1 => Some(Self::LowLatency),
+            _ => None,
+        }
+    }
 }
 
 impl core::str::FromStr for WakeStrategy {
@@ -171,8 +202,13 @@ impl NodeBuilder {
                 Err(_) => WakeStrategy::Event,
             },
         };
+        let rt = realtime::RealtimeSettings::from_env().map_err(NodeError::Config)?;
+        let applied = rt.apply(&self.name)?;
         if wake == WakeStrategy::LowLatency {
-            return Err(NodeError::Unsupported("low-latency"));
+            // Its absolute sleeps must end on time, not up to 50 µs late.
+            if let Err(e) = realtime::tight_timer_slack() {
+                eprintln!("{}: warning: cannot set the timer slack to 1 ns ({e})", self.name);
+            }
         }
         let create_err = |reason: String| NodeError::Create {
             name: self.name.clone(),
@@ -199,6 +235,7 @@ impl NodeBuilder {
             stats: Stats::default(),
             health: None,
             signals: self.signals,
+            applied,
         };
         taut.health = Some(taut.publisher(&topics::HEALTH)?);
         Ok(taut)
@@ -248,6 +285,7 @@ pub struct TautNode {
     stats: Stats,
     health: Option<Publisher<Health>>,
     signals: bool,
+    applied: realtime::Applied,
 }
 
 impl core::fmt::Debug for TautNode {
@@ -271,6 +309,10 @@ impl TautNode {
     /// The wake strategy in use.
     pub fn wake_strategy(&self) -> WakeStrategy {
         self.wake
+    }
+    /// What the real-time settings of the environment did at start.
+    pub fn realtime(&self) -> &realtime::Applied {
+        &self.applied
     }
     /// Dead nodes whose resources were cleaned when this node started.
     pub fn dead_nodes_cleaned(&self) -> u64 {
@@ -405,6 +447,18 @@ impl TautNode {
     /// True once SIGINT or SIGTERM was received (latched).
     pub fn shutdown_requested(&self) -> bool {
         if !self.shutdown.get() && self.node.wait(Duration::ZERO).is_err() {
+            self.shutdown.set(true);
+        }
+        self.shutdown.get()
+    }
+
+    /// Like [`TautNode::shutdown_requested`] without a system call (for polling loops):
+    /// reads the flag iceoryx2's signal handler sets. Latched.
+    pub fn termination_pending(&self) -> bool {
+        if !self.shutdown.get()
+            && self.signals
+            && iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+        {
             self.shutdown.set(true);
         }
         self.shutdown.get()
@@ -805,6 +859,8 @@ impl CommandTracker {
 }
 
 pub mod driver;
+pub mod lowlat;
+pub mod realtime;
 pub use driver::{run, Ended, FdHandle, InPort, OutPort, Ports, Received, RunError, Waitable};
 
 #[cfg(test)]

@@ -137,12 +137,19 @@ fn bad_prefix_and_unknown_wake_strategy_are_refused() {
     assert!(validate_prefix("").is_err());
     assert!("busy".parse::<WakeStrategy>().is_err());
     assert_eq!("event".parse::<WakeStrategy>(), Ok(WakeStrategy::Event));
+    for w in [WakeStrategy::Event, WakeStrategy::LowLatency] {
+        assert_eq!(w.key().parse::<WakeStrategy>(), Ok(w));
+        assert_eq!(WakeStrategy::from_wire(w.wire()), Some(w));
+    }
+    assert_eq!(WakeStrategy::from_wire(7), None);
     let ll = NodeBuilder::new("x")
-        .prefix("ll")
+        .prefix(&unique_prefix("ll"))
         .wake(WakeStrategy::LowLatency)
-        .create()
-        .map(|_| ());
-    assert_eq!(ll, Err(NodeError::Unsupported("low-latency")));
+        .create();
+    assert_eq!(
+        ll.map(|n| n.wake_strategy()),
+        Ok(WakeStrategy::LowLatency)
+    );
 }
 
 /// FAULTS 15: a process built from another layout of a topic's sample (same type

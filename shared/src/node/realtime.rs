@@ -1,0 +1,328 @@
+//! Real-time settings of one process: scheduling policy and priority, CPU affinity,
+//! `mlockall`, applied by the runtime when the node starts.
+//!
+//! The launcher passes a process's settings from its launch file in the environment
+//! ([`SCHED_ENV`], [`CPUS_ENV`], [`MLOCKALL_ENV`], [`STRICT_ENV`]); a process started
+//! by hand takes the same variables. [`RealtimeSettings::apply`] applies each one; when
+//! the system refuses one (no permission, no such CPU, a priority out of range), it
+//! warns once on stderr naming the setting and the reason and runs on without it, or,
+//! with the strict flag, fails naming it. What was applied is in the returned
+//! [`Applied`] and, for anyone outside, in `/proc/<pid>/stat` and `/proc/<pid>/status`
+//! (what `taut bench` reads).
+
+use core::fmt;
+
+/// Env var: scheduling policy and priority, `other` | `fifo:PRIO` | `rr:PRIO` (PRIO
+/// 1..=99). Unset: the policy the process inherited.
+pub const SCHED_ENV: &str = "TAUT_SCHED";
+/// Env var: CPU affinity, a list of CPUs and ranges (`1`, `0,1`, `2-3`). Unset: all.
+pub const CPUS_ENV: &str = "TAUT_CPUS";
+/// Env var: `1` locks every current and future page in memory (`mlockall`).
+pub const MLOCKALL_ENV: &str = "TAUT_MLOCKALL";
+/// Env var: `1` makes a refused setting an error instead of a warning.
+pub const STRICT_ENV: &str = "TAUT_RT_STRICT";
+
+/// A scheduling policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Policy {
+    /// SCHED_OTHER (the default time-sharing policy).
+    Other,
+    /// SCHED_FIFO at a priority 1..=99.
+    Fifo(u8),
+    /// SCHED_RR at a priority 1..=99.
+    RoundRobin(u8),
+}
+
+impl Policy {
+    /// Parses `other`, `fifo:PRIO`, `rr:PRIO`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (name, given) = match s.split_once(':') {
+            Some((n, p)) => (n, Some(p)),
+            None => (s, None),
+        };
+        let prio = |p: Option<&str>| -> Result<u8, String> {
+            let p =
+                p.ok_or_else(|| format!("`{s}`: `{name}` needs a priority, e.g. `{name}:50`"))?;
+            match p.parse::<u8>() {
+                Ok(v) if (1..=99).contains(&v) => Ok(v),
+                _ => Err(format!("`{s}`: the priority must be 1..=99, got `{p}`")),
+            }
+        };
+        match name {
+            "other" if given.is_none() => Ok(Policy::Other),
+            "fifo" => Ok(Policy::Fifo(prio(given)?)),
+            "rr" => Ok(Policy::RoundRobin(prio(given)?)),
+            _ => Err(format!(
+                "`{s}`: expected `other`, `fifo:PRIO` or `rr:PRIO` (PRIO 1..=99)"
+            )),
+        }
+    }
+
+    /// The setting's spelling (what [`Policy::parse`] reads).
+    pub fn spelling(&self) -> String {
+        match self {
+            Policy::Other => "other".into(),
+            Policy::Fifo(p) => format!("fifo:{p}"),
+            Policy::RoundRobin(p) => format!("rr:{p}"),
+        }
+    }
+}
+
+/// Parses a CPU list: `1`, `0,1`, `2-3`, `0,2-3`.
+pub fn parse_cpus(s: &str) -> Result<Vec<usize>, String> {
+    let mut out = Vec::new();
+    for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let num = |t: &str| {
+            t.trim()
+                .parse::<usize>()
+                .map_err(|_| format!("`{s}`: `{t}` is not a CPU number"))
+        };
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b) = (num(a)?, num(b)?);
+                if a > b || b >= rustix::thread::CpuSet::MAX_CPU {
+                    return Err(format!("`{s}`: bad CPU range `{part}`"));
+                }
+                out.extend(a..=b);
+            }
+            None => out.push(num(part)?),
+        }
+    }
+    if out.is_empty() {
+        return Err(format!("`{s}`: no CPU listed"));
+    }
+    out.sort_unstable();
+    out.dedup();
+    Ok(out)
+}
+
+/// A process's real-time settings.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RealtimeSettings {
+    /// Scheduling policy; `None` keeps the inherited one.
+    pub policy: Option<Policy>,
+    /// CPUs the process may run on; `None` keeps the inherited affinity.
+    pub cpus: Option<Vec<usize>>,
+    /// Lock all current and future memory.
+    pub mlockall: bool,
+    /// A refused setting is an error.
+    pub strict: bool,
+}
+
+/// What [`RealtimeSettings::apply`] did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Applied {
+    /// Settings the system refused: (setting, reason).
+    pub refused: Vec<(String, String)>,
+    /// Settings that took effect, spelled as in the settings.
+    pub done: Vec<String>,
+}
+
+/// A setting the system refused, in strict mode.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("real-time setting `{setting}` refused: {reason}")]
+pub struct Refused {
+    /// The setting, e.g. `TAUT_SCHED=fifo:50`.
+    pub setting: String,
+    /// Why, e.g. the errno.
+    pub reason: String,
+}
+
+impl fmt::Display for Applied {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "applied [{}]", self.done.join(", "))?;
+        for (s, why) in &self.refused {
+            write!(f, "; refused `{s}`: {why}")?;
+        }
+        Ok(())
+    }
+}
+
+impl RealtimeSettings {
+    /// Reads the settings from the environment; a malformed value is an error naming the
+    /// variable.
+    pub fn from_env() -> Result<Self, String> {
+        Self::from_lookup(|k| std::env::var(k).ok())
+    }
+
+    /// Reads the settings through `get` (the environment, or a map in tests).
+    pub fn from_lookup(get: impl Fn(&str) -> Option<String>) -> Result<Self, String> {
+        let flag = |k: &str| -> Result<bool, String> {
+            match get(k).as_deref().map(str::trim) {
+                None | Some("" | "0") => Ok(false),
+                Some("1") => Ok(true),
+                Some(v) => Err(format!("{k}: expected 0 or 1, got `{v}`")),
+            }
+        };
+        let policy = get(SCHED_ENV)
+            .filter(|v| !v.trim().is_empty())
+            .map(|v| Policy::parse(v.trim()).map_err(|e| format!("{SCHED_ENV}: {e}")))
+            .transpose()?;
+        let cpus = get(CPUS_ENV)
+            .filter(|v| !v.trim().is_empty())
+            .map(|v| parse_cpus(&v).map_err(|e| format!("{CPUS_ENV}: {e}")))
+            .transpose()?;
+        Ok(Self {
+            policy,
+            cpus,
+            mlockall: flag(MLOCKALL_ENV)?,
+            strict: flag(STRICT_ENV)?,
+        })
+    }
+
+    /// True when nothing is asked for.
+    pub fn is_empty(&self) -> bool {
+        self.policy.is_none() && self.cpus.is_none() && !self.mlockall
+    }
+
+    /// Applies every setting to the calling process (its threads created later inherit
+    /// them). Refusals warn once on stderr and are listed in the result; with `strict`
+    /// the first refusal is the error.
+    pub fn apply(&self, who: &str) -> Result<Applied, Refused> {
+        let mut out = Applied::default();
+        let mut note = |setting: String, r: Result<(), String>| match r {
+            Ok(()) => {
+                out.done.push(setting);
+                Ok(())
+            }
+            Err(reason) if self.strict => Err(Refused { setting, reason }),
+            Err(reason) => {
+                eprintln!("{who}: warning: real-time setting `{setting}` refused ({reason}); running on without it");
+                out.refused.push((setting, reason));
+                Ok(())
+            }
+        };
+        if let Some(cpus) = &self.cpus {
+            let list = cpus
+                .iter()
+                .map(usize::to_string)
+                .collect::<Vec<_>>()
+                .join(",");
+            note(format!("{CPUS_ENV}={list}"), set_affinity(cpus))?;
+        }
+        if let Some(p) = self.policy {
+            note(format!("{SCHED_ENV}={}", p.spelling()), set_policy(p))?;
+        }
+        if self.mlockall {
+            note(format!("{MLOCKALL_ENV}=1"), lock_memory())?;
+        }
+        Ok(out)
+    }
+}
+
+fn set_affinity(cpus: &[usize]) -> Result<(), String> {
+    let mut set = rustix::thread::CpuSet::new();
+    for &c in cpus {
+        if c >= rustix::thread::CpuSet::MAX_CPU {
+            return Err(format!("CPU {c} does not exist"));
+        }
+        set.set(c);
+    }
+    rustix::thread::sched_setaffinity(None, &set).map_err(|e| match e {
+        rustix::io::Errno::INVAL => format!("none of CPUs {cpus:?} is online ({e})"),
+        e => e.to_string(),
+    })
+}
+
+fn set_policy(p: Policy) -> Result<(), String> {
+    let (policy, prio) = match p {
+        Policy::Other => (libc::SCHED_OTHER, 0),
+        Policy::Fifo(q) => (libc::SCHED_FIFO, i32::from(q)),
+        Policy::RoundRobin(q) => (libc::SCHED_RR, i32::from(q)),
+    };
+    let param = libc::sched_param {
+        sched_priority: prio,
+    };
+    // SAFETY: sched_setscheduler(2) on the calling process (pid 0) with a valid,
+    // initialised sched_param that outlives the call; it touches no Rust memory.
+    #[allow(unsafe_code)]
+    let r = unsafe { libc::sched_setscheduler(0, policy, &param) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error().to_string())
+    }
+}
+
+fn lock_memory() -> Result<(), String> {
+    use rustix::mm::MlockAllFlags;
+    rustix::mm::mlockall(MlockAllFlags::CURRENT | MlockAllFlags::FUTURE).map_err(|e| e.to_string())
+}
+
+/// Sets the calling thread's timer slack to 1 ns, so its absolute sleeps end on time
+/// (the default slack of a SCHED_OTHER thread is 50 µs).
+pub fn tight_timer_slack() -> Result<(), String> {
+    rustix::thread::set_current_timer_slack(core::num::NonZeroU64::new(1)).map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeMap;
+
+    fn env(pairs: &[(&str, &str)]) -> impl Fn(&str) -> Option<String> {
+        let m: BTreeMap<String, String> = pairs
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        move |k| m.get(k).cloned()
+    }
+
+    #[test]
+    fn settings_parse_from_the_environment_and_bad_values_name_the_variable() {
+        let s = RealtimeSettings::from_lookup(env(&[
+            (SCHED_ENV, "fifo:50"),
+            (CPUS_ENV, "1,0-1"),
+            (MLOCKALL_ENV, "1"),
+        ]));
+        assert_eq!(
+            s,
+            Ok(RealtimeSettings {
+                policy: Some(Policy::Fifo(50)),
+                cpus: Some(vec![0, 1]),
+                mlockall: true,
+                strict: false,
+            })
+        );
+        assert!(RealtimeSettings::from_lookup(env(&[])).is_ok_and(|s| s.is_empty()));
+        for (k, v, want) in [
+            (SCHED_ENV, "fifo", "needs a priority"),
+            (SCHED_ENV, "fifo:0", "1..=99"),
+            (SCHED_ENV, "rr:100", "1..=99"),
+            (SCHED_ENV, "deadline", "expected `other`"),
+            (CPUS_ENV, "x", "not a CPU number"),
+            (CPUS_ENV, "3-1", "bad CPU range"),
+            (CPUS_ENV, ",", "no CPU"),
+            (MLOCKALL_ENV, "yes", "expected 0 or 1"),
+        ] {
+            let e = RealtimeSettings::from_lookup(env(&[(k, v)])).err().unwrap_or_default();
+            assert!(e.starts_with(k) && e.contains(want), "{k}={v}: {e}");
+        }
+    }
+
+    #[test]
+    fn policies_spell_as_they_parse() {
+        for p in [Policy::Other, Policy::Fifo(1), Policy::RoundRobin(99)] {
+            assert_eq!(Policy::parse(&p.spelling()), Ok(p));
+        }
+    }
+
+    #[test]
+    fn a_cpu_that_does_not_exist_is_refused_with_a_warning_or_an_error_when_strict() {
+        // Affinity to a CPU past the machine's: refused by the kernel, named.
+        let cpu = rustix::thread::CpuSet::MAX_CPU - 1;
+        let mut s = RealtimeSettings {
+            cpus: Some(vec![cpu]),
+            ..RealtimeSettings::default()
+        };
+        let a = s.apply("test");
+        let a = a.as_ref().map(|a| a.refused.clone());
+        assert!(
+            matches!(a.as_deref(), Ok([(k, _)]) if k == &format!("{CPUS_ENV}={cpu}")),
+            "{a:?}"
+        );
+        s.strict = true;
+        let e = s.apply("test").err();
+        assert_eq!(e.map(|e| e.setting), Some(format!("{CPUS_ENV}={cpu}")));
+    }
+}
