@@ -74,6 +74,13 @@ pub struct RunDefaults {
     pub ready_timeout_s: f64,
     /// How long a process has to exit after SIGTERM before it is killed, s. Default 3.
     pub stop_grace_s: f64,
+    /// Wake strategy of every process without its own `wake`: `event` (block on the
+    /// inputs' events) or `low-latency` (sleep until just before the input is due, then
+    /// poll; see docs/realtime.md). `taut up --wake` overrides it. Default event.
+    pub wake: String,
+    /// A refused real-time setting (`sched`, `cpus`, `mlockall`) stops the process with
+    /// an error naming it, instead of a warning. Default false.
+    pub realtime_strict: bool,
 }
 
 impl Default for RunDefaults {
@@ -88,6 +95,8 @@ impl Default for RunDefaults {
             lockstep: false,
             ready_timeout_s: 20.0,
             stop_grace_s: 3.0,
+            wake: "event".into(),
+            realtime_strict: false,
         }
     }
 }
@@ -220,6 +229,19 @@ pub struct ProcessSpec {
     /// Whether the supervisor waits for its `health` beat before arming. Default true.
     #[serde(default = "default_true")]
     pub wait_ready: bool,
+    /// Wake strategy, `event` or `low-latency`. Default: `run.wake`.
+    #[serde(default)]
+    pub wake: Option<String>,
+    /// Scheduling policy and priority: `other`, `fifo:PRIO` or `rr:PRIO` (PRIO 1..=99).
+    /// Default: inherited (SCHED_OTHER).
+    #[serde(default)]
+    pub sched: Option<String>,
+    /// CPU affinity, a CPU list (`1`, `0,1`, `2-3`). Default: every CPU.
+    #[serde(default)]
+    pub cpus: Option<String>,
+    /// Lock every current and future page in memory (`mlockall`). Default false.
+    #[serde(default)]
+    pub mlockall: bool,
 }
 
 fn default_restart() -> RestartPolicy {
@@ -239,6 +261,27 @@ fn default_true() -> bool {
 }
 
 impl ProcessSpec {
+    /// The environment that carries its wake strategy and real-time settings to the
+    /// process (read by `taut::node` at start): `wake` overrides the launch file's.
+    pub fn runtime_env(&self, run: &RunDefaults, wake: Option<&str>) -> Vec<(String, String)> {
+        use taut::node::realtime::{CPUS_ENV, MLOCKALL_ENV, SCHED_ENV, STRICT_ENV};
+        let wake = wake.or(self.wake.as_deref()).unwrap_or(&run.wake);
+        let mut env = vec![(taut::node::WAKE_ENV.to_string(), wake.to_string())];
+        if let Some(s) = &self.sched {
+            env.push((SCHED_ENV.into(), s.clone()));
+        }
+        if let Some(c) = &self.cpus {
+            env.push((CPUS_ENV.into(), c.clone()));
+        }
+        if self.mlockall {
+            env.push((MLOCKALL_ENV.into(), "1".into()));
+        }
+        if run.realtime_strict {
+            env.push((STRICT_ENV.into(), "1".into()));
+        }
+        env
+    }
+
     /// The node name this process reports on `health`.
     pub fn node_name(&self) -> &str {
         self.node.as_deref().unwrap_or(&self.name)
@@ -330,6 +373,36 @@ fn check_placeholders(c: &Checker, key: &str, p: &ProcessSpec) -> Result<(), Con
     }
 }
 
+/// A wake strategy's spelling must be known.
+pub fn check_wake(c: &Checker, key: &str, w: &str) -> Result<(), ConfigError> {
+    match w.parse::<taut::node::WakeStrategy>() {
+        Ok(_) => Ok(()),
+        Err(_) => c.fail(
+            key,
+            format!("`{w}`: expected `event` or `low-latency`"),
+        ),
+    }
+}
+
+/// A process's wake strategy and real-time settings must parse.
+fn check_realtime(
+    c: &Checker,
+    key: &dyn Fn(&str) -> String,
+    p: &ProcessSpec,
+) -> Result<(), ConfigError> {
+    use taut::node::realtime::{parse_cpus, Policy};
+    if let Some(w) = &p.wake {
+        check_wake(c, &key("wake"), w)?;
+    }
+    if let Some(Err(why)) = p.sched.as_deref().map(Policy::parse) {
+        return c.fail(&key("sched"), why);
+    }
+    if let Some(Err(why)) = p.cpus.as_deref().map(parse_cpus) {
+        return c.fail(&key("cpus"), why);
+    }
+    Ok(())
+}
+
 /// A validated launch file with its location (relative paths resolve against it).
 #[derive(Debug, Clone)]
 pub struct Launch {
@@ -399,7 +472,9 @@ impl Launch {
                 MAX_WINDOW_S,
             )?;
             at_most(&c, &key("backoff_s"), p.backoff_s, MAX_BACKOFF_S)?;
+            check_realtime(&c, &key, p)?;
         }
+        check_wake(&c, "run.wake", &file.run.wake)?;
         Ok(Self { path, file })
     }
 

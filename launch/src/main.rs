@@ -43,6 +43,9 @@ enum Cmd {
     Drives(drives::DrivesArgs),
     /// Stop a running `taut up` in order, as Ctrl-C does, and print its answer.
     Stop(stop::StopArgs),
+    /// Measure the control loop's latency per hop and end to end, against a bare
+    /// iceoryx2 chain, UDP sockets and busy polling, in one run.
+    Bench(bench::BenchArgs),
     /// One process of a `taut bench` baseline chain (started by `taut bench`).
     #[command(hide = true)]
     BenchChain(bench::chain::ChainArgs),
@@ -56,6 +59,7 @@ fn main() {
         Cmd::Report(a) => report::run_report(a),
         Cmd::Drives(a) => drives::run_drives(a),
         Cmd::Stop(a) => stop::run_stop(a),
+        Cmd::Bench(a) => bench::run_bench(a),
         Cmd::BenchChain(a) => bench::chain::run_chain(a),
     };
     if let Err(e) = res {

@@ -70,6 +70,15 @@ pub struct UpArgs {
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
+    /// Wake strategy of every process: event (block on the inputs' events) or
+    /// low-latency (sleep until just before the input is due, then poll). Overrides the
+    /// launch file's `wake` keys. See docs/realtime.md.
+    #[arg(long)]
+    pub wake: Option<String>,
+    /// Scheduling policy of every process: other, fifo:PRIO or rr:PRIO (overrides the
+    /// launch file's `sched` keys; refused settings warn and run on).
+    #[arg(long)]
+    pub sched: Option<String>,
 }
 
 /// Everything resolved and checked before a single process starts.
@@ -247,6 +256,13 @@ fn settings(a: &UpArgs, plan: &Plan) -> Result<RunSettings> {
 
 pub fn run_up(a: UpArgs) -> Result<()> {
     let plan = plan(&a)?;
+    if let Some(w) = &a.wake {
+        w.parse::<taut::node::WakeStrategy>()
+            .map_err(|_| anyhow!("--wake: `{w}`: expected `event` or `low-latency`"))?;
+    }
+    if let Some(s) = &a.sched {
+        taut::node::realtime::Policy::parse(s).map_err(|why| anyhow!("--sched: {why}"))?;
+    }
     let specs = plan
         .launch
         .file
@@ -255,6 +271,16 @@ pub fn run_up(a: UpArgs) -> Result<()> {
         .map(|p| {
             let mut spec = p.clone();
             spec.restart_args = expand(&p.restart_args, &plan.vars);
+            // The launch file's `env` wins over its `wake`/`sched` keys; flags win over both.
+            for (k, v) in p.runtime_env(&plan.launch.file.run, None) {
+                spec.env.entry(k).or_insert(v);
+            }
+            if let Some(w) = &a.wake {
+                spec.env.insert(taut::node::WAKE_ENV.into(), w.clone());
+            }
+            if let Some(s) = &a.sched {
+                spec.env.insert(taut::node::realtime::SCHED_ENV.into(), s.clone());
+            }
             (spec, expand(&p.args, &plan.vars))
         })
         .collect();

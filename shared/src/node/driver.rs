@@ -8,15 +8,20 @@
 //! when the state or a latched fault changes), the hop latency histogram, and
 //! shutdown (SIGINT/SIGTERM, `Command::Shutdown`, or the stage's own request).
 //!
-//! Nothing here spins or sleeps: the process blocks in `epoll_wait` until an input,
-//! a command, its deadline or its heartbeat is due. Deadlines use an absolute
-//! CLOCK_MONOTONIC timerfd (ns resolution; the WaitSet's own timeouts are whole ms).
+//! In [`WakeStrategy::Event`] (the default) nothing here spins or sleeps: the process
+//! blocks in `epoll_wait` until an input, a command, its deadline or its heartbeat is
+//! due. Deadlines use an absolute CLOCK_MONOTONIC timerfd (ns resolution; the WaitSet's
+//! own timeouts are whole ms). In [`WakeStrategy::LowLatency`], once the loop's period
+//! is learnt, it sleeps on an absolute `clock_nanosleep` until a margin before its input
+//! is due and then polls (see [`lowlat`](super::lowlat)); both share one turn
+//! (`Core::turn`), so a stage sees the same sequence whichever wakes it.
 //!
 //! Inputs are read from every port after every wake and handed to the stage in tick
 //! order (ties in the order the ports were declared), so a stage sees one consistent
-//! sequence however the arrivals interleave. Wake strategies other than
-//! [`WakeStrategy::Event`] plug in here and nowhere else.
+//! sequence however the arrivals interleave. Wake strategies plug in here and nowhere
+//! else.
 
+use super::lowlat::{LowLatencySettings, Predictor};
 use super::{now_ns, NodeError, Publisher, Subscriber, TautNode, WakeStrategy};
 use crate::msg::{Command, Health, NodeState, Sample, NO_SLOT};
 use crate::stage::{apply_order, Clock, Context, HealthState, Order, Schedule, Stage, StageError};
@@ -287,9 +292,6 @@ pub fn run<S: Stage>(
     stage: &mut S,
     ports: Ports<S::In, S::Out>,
 ) -> Result<Ended, RunError> {
-    if node.wake_strategy() != WakeStrategy::Event {
-        return Err(NodeError::Unsupported("low-latency").into());
-    }
     let system = node.subscriber(&topics::SYSTEM_COMMAND)?;
     let ws = node.waitset()?;
     let timer = DeadlineTimer::new()?;
@@ -317,20 +319,27 @@ pub fn run<S: Stage>(
         .attach_interval(Duration::from_nanos(HEARTBEAT_PERIOD_NS))
         .map_err(|e| attach("heartbeat", e))?;
 
-    let mut cx: Context<S::Out> = Context::new(clock);
-    let mut beat = Beat::new();
-    let mut schedule = Schedule::default();
-    let mut batch: Vec<Pending<S::In>> = Vec::with_capacity(64);
-    cx.set_state(NodeState::Ready);
-    cx.begin(now_ns(), 0);
-    stage.start(&mut cx)?;
-    flush(&mut cx, &ports, None, &mut beat)?;
-    beat.send(node, &cx, true)?;
+    let mut core = Core {
+        node,
+        clock,
+        system: &system,
+        ports: &ports,
+        cx: Context::new(clock),
+        beat: Beat::new(),
+        schedule: Schedule::default(),
+        batch: Vec::with_capacity(64),
+        produced: vec![None; ports.inputs.len()],
+    };
+    core.cx.set_state(NodeState::Ready);
+    core.cx.begin(now_ns(), 0);
+    stage.start(&mut core.cx)?;
+    flush(&mut core.cx, core.ports, None, &mut core.beat)?;
+    core.beat.send(node, &core.cx, true)?;
 
-    let ended = loop {
-        timer.set(cx.deadline())?;
-        let mut timer_fired = false;
-        let mut beat_due = false;
+    // One event wait: blocks until an input, a command, the deadline or the beat.
+    let mut wait_event = |core: &mut Core<'_, S>| -> Result<Option<(bool, bool)>, NodeError> {
+        timer.set(core.cx.deadline())?;
+        let (mut timer_fired, mut beat_due) = (false, false);
         let r = ws
             .wait_and_process_once(|id| {
                 timer_fired |= id.has_event_from(&timer_guard);
@@ -340,61 +349,219 @@ pub fn run<S: Stage>(
             })
             .map_err(|e| NodeError::Wait(format!("{e:?}")))?;
         if r == iceoryx2::waitset::WaitSetRunResult::TerminationRequest {
-            node.latch_shutdown();
-            break Ended::Signal;
+            return Ok(None);
         }
         if timer_fired {
             timer.clear();
         }
-        for p in &ports.inputs {
+        core.clear_events()?;
+        Ok(Some((timer_fired, beat_due)))
+    };
+
+    // Lockstep has no period in wall time: events only.
+    let ended = match (node.wake_strategy(), clock.lockstep) {
+        (WakeStrategy::LowLatency, false) => low_latency(&mut core, stage, &mut wait_event)?,
+        _ => loop {
+            let Some((_, beat_due)) = wait_event(&mut core)? else {
+                node.latch_shutdown();
+                break Ended::Signal;
+            };
+            if let Some(e) = core.turn(stage, beat_due)? {
+                break e;
+            }
+        },
+    };
+    let cx = &mut core.cx;
+    cx.begin(now_ns(), cx.tick());
+    stage.stop(cx);
+    flush(cx, core.ports, None, &mut core.beat)?;
+    cx.set_state(NodeState::Stopping);
+    core.beat.send(node, cx, true)?;
+    Ok(ended)
+}
+
+/// The low-latency loop ([`lowlat`](super::lowlat)): one predictor per input port that
+/// makes the stage produce (driveio produces on the setpoint and on the sensors, each on
+/// its own phase of the tick). While any is locked on its grid, sleep on an absolute
+/// timer until a margin before the earliest expected input, then poll until the stage
+/// has produced for it; with none locked (before the Arm, after a stall), wait for
+/// events like [`WakeStrategy::Event`] while they learn.
+fn low_latency<S: Stage>(
+    core: &mut Core<'_, S>,
+    stage: &mut S,
+    wait_event: &mut dyn FnMut(&mut Core<'_, S>) -> Result<Option<(bool, bool)>, NodeError>,
+) -> Result<Ended, RunError> {
+    let period = crate::timing::period_ns(core.clock.rate_hz);
+    let mut preds: Vec<Predictor> = (0..core.ports.inputs.len())
+        .map(|_| Predictor::new(period, LowLatencySettings::default()))
+        .collect();
+    let mut next_beat = now_ns() + HEARTBEAT_PERIOD_NS;
+    let ended = 'run: loop {
+        let now = now_ns();
+        let next = preds
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.locked())
+            .map(|(i, p)| (i, p.plan(now)))
+            .min_by_key(|(_, plan)| plan.wake_ns);
+        let Some((port, plan)) = next else {
+            let Some((_, beat_due)) = wait_event(core)? else {
+                core.node.latch_shutdown();
+                break Ended::Signal;
+            };
+            let end = core.turn(stage, beat_due)?;
+            core.observe(&mut preds, None);
+            match end {
+                Some(e) => break e,
+                None => continue,
+            }
+        };
+        let wake = core.cx.deadline().map_or(plan.wake_ns, |d| d.min(plan.wake_ns));
+        sleep_until(wake.min(next_beat));
+        if core.node.termination_pending() {
+            break Ended::Signal;
+        }
+        let woke = now_ns();
+        // Woken for the plan (not early for the deadline or the beat): poll for the input.
+        let polling = woke >= plan.wake_ns;
+        if polling {
+            preds[port].woke(plan.wake_ns, woke);
+        }
+        let expect = plan.expect.map(|(tick, _)| (port, tick));
+        let (mut found, mut first) = (false, true);
+        loop {
+            let beat_due = now_ns() >= next_beat;
+            if beat_due {
+                next_beat = now_ns() + HEARTBEAT_PERIOD_NS;
+            }
+            let end = core.turn(stage, beat_due)?;
+            found |= core.observe(&mut preds, expect);
+            if let Some(e) = end {
+                break 'run e;
+            }
+            if !polling || found || now_ns() >= plan.poll_until_ns {
+                break;
+            }
+            if core.node.termination_pending() {
+                break 'run Ended::Signal;
+            }
+            first = false;
+            rustix::thread::sched_yield();
+        }
+        if polling {
+            preds[port].polled(found, found && first, now_ns().saturating_sub(woke));
+        }
+        // Off the path: drop the notifications the publishers sent meanwhile.
+        core.clear_events()?;
+    };
+    for (i, p) in preds.iter().enumerate().filter(|(_, p)| p.counters().locks > 0) {
+        let c = p.counters();
+        eprintln!(
+            "{}: low-latency wake on `{}`: on time {}, late wakes {}, give-ups {}, locks {}, margin {} µs, polled {:.2} s",
+            core.node.name(),
+            core.ports.inputs[i].name(),
+            c.on_time,
+            c.late_wakes,
+            c.give_ups,
+            c.locks,
+            p.margin_ns() / 1000,
+            c.poll_ns as f64 * 1e-9
+        );
+    }
+    Ok(ended)
+}
+
+/// Sleeps until the monotonic time `t_ns` (absolute; a signal ends it early).
+pub fn sleep_until(t_ns: u64) {
+    let ts = rustix::time::Timespec {
+        tv_sec: (t_ns / 1_000_000_000) as i64,
+        tv_nsec: (t_ns % 1_000_000_000) as i64,
+    };
+    let _ = rustix::thread::clock_nanosleep_absolute(rustix::thread::ClockId::Monotonic, &ts);
+}
+
+/// Everything of a running stage but the waiting: what both wake strategies share.
+struct Core<'n, S: Stage> {
+    node: &'n TautNode,
+    clock: Clock,
+    system: &'n Subscriber<crate::msg::SystemCommand>,
+    ports: &'n Ports<S::In, S::Out>,
+    cx: Context<S::Out>,
+    beat: Beat,
+    schedule: Schedule,
+    batch: Vec<Pending<S::In>>,
+    /// Per input port, the newest input (tick, t_pub) whose step produced an output
+    /// since last taken: what the low-latency predictors learn the loop's phase from.
+    produced: Vec<Option<(u64, u64)>>,
+}
+
+impl<S: Stage> Core<'_, S> {
+    /// Consumes the pending wake-up events of every input and of `system/command`.
+    fn clear_events(&self) -> Result<(), NodeError> {
+        for p in &self.ports.inputs {
             p.clear()?;
         }
-        system.clear_events()?;
+        self.system.clear_events()
+    }
+
+    /// Hands what each port produced on to its predictor; true when `expect` (port,
+    /// tick) was among it.
+    fn observe(&mut self, preds: &mut [Predictor], expect: Option<(usize, u64)>) -> bool {
+        let mut found = false;
+        for (i, (p, pred)) in self.produced.iter_mut().zip(preds.iter_mut()).enumerate() {
+            if let Some((tick, t_pub)) = p.take() {
+                pred.observe(tick, t_pub);
+                found |= expect.is_some_and(|(port, t)| port == i && tick >= t);
+            }
+        }
+        found
+    }
+
+    /// One turn after a wake: commands, then every input in tick order, then the
+    /// deadline if it has come, then the beat. `Some` when the run ends.
+    fn turn(&mut self, stage: &mut S, beat_due: bool) -> Result<Option<Ended>, RunError> {
         let now = now_ns();
         let mut shutdown = false;
-        while let Some(c) = system.receive()? {
+        while let Some(c) = self.system.receive()? {
             if c.command() == Ok(Command::Shutdown) {
                 shutdown = true;
-            } else if let Some(o) = Order::from_wire(&c, clock.started_ns) {
-                schedule.push(o);
+            } else if let Some(o) = Order::from_wire(&c, self.clock.started_ns) {
+                self.schedule.push(o);
             }
         }
         if shutdown {
-            break Ended::Shutdown;
+            return Ok(Some(Ended::Shutdown));
         }
+        let cx = &mut self.cx;
         // Commands due now (at once, or at a tick already reached), even with no input.
-        apply_due(stage, &mut schedule, cx.tick(), now, &mut cx)?;
-        batch.clear();
-        for (i, p) in ports.inputs.iter().enumerate() {
+        apply_due(stage, &mut self.schedule, cx.tick(), now, cx)?;
+        self.batch.clear();
+        for (i, p) in self.ports.inputs.iter().enumerate() {
             while let Some(r) = p.receive()? {
-                batch.push((r.tick, i, r.t_pub_ns, r.item));
+                self.batch.push((r.tick, i, r.t_pub_ns, r.item));
             }
         }
-        batch.sort_unstable_by_key(|(tick, port, ..)| (*tick, *port));
-        for (tick, _, t_pub, item) in batch.drain(..) {
-            apply_due(stage, &mut schedule, tick, now, &mut cx)?;
+        self.batch.sort_unstable_by_key(|(tick, port, ..)| (*tick, *port));
+        for (tick, port, t_pub, item) in self.batch.drain(..) {
+            apply_due(stage, &mut self.schedule, tick, now, cx)?;
             cx.begin(now, tick);
-            stage.step(item, &mut cx)?;
-            flush(&mut cx, &ports, Some(t_pub), &mut beat)?;
+            stage.step(item, cx)?;
+            if flush(cx, self.ports, Some(t_pub), &mut self.beat)? {
+                if let Some(p) = self.produced.get_mut(port) {
+                    *p = Some((tick, t_pub));
+                }
+            }
         }
         let now = now_ns();
         if cx.fire_deadline(now) {
-            apply_due(stage, &mut schedule, cx.tick(), now, &mut cx)?;
+            apply_due(stage, &mut self.schedule, cx.tick(), now, cx)?;
             cx.begin(now, cx.tick());
-            stage.on_deadline(&mut cx)?;
-            flush(&mut cx, &ports, None, &mut beat)?;
+            stage.on_deadline(cx)?;
+            flush(cx, self.ports, None, &mut self.beat)?;
         }
-        beat.send(node, &cx, beat_due)?;
-        if cx.shutdown_requested() {
-            break Ended::Stage;
-        }
-    };
-    cx.begin(now_ns(), cx.tick());
-    stage.stop(&mut cx);
-    flush(&mut cx, &ports, None, &mut beat)?;
-    cx.set_state(NodeState::Stopping);
-    beat.send(node, &cx, true)?;
-    Ok(ended)
+        self.beat.send(self.node, cx, beat_due)?;
+        Ok(cx.shutdown_requested().then_some(Ended::Stage))
+    }
 }
 
 /// Applies every order due for the stage's next output at or after input tick `tick`.
@@ -417,12 +584,13 @@ fn apply_due<S: Stage>(
 }
 
 /// Publishes what the stage queued; records the hop from `input_t_pub` if it produced.
+/// True when it published anything.
 fn flush<I, O>(
     cx: &mut Context<O>,
     ports: &Ports<I, O>,
     input_t_pub: Option<u64>,
     beat: &mut Beat,
-) -> Result<(), NodeError> {
+) -> Result<bool, NodeError> {
     let mut any = false;
     for o in cx.take_outputs() {
         any = true;
@@ -436,7 +604,7 @@ fn flush<I, O>(
     if let (true, Some(t)) = (any, input_t_pub.filter(|t| *t > 0)) {
         beat.hop.record_ns(now_ns().saturating_sub(t));
     }
-    Ok(())
+    Ok(any)
 }
 
 /// The heartbeat: what was last sent, the tick rate and the hop latency window.

@@ -1,0 +1,100 @@
+//! The summary table of `taut bench` (the JSON object, printed for people).
+
+use serde_json::Value;
+
+/// Prints one result, or one per mode (`--mode both`), then the side-by-side ratios.
+pub fn print(v: &Value) {
+    if v.get("mode").is_some() {
+        print_mode(v);
+        return;
+    }
+    let Some(modes) = v.as_object() else { return };
+    for m in modes.values() {
+        print_mode(m);
+    }
+    if let (Some(ev), Some(ll)) = (modes.get("event"), modes.get("low-latency")) {
+        let r = |k: &str| ev["e2e_us"][k].as_f64().unwrap_or(0.0) / ll["e2e_us"][k].as_f64().unwrap_or(0.0).max(1e-9);
+        println!(
+            "\nend to end, event / low-latency:  p50 {:.2}x  p99 {:.2}x",
+            r("p50"),
+            r("p99")
+        );
+    }
+}
+
+fn row(name: &str, p: &Value) {
+    let f = |k: &str| p[k].as_f64().map_or("-".to_string(), |x| format!("{x:.1}"));
+    println!(
+        "  {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
+        name,
+        f("p50"),
+        f("p90"),
+        f("p99"),
+        f("p999"),
+        f("max"),
+        p["n"].as_u64().unwrap_or(0)
+    );
+}
+
+fn print_mode(v: &Value) {
+    println!(
+        "\n{} at {} Hz for {} s ({} cores, kernel {}, load {} -> {})",
+        v["mode"].as_str().unwrap_or("?"),
+        v["rate_hz"],
+        v["seconds"],
+        v["cores"],
+        v["kernel"].as_str().unwrap_or("?"),
+        v["load_1min"]["before"],
+        v["load_1min"]["after"]
+    );
+    println!(
+        "  ticks {}  deadline misses {}",
+        v["ticks"], v["deadline_misses"]
+    );
+    println!(
+        "  {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
+        "µs", "p50", "p90", "p99", "p99.9", "max", "n"
+    );
+    row("camera -> drive (e2e)", &v["e2e_us"]);
+    if let Some(h) = v["hops"].as_object() {
+        for (k, p) in h {
+            row(&format!("  {k}"), p);
+        }
+    }
+    if let Some(b) = v["baselines"].as_object() {
+        for (k, p) in b {
+            let name = format!("{} ({})", k.trim_end_matches("_us"), p["kind"].as_str().unwrap_or("?"));
+            row(&name, p);
+        }
+    }
+    let ratio = |k: &str| {
+        let r = &v["ratios"][k];
+        match (r["p50"].as_f64(), r["p99"].as_f64()) {
+            (Some(a), Some(b)) => format!("p50 {a:.2}x  p99 {b:.2}x"),
+            _ => "-".into(),
+        }
+    };
+    println!("  taut / floor      {}", ratio("e2e_over_floor"));
+    println!("  taut / sockets    {}", ratio("e2e_over_sockets"));
+    println!("  taut / busy-poll  {}", ratio("e2e_over_busy_poll"));
+    if let Some(c) = v["cpu_pct"].as_object() {
+        let list: Vec<String> = c
+            .iter()
+            .map(|(k, p)| format!("{k} {}", p.as_f64().map_or("-".into(), |x| format!("{x:.1}"))))
+            .collect();
+        println!("  cpu % of a core   {}", list.join("  "));
+    }
+    if let Some(r) = v["realtime"].as_object() {
+        let list: Vec<String> = r
+            .iter()
+            .map(|(k, a)| {
+                format!(
+                    "{k} {} cpus {}",
+                    a["sched"].as_str().unwrap_or("?"),
+                    a["cpus"].as_str().unwrap_or("?")
+                )
+            })
+            .collect();
+        println!("  applied           {}", list.join(", "));
+    }
+}

@@ -1,0 +1,175 @@
+//! `taut bench` and the low-latency wake strategy on the real process set.
+//!
+//! Nothing here asserts a time or a speed: the figures depend on the machine's load
+//! (they are printed for the record). What is checked is structure and sanity: every
+//! key of `taut bench --json`, counts above zero, percentiles in order; and that a set
+//! in low-latency mode runs, arms, keeps the drives fed and really woke by prediction.
+
+use serde_json::Value;
+use taut::msg::PlanPhase;
+use taut::runlog::RunLog;
+use taut::timing::DRIVE_WATCHDOG_PERIODS;
+use taut::topics;
+use taut_tests::{heavy, run_taut, ticks_in_phase, unique_prefix, up_args, Scratch};
+
+fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| x.to_string()).collect()
+}
+
+/// Percentiles of one distribution: n > 0, min <= p50 <= p90 <= p99 <= p99.9 <= max.
+fn sane(what: &str, p: &Value) {
+    let n = p["n"].as_u64().unwrap_or(0);
+    assert!(n > 0, "{what}: no value: {p}");
+    let v: Vec<f64> = ["min", "p50", "p90", "p99", "p999", "max"]
+        .iter()
+        .map(|k| p[*k].as_f64().unwrap_or(f64::NAN))
+        .collect();
+    assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0), "{what}: {p}");
+    assert!(v.windows(2).all(|w| w[0] <= w[1]), "{what}: not in order: {p}");
+}
+
+fn check_mode(mode: &str, v: &Value) {
+    assert_eq!(v["mode"].as_str(), Some(mode), "{v}");
+    assert_eq!(v["rate_hz"].as_f64(), Some(1000.0));
+    assert_eq!(v["seconds"].as_f64(), Some(2.0));
+    assert!(v["cores"].as_u64().is_some_and(|c| c >= 1));
+    assert!(v["kernel"].as_str().is_some_and(|k| !k.is_empty()));
+    assert!(v["ticks"].as_u64().is_some_and(|t| t > 0), "ticks: {v}");
+    assert!(v["deadline_misses"].as_u64().is_some(), "{v}");
+    sane(&format!("{mode} e2e"), &v["e2e_us"]);
+    let hops = v["hops"].as_object().expect("hops");
+    for h in ["camera->pose", "pose->wrench", "wrench->tension", "tension->drive"] {
+        sane(&format!("{mode} {h}"), &hops[h]);
+    }
+    let cpu = v["cpu_pct"].as_object().expect("cpu_pct");
+    for p in ["taut-sim", "taut-mocap", "taut-controller", "taut-tension", "taut-driveio"] {
+        let pct = cpu.get(p).and_then(Value::as_f64);
+        assert!(pct.is_some_and(|x| x >= 0.0), "cpu_pct[{p}]: {cpu:?}");
+    }
+    let rt = v["realtime"].as_object().expect("realtime");
+    assert!(rt.values().all(|a| a["sched"].as_str().is_some()), "{rt:?}");
+    for b in ["floor_us", "sockets_us", "busy_poll_us"] {
+        let base = &v["baselines"][b];
+        sane(&format!("{mode} {b}"), base);
+        assert!(base["received"].as_u64() <= base["sent"].as_u64(), "{base}");
+    }
+    for r in ["e2e_over_floor", "e2e_over_sockets"] {
+        let x = &v["ratios"][r];
+        assert!(x["p50"].as_f64().is_some_and(|x| x > 0.0), "{r}: {x}");
+        assert!(x["p99"].as_f64().is_some_and(|x| x > 0.0), "{r}: {x}");
+    }
+    eprintln!(
+        "{mode}: e2e p50 {} p99 {} µs; floor p50 {} p99 {}; sockets p50 {} p99 {}; busy-poll p50 {}",
+        v["e2e_us"]["p50"],
+        v["e2e_us"]["p99"],
+        v["baselines"]["floor_us"]["p50"],
+        v["baselines"]["floor_us"]["p99"],
+        v["baselines"]["sockets_us"]["p50"],
+        v["baselines"]["sockets_us"]["p99"],
+        v["baselines"]["busy_poll_us"]["p50"],
+    );
+}
+
+/// Contract: `taut bench --mode both --seconds 2 --json` prints one object with one
+/// result per mode, each with every key of the issue (mode, rate, machine, end to end
+/// and four hops with sane percentiles, deadline misses, ticks, CPU per process, what
+/// real-time settings applied, three baselines, the ratios), and `--out` appends it as
+/// one JSON line with the commit and the machine. A regression: a key gone, a hop or a
+/// baseline with no value, a ratio that is not a number.
+#[test]
+fn bench_json_has_every_key_for_both_modes_with_counts_above_zero() -> Result<(), String> {
+    let _heavy = heavy();
+    let dir = Scratch::new("bench-json")?;
+    let out = dir.path("runs.jsonl");
+    let out_s = out.display().to_string();
+    let run = run_taut(
+        &s(&["bench", "--mode", "both", "--seconds", "2", "--json", "--out", &out_s]),
+        &dir.dir,
+    )?;
+    assert!(run.status.success(), "{run}");
+    let v = run.json()?;
+    check_mode("event", &v["event"]);
+    check_mode("low-latency", &v["low-latency"]);
+    let lines = std::fs::read_to_string(&out).map_err(|e| e.to_string())?;
+    let line: Value = serde_json::from_str(lines.trim()).map_err(|e| e.to_string())?;
+    assert_eq!(lines.trim().lines().count(), 1);
+    assert_eq!(line["result"], v);
+    assert!(line["machine"]["cores"].as_u64().is_some());
+    Ok(())
+}
+
+/// Contract: the process set in low-latency mode (`taut up --wake low-latency`) arms,
+/// runs in real time, keeps the drives fed (never a watchdog's worth of Running ticks
+/// in a row without a setpoint, unless a fault latched), and every control-path stage
+/// really woke by prediction (its log reports a lock and on-time wakes on its trigger
+/// input). Ticks a loaded machine skips are printed, not asserted (as in event mode:
+/// the controller takes the newest pose). A regression: a predictor that never locks,
+/// a poll that starves the chain, a driver that stops feeding the drives.
+#[test]
+fn low_latency_set_runs_in_real_time_and_every_stage_wakes_by_prediction() -> Result<(), String> {
+    let _heavy = heavy();
+    let dir = Scratch::new("up-lowlat")?;
+    let log = dir.path("ll.mcap");
+    let prefix = unique_prefix("ll");
+    let args = up_args(
+        &prefix,
+        &log,
+        &["--duration", "3", "--trajectory", "spiral-sim", "--wake", "low-latency"],
+    );
+    let run = run_taut(&args, &dir.dir)?;
+    let v = run.json()?;
+    let faults = v["faults"].as_array().cloned().unwrap_or_default();
+    if !run.status.success() {
+        assert!(!faults.is_empty(), "failed without a latched fault:\n{run}");
+    }
+    let scan = RunLog::read(&log).map_err(|e| e.to_string())?;
+    let first_fault = faults.iter().filter_map(|f| f["tick"].as_u64()).min();
+    let running: Vec<u64> = ticks_in_phase(&scan, PlanPhase::Running)
+        .into_iter()
+        .filter(|k| first_fault.is_none_or(|f| *k < f))
+        .collect();
+    assert!(running.len() >= 1000, "only {} Running ticks", running.len());
+    let setpoints = scan.first_per_tick(&topics::TENSION);
+    let commands = scan.first_per_tick(&topics::DRIVE_COMMAND);
+    let (mut skipped, mut stretch, mut longest) = (0u64, 0u64, 0u64);
+    for k in &running {
+        if setpoints.contains_key(k) && commands.contains_key(k) {
+            stretch = 0;
+        } else {
+            (skipped, stretch) = (skipped + 1, stretch + 1);
+            longest = longest.max(stretch);
+        }
+    }
+    assert!(
+        longest < DRIVE_WATCHDOG_PERIODS,
+        "{longest} Running ticks in a row without a setpoint and a drive command"
+    );
+    let logs: Vec<String> = dir
+        .process_logs("ll")
+        .iter()
+        .map(|f| std::fs::read_to_string(dir.path(f)).unwrap_or_default())
+        .collect();
+    for stage in ["mocap", "controller", "tension", "driveio"] {
+        let line = logs
+            .iter()
+            .flat_map(|l| l.lines())
+            .find(|l| l.starts_with(stage) && l.contains("low-latency wake on"))
+            .ok_or(format!("{stage}: no low-latency report in its log:\n{logs:?}"))?;
+        let on_time = line
+            .split("on time ")
+            .nth(1)
+            .and_then(|r| r.split(',').next())
+            .and_then(|n| n.parse::<u64>().ok());
+        assert!(on_time.is_some_and(|n| n > 0), "{stage}: {line}");
+        eprintln!("{line}");
+    }
+    eprintln!(
+        "low-latency: {} running ticks, {skipped} without setpoint+command (at most {longest} \
+         in a row), latency p50 {} p99 {} µs, misses {}",
+        running.len(),
+        v["latency_us"]["p50"],
+        v["latency_us"]["p99"],
+        v["deadline_misses"]
+    );
+    Ok(())
+}
