@@ -191,3 +191,52 @@ fn every_listed_placeholder_has_a_value_and_no_other_one_does() {
     }
     assert!(v.value("{standby}").is_none());
 }
+
+#[test]
+fn bad_wake_and_real_time_settings_are_refused_naming_the_field() {
+    for (line, key, why) in [
+        ("wake = \"busy\"", "process[0].wake", "low-latency"),
+        ("sched = \"fifo:0\"", "process[0].sched", "1..=99"),
+        ("sched = \"deadline\"", "process[0].sched", "fifo:PRIO"),
+        ("cpus = \"3-1\"", "process[0].cpus", "bad CPU range"),
+    ] {
+        let e = parse(&format!(
+            "[[process]]\nname = \"a\"\nbinary = \"b\"\n{line}\n"
+        ))
+        .err();
+        assert_eq!(e.as_ref().map(|e| e.key.as_str()), Some(key), "{line}");
+        assert!(e.is_some_and(|e| e.reason.contains(why)), "{line}");
+    }
+    let e = parse("[run]\nwake = \"spin\"\n[[process]]\nname = \"a\"\nbinary = \"b\"\n").err();
+    assert_eq!(e.map(|e| e.key), Some("run.wake".into()));
+}
+
+#[test]
+fn wake_and_real_time_keys_reach_the_process_environment() {
+    let l = parse(
+        "[run]\nwake = \"low-latency\"\nrealtime_strict = true\n\
+         [[process]]\nname = \"a\"\nbinary = \"b\"\nsched = \"fifo:50\"\ncpus = \"1\"\nmlockall = true\n\
+         [[process]]\nname = \"c\"\nbinary = \"d\"\nwake = \"event\"\n",
+    );
+    let l = l.as_ref().map_err(|e| e.to_string());
+    let env = |i: usize, wake: Option<&str>| -> Vec<(String, String)> {
+        l.as_ref()
+            .map(|l| l.file.process[i].runtime_env(&l.file.run, wake))
+            .unwrap_or_default()
+    };
+    let pairs = |v: &[(&str, &str)]| -> Vec<(String, String)> {
+        v.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect()
+    };
+    assert_eq!(
+        env(0, None),
+        pairs(&[
+            ("TAUT_WAKE", "low-latency"),
+            ("TAUT_SCHED", "fifo:50"),
+            ("TAUT_CPUS", "1"),
+            ("TAUT_MLOCKALL", "1"),
+            ("TAUT_RT_STRICT", "1"),
+        ])
+    );
+    assert_eq!(env(1, None)[0], ("TAUT_WAKE".into(), "event".into()));
+    assert_eq!(env(1, Some("low-latency"))[0].1, "low-latency");
+}

@@ -5,10 +5,9 @@
 //! the source (`taut bench-chain source`) measures, per tick, the last relay's publish
 //! time minus the measurement time it stamped, as `taut up` measures end to end.
 //!
-//! - `iox-event`: iceoryx2 through taut's ports, each relay blocked on its input's
-//!   listener in a WaitSet: the floor of event mode;
-//! - `iox-low-latency`: the same ports, each relay woken by the low-latency predictor of
-//!   [`taut::node::lowlat`] and polling: the floor of low-latency mode;
+//! - `iox-event`: iceoryx2 through taut's ports and its driver (`taut::node::run`) in
+//!   event mode, each relay a stage with no work: the floor of event mode;
+//! - `iox-low-latency`: the same in low-latency mode: the floor of low-latency mode;
 //! - `udp`: the same payloads over UDP on the loopback, each relay blocked in `recv`:
 //!   what a simple design would use;
 //! - `spin`: iceoryx2, every relay polling without sleeping (with `sched_yield` between
@@ -25,7 +24,6 @@ use std::net::UdpSocket;
 use std::path::PathBuf;
 use std::time::Duration;
 use taut::msg::{CameraFrame, DriveCommand, Header, Pose, Sample, TensionSetpoint, WrenchCommand};
-use taut::node::lowlat::{LowLatencySettings, Predictor};
 use taut::node::{now_ns, NodeBuilder, TautNode, WakeStrategy};
 use taut::topics::{self, Topic};
 
@@ -122,7 +120,7 @@ pub fn run_chain(a: ChainArgs) -> Result<()> {
             }
             match a.kind {
                 Kind::Udp => udp_relay(&a),
-                _ => iox_relay(&a, period),
+                _ => iox_relay(&a),
             }
         }
     }
@@ -226,18 +224,17 @@ fn forward<I: Sample, O: Sample + Default>(
     Ok(n)
 }
 
-fn iox_relay(a: &ChainArgs, period: u64) -> Result<()> {
+fn iox_relay(a: &ChainArgs) -> Result<()> {
     match a.hop {
-        1 => relay(a, period, &topics::CAMERA, &topics::POSE),
-        2 => relay(a, period, &topics::POSE, &topics::WRENCH_A),
-        3 => relay(a, period, &topics::WRENCH_A, &topics::TENSION),
-        _ => relay(a, period, &topics::TENSION, &topics::DRIVE_COMMAND),
+        1 => relay(a, &topics::CAMERA, &topics::POSE),
+        2 => relay(a, &topics::POSE, &topics::WRENCH_A),
+        3 => relay(a, &topics::WRENCH_A, &topics::TENSION),
+        _ => relay(a, &topics::TENSION, &topics::DRIVE_COMMAND),
     }
 }
 
 fn relay<I: Sample, O: Sample + Default>(
     a: &ChainArgs,
-    period: u64,
     input: &Topic<I>,
     output: &Topic<O>,
 ) -> Result<()> {
@@ -246,67 +243,24 @@ fn relay<I: Sample, O: Sample + Default>(
         _ => WakeStrategy::Event,
     };
     let node = node(a, &format!("bench-relay-{}", a.hop), wake)?;
+    if matches!(a.kind, Kind::IoxEvent | Kind::IoxLowLatency) {
+        // The real driver, woken as the mode wakes every stage: only the work is missing.
+        let ports = taut::node::Ports::new()
+            .input(&node, input, |s: I| s)?
+            .output(&node, output, |o: &O| Some(*o))?;
+        let clock = taut::stage::Clock {
+            rate_hz: a.rate,
+            lockstep: false,
+            started_ns: now_ns(),
+        };
+        let mut stage = Relay::<I, O>(core::marker::PhantomData);
+        taut::node::run(&node, clock, &mut stage, ports).map_err(|e| anyhow!("relay: {e}"))?;
+        return Ok(());
+    }
     let sub = node.subscriber(input)?;
     let publisher = node.publisher(output)?;
     let end = now_ns() + ((a.seconds + 10.0) * 1e9) as u64;
     match a.kind {
-        Kind::IoxEvent => {
-            let ws = node.waitset()?;
-            let _g = ws
-                .attach_notification(sub.listener())
-                .map_err(|e| anyhow!("attach: {e:?}"))?;
-            while now_ns() < end {
-                let r = ws
-                    .wait_and_process_once_with_timeout(
-                        |_| iceoryx2::prelude::CallbackProgression::Continue,
-                        Duration::from_secs(1),
-                    )
-                    .map_err(|e| anyhow!("wait: {e:?}"))?;
-                if r == iceoryx2::waitset::WaitSetRunResult::TerminationRequest {
-                    break;
-                }
-                // Forward first, drain the wake-up after (off the path), then catch what
-                // came in between.
-                forward(&sub, &publisher, |_, _| {})?;
-                sub.clear_events()?;
-                forward(&sub, &publisher, |_, _| {})?;
-            }
-        }
-        Kind::IoxLowLatency => {
-            let mut p = Predictor::new(period, LowLatencySettings::default());
-            while now_ns() < end && !node.termination_pending() {
-                let plan = p.plan(now_ns());
-                sleep_until(plan.wake_ns);
-                let woke = now_ns();
-                if plan.expect.is_some() {
-                    p.woke(plan.wake_ns, woke);
-                }
-                let mut first = true;
-                let found = loop {
-                    if forward(&sub, &publisher, |t, tp| p.observe(t, tp))? > 0 {
-                        break true;
-                    }
-                    if now_ns() >= plan.poll_until_ns {
-                        break false;
-                    }
-                    first = false;
-                    rustix::thread::sched_yield();
-                };
-                if plan.expect.is_some() {
-                    p.polled(found, found && first, now_ns().saturating_sub(woke));
-                }
-            }
-            let c = p.counters();
-            eprintln!(
-                "relay {}: on time {} late wakes {} give-ups {} locks {} margin {} µs",
-                a.hop,
-                c.on_time,
-                c.late_wakes,
-                c.give_ups,
-                c.locks,
-                p.margin_ns() / 1000
-            );
-        }
         Kind::Spin | Kind::SpinNoYield => {
             let mut i = 0u32;
             loop {
@@ -323,9 +277,27 @@ fn relay<I: Sample, O: Sample + Default>(
                 }
             }
         }
-        Kind::Udp => bail!("udp relays do not use iceoryx2"),
+        _ => bail!("{:?} relays do not poll", a.kind),
     }
     Ok(())
+}
+
+/// A relay hop as a stage: forwards each input's header downstream, no work.
+struct Relay<I, O>(core::marker::PhantomData<(I, O)>);
+
+impl<I: Sample, O: Sample + Default> taut::stage::Stage for Relay<I, O> {
+    type In = I;
+    type Out = O;
+    fn step(
+        &mut self,
+        input: I,
+        cx: &mut taut::stage::Context<O>,
+    ) -> Result<(), taut::stage::StageError> {
+        let mut o = O::default();
+        *o.header_mut() = input.header().downstream();
+        cx.publish(o);
+        Ok(())
+    }
 }
 
 /// The payload size of hop `n`'s output (0: the source's camera frame).

@@ -44,7 +44,7 @@ pub struct Watch {
 }
 
 impl Watch {
-    /// Watches the descendants of `root` (not `root` itself).
+    /// Watches `root` and its descendants.
     pub fn new(root: u32) -> Self {
         Self {
             root,
@@ -52,10 +52,10 @@ impl Watch {
         }
     }
 
-    /// Takes one look at every descendant alive now.
+    /// Takes one look at the root and every descendant alive now.
     pub fn sample(&mut self) {
         let now = Instant::now();
-        let mut todo = children(self.root);
+        let mut todo = vec![self.root];
         while let Some(pid) = todo.pop() {
             todo.extend(children(pid));
             let Some(st) = stat(pid) else { continue };
@@ -208,6 +208,9 @@ mod tests {
             .spawn()
             .expect("sh");
         let mut w = Watch::new(std::process::id());
+        // The root itself is watched too.
+        w.sample();
+        assert!(!w.seen.is_empty());
         for _ in 0..5 {
             w.sample();
             std::thread::sleep(std::time::Duration::from_millis(40));

@@ -56,8 +56,11 @@ fn print_mode(v: &Value) {
         "µs", "p50", "p90", "p99", "p99.9", "max", "n"
     );
     row("camera -> drive (e2e)", &v["e2e_us"]);
-    if let Some(h) = v["hops"].as_object() {
-        for (k, p) in h {
+    // In chain order (the JSON object is sorted by name).
+    let stages = taut::runlog::STAGES;
+    for w in stages.windows(2) {
+        let k = format!("{}->{}", w[0], w[1]);
+        if let Some(p) = v["hops"].get(&k) {
             row(&format!("  {k}"), p);
         }
     }

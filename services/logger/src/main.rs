@@ -1,7 +1,8 @@
 //! taut-logger: writes every sample of every topic into one MCAP file, with the files
 //! the run was made from attached (the logic is [`taut::logger`]).
 //!
-//! Subscribes to the whole topic table with deep buffers, is woken by any arrival, and
+//! Subscribes to the whole topic table with deep buffers, is woken by any arrival (in
+//! low-latency mode: drains every 5 ms instead, off the control path's CPUs' way), and
 //! hands each sample to a writer thread, so a slow disk never delays the receive side
 //! and the receive side never delays a publisher (publishers overwrite, never block).
 //! Drops are counted in the heartbeat; sequence gaps show in `taut report`. A missing
@@ -13,7 +14,12 @@ use clap::Parser;
 use std::time::Duration;
 use taut::logger::{self, LoggerArgs, Recorder};
 use taut::msg::NodeState;
-use taut::node::{NodeBuilder, Wake};
+use taut::node::{NodeBuilder, Wake, WakeStrategy};
+
+/// In low-latency mode the logger does not wake on every arrival (some 10 000 wake-ups
+/// a second at 1 kHz, each taking a CPU the control path polls on): it sleeps this
+/// long, then drains every buffer (2048 deep: 2 s at 1 kHz). 5 ms.
+const LOW_LATENCY_DRAIN: Duration = Duration::from_millis(5);
 
 fn main() -> Result<()> {
     let args = LoggerArgs::parse();
@@ -29,7 +35,11 @@ fn main() -> Result<()> {
     let ws = node.waitset()?;
     let mut waiter = node.waiter(&ws, &inputs)?;
     node.set_state(NodeState::Running);
+    let batch = node.wake_strategy() == WakeStrategy::LowLatency;
     loop {
+        if batch {
+            std::thread::sleep(LOW_LATENCY_DRAIN);
+        }
         match waiter.wait(Duration::from_millis(100))? {
             Wake::Shutdown => break,
             Wake::Timeout => {}

@@ -11,10 +11,11 @@
 //! In [`WakeStrategy::Event`] (the default) nothing here spins or sleeps: the process
 //! blocks in `epoll_wait` until an input, a command, its deadline or its heartbeat is
 //! due. Deadlines use an absolute CLOCK_MONOTONIC timerfd (ns resolution; the WaitSet's
-//! own timeouts are whole ms). In [`WakeStrategy::LowLatency`], once the loop's period
-//! is learnt, it sleeps on an absolute `clock_nanosleep` until a margin before its input
-//! is due and then polls (see [`lowlat`](super::lowlat)); both share one turn
-//! (`Core::turn`), so a stage sees the same sequence whichever wakes it.
+//! own timeouts are whole ms). In [`WakeStrategy::LowLatency`] it waits the same way,
+//! and once the loop's period is learnt the timerfd also fires a margin before the
+//! input is due, and the driver polls for it (see [`lowlat`](super::lowlat) and
+//! `low_latency` below); both share one turn (`Core::turn`), so a stage sees the same
+//! sequence whichever wakes it.
 //!
 //! Inputs are read from every port after every wake and handed to the stage in tick
 //! order (ties in the order the ports were declared), so a stage sees one consistent
@@ -336,9 +337,10 @@ pub fn run<S: Stage>(
     flush(&mut core.cx, core.ports, None, &mut core.beat)?;
     core.beat.send(node, &core.cx, true)?;
 
-    // One event wait: blocks until an input, a command, the deadline or the beat.
-    let mut wait_event = |core: &mut Core<'_, S>| -> Result<Option<(bool, bool)>, NodeError> {
-        timer.set(core.cx.deadline())?;
+    // One wait: blocks until an input, a command, the timer (`at`, else the stage's
+    // deadline) or the beat. `None` on SIGINT/SIGTERM, else (timer fired, beat due).
+    let mut wait = |core: &mut Core<'_, S>, at: Option<u64>| -> Result<Option<(bool, bool)>, NodeError> {
+        timer.set(at)?;
         let (mut timer_fired, mut beat_due) = (false, false);
         let r = ws
             .wait_and_process_once(|id| {
@@ -360,9 +362,10 @@ pub fn run<S: Stage>(
 
     // Lockstep has no period in wall time: events only.
     let ended = match (node.wake_strategy(), clock.lockstep) {
-        (WakeStrategy::LowLatency, false) => low_latency(&mut core, stage, &mut wait_event)?,
+        (WakeStrategy::LowLatency, false) => low_latency(&mut core, stage, &mut wait)?,
         _ => loop {
-            let Some((_, beat_due)) = wait_event(&mut core)? else {
+            let deadline = core.cx.deadline();
+            let Some((_, beat_due)) = wait(&mut core, deadline)? else {
                 node.latch_shutdown();
                 break Ended::Signal;
             };
@@ -382,20 +385,22 @@ pub fn run<S: Stage>(
 
 /// The low-latency loop ([`lowlat`](super::lowlat)): one predictor per input port that
 /// makes the stage produce (driveio produces on the setpoint and on the sensors, each on
-/// its own phase of the tick). While any is locked on its grid, sleep on an absolute
-/// timer until a margin before the earliest expected input, then poll until the stage
-/// has produced for it; with none locked (before the Arm, after a stall), wait for
-/// events like [`WakeStrategy::Event`] while they learn.
+/// its own phase of the tick). It always waits on the same WaitSet as event mode, so an
+/// input that comes early, a command or a stop wakes it as there; while a predictor is
+/// locked the deadline timer is also set to a margin before that port's next input, and
+/// when it fires the driver polls (with `sched_yield`) until the stage has produced for
+/// that input or the poll window closes; then it waits again. A late input costs an
+/// event wake, never a spin: a stalled upstream does not make every stage downstream
+/// burn the CPU it needs.
 fn low_latency<S: Stage>(
     core: &mut Core<'_, S>,
     stage: &mut S,
-    wait_event: &mut dyn FnMut(&mut Core<'_, S>) -> Result<Option<(bool, bool)>, NodeError>,
+    wait: &mut dyn FnMut(&mut Core<'_, S>, Option<u64>) -> Result<Option<(bool, bool)>, NodeError>,
 ) -> Result<Ended, RunError> {
     let period = crate::timing::period_ns(core.clock.rate_hz);
     let mut preds: Vec<Predictor> = (0..core.ports.inputs.len())
         .map(|_| Predictor::new(period, LowLatencySettings::default()))
         .collect();
-    let mut next_beat = now_ns() + HEARTBEAT_PERIOD_NS;
     let ended = 'run: loop {
         let now = now_ns();
         let next = preds
@@ -404,53 +409,40 @@ fn low_latency<S: Stage>(
             .filter(|(_, p)| p.locked())
             .map(|(i, p)| (i, p.plan(now)))
             .min_by_key(|(_, plan)| plan.wake_ns);
-        let Some((port, plan)) = next else {
-            let Some((_, beat_due)) = wait_event(core)? else {
-                core.node.latch_shutdown();
-                break Ended::Signal;
-            };
-            let end = core.turn(stage, beat_due)?;
-            core.observe(&mut preds, None);
-            match end {
-                Some(e) => break e,
-                None => continue,
-            }
+        let at = match (core.cx.deadline(), next) {
+            (Some(d), Some((_, plan))) => Some(d.min(plan.wake_ns)),
+            (d, plan) => d.or(plan.map(|(_, p)| p.wake_ns)),
         };
-        let wake = core.cx.deadline().map_or(plan.wake_ns, |d| d.min(plan.wake_ns));
-        sleep_until(wake.min(next_beat));
-        if core.node.termination_pending() {
+        let Some((timer_fired, beat_due)) = wait(core, at)? else {
+            core.node.latch_shutdown();
             break Ended::Signal;
-        }
+        };
         let woke = now_ns();
-        // Woken for the plan (not early for the deadline or the beat): poll for the input.
-        let polling = woke >= plan.wake_ns;
-        if polling {
+        let end = core.turn(stage, beat_due)?;
+        let expect = next.and_then(|(port, plan)| plan.expect.map(|(tick, _)| (port, tick)));
+        let mut found = core.observe(&mut preds, expect);
+        if let Some(e) = end {
+            break e;
+        }
+        let Some((port, plan)) = next.filter(|(_, plan)| woke >= plan.wake_ns) else {
+            continue;
+        };
+        if timer_fired {
             preds[port].woke(plan.wake_ns, woke);
         }
-        let expect = plan.expect.map(|(tick, _)| (port, tick));
-        let (mut found, mut first) = (false, true);
-        loop {
-            let beat_due = now_ns() >= next_beat;
-            if beat_due {
-                next_beat = now_ns() + HEARTBEAT_PERIOD_NS;
+        let late = found;
+        while !found && now_ns() < plan.poll_until_ns {
+            rustix::thread::sched_yield();
+            if core.node.termination_pending() {
+                break 'run Ended::Signal;
             }
-            let end = core.turn(stage, beat_due)?;
+            let end = core.turn(stage, false)?;
             found |= core.observe(&mut preds, expect);
             if let Some(e) = end {
                 break 'run e;
             }
-            if !polling || found || now_ns() >= plan.poll_until_ns {
-                break;
-            }
-            if core.node.termination_pending() {
-                break 'run Ended::Signal;
-            }
-            first = false;
-            rustix::thread::sched_yield();
         }
-        if polling {
-            preds[port].polled(found, found && first, now_ns().saturating_sub(woke));
-        }
+        preds[port].polled(found, late, now_ns().saturating_sub(woke));
         // Off the path: drop the notifications the publishers sent meanwhile.
         core.clear_events()?;
     };
@@ -469,15 +461,6 @@ fn low_latency<S: Stage>(
         );
     }
     Ok(ended)
-}
-
-/// Sleeps until the monotonic time `t_ns` (absolute; a signal ends it early).
-pub fn sleep_until(t_ns: u64) {
-    let ts = rustix::time::Timespec {
-        tv_sec: (t_ns / 1_000_000_000) as i64,
-        tv_nsec: (t_ns % 1_000_000_000) as i64,
-    };
-    let _ = rustix::thread::clock_nanosleep_absolute(rustix::thread::ClockId::Monotonic, &ts);
 }
 
 /// Everything of a running stage but the waiting: what both wake strategies share.

@@ -42,7 +42,7 @@ pub struct LowLatencySettings {
     /// Added to the measured lateness p99, ns. Default 10 µs.
     pub guard_ns: u64,
     /// Polling stops this long after the expected input if it has not come, ns (at most
-    /// half a period). Default 300 µs.
+    /// half a period); a later input wakes the stage by its event. Default 100 µs.
     pub window_ns: u64,
     /// Unlocked: how often it looks for input, ns (at most one period). Default 1 ms.
     pub search_ns: u64,
@@ -61,7 +61,7 @@ impl Default for LowLatencySettings {
             initial_margin_ns: 60_000,
             min_margin_ns: 15_000,
             guard_ns: 10_000,
-            window_ns: 300_000,
+            window_ns: 100_000,
             search_ns: 1_000_000,
             lock_after: 3,
             drift_ns: 20,
@@ -293,7 +293,7 @@ mod tests {
         // The earliest phase (7 µs) and the initial 60 µs margin.
         assert_eq!(plan.expect, Some((13, T0 + 13 * P + 7_000)));
         assert_eq!(plan.wake_ns, T0 + 13 * P + 7_000 - 60_000);
-        assert_eq!(plan.poll_until_ns, T0 + 13 * P + 7_000 + 300_000);
+        assert_eq!(plan.poll_until_ns, T0 + 13 * P + 7_000 + 100_000);
         assert_eq!(p.counters().locks, 1);
     }
 
@@ -360,7 +360,7 @@ mod tests {
     #[test]
     fn behind_by_several_ticks_it_plans_the_next_open_window() {
         let p = locked_at(10);
-        // Tick 14's window closed at +310 µs; now is 2.5 periods later.
+        // Tick 14's window closed at +110 µs; now is 2.5 periods later.
         let now = T0 + 16 * P + 500_000;
         let plan = p.plan(now);
         assert_eq!(plan.expect, Some((17, T0 + 17 * P + 10_000)));
