@@ -25,10 +25,13 @@ fn sane(what: &str, p: &Value) {
         .map(|k| p[*k].as_f64().unwrap_or(f64::NAN))
         .collect();
     assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0), "{what}: {p}");
-    assert!(v.windows(2).all(|w| w[0] <= w[1]), "{what}: not in order: {p}");
+    assert!(
+        v.windows(2).all(|w| w[0] <= w[1]),
+        "{what}: not in order: {p}"
+    );
 }
 
-fn check_mode(mode: &str, v: &Value) {
+fn check_mode(mode: &str, v: &Value) -> Result<(), String> {
     assert_eq!(v["mode"].as_str(), Some(mode), "{v}");
     assert_eq!(v["rate_hz"].as_f64(), Some(1000.0));
     assert_eq!(v["seconds"].as_f64(), Some(2.0));
@@ -37,16 +40,29 @@ fn check_mode(mode: &str, v: &Value) {
     assert!(v["ticks"].as_u64().is_some_and(|t| t > 0), "ticks: {v}");
     assert!(v["deadline_misses"].as_u64().is_some(), "{v}");
     sane(&format!("{mode} e2e"), &v["e2e_us"]);
-    let hops = v["hops"].as_object().expect("hops");
-    for h in ["camera->pose", "pose->wrench", "wrench->tension", "tension->drive"] {
-        sane(&format!("{mode} {h}"), &hops[h]);
+    let hops = v["hops"].as_object().ok_or(format!("no hops: {v}"))?;
+    for h in [
+        "camera->pose",
+        "pose->wrench",
+        "wrench->tension",
+        "tension->drive",
+    ] {
+        sane(&format!("{mode} {h}"), hops.get(h).unwrap_or(&Value::Null));
     }
-    let cpu = v["cpu_pct"].as_object().expect("cpu_pct");
-    for p in ["taut-sim", "taut-mocap", "taut-controller", "taut-tension", "taut-driveio"] {
+    let cpu = v["cpu_pct"].as_object().ok_or(format!("no cpu_pct: {v}"))?;
+    for p in [
+        "taut-sim",
+        "taut-mocap",
+        "taut-controller",
+        "taut-tension",
+        "taut-driveio",
+    ] {
         let pct = cpu.get(p).and_then(Value::as_f64);
         assert!(pct.is_some_and(|x| x >= 0.0), "cpu_pct[{p}]: {cpu:?}");
     }
-    let rt = v["realtime"].as_object().expect("realtime");
+    let rt = v["realtime"]
+        .as_object()
+        .ok_or(format!("no realtime: {v}"))?;
     assert!(rt.values().all(|a| a["sched"].as_str().is_some()), "{rt:?}");
     for b in ["floor_us", "sockets_us", "busy_poll_us"] {
         let base = &v["baselines"][b];
@@ -68,6 +84,7 @@ fn check_mode(mode: &str, v: &Value) {
         v["baselines"]["sockets_us"]["p99"],
         v["baselines"]["busy_poll_us"]["p50"],
     );
+    Ok(())
 }
 
 /// Contract: `taut bench --mode both --seconds 2 --json` prints one object with one
@@ -83,13 +100,22 @@ fn bench_json_has_every_key_for_both_modes_with_counts_above_zero() -> Result<()
     let out = dir.path("runs.jsonl");
     let out_s = out.display().to_string();
     let run = run_taut(
-        &s(&["bench", "--mode", "both", "--seconds", "2", "--json", "--out", &out_s]),
+        &s(&[
+            "bench",
+            "--mode",
+            "both",
+            "--seconds",
+            "2",
+            "--json",
+            "--out",
+            &out_s,
+        ]),
         &dir.dir,
     )?;
     assert!(run.status.success(), "{run}");
     let v = run.json()?;
-    check_mode("event", &v["event"]);
-    check_mode("low-latency", &v["low-latency"]);
+    check_mode("event", &v["event"])?;
+    check_mode("low-latency", &v["low-latency"])?;
     let lines = std::fs::read_to_string(&out).map_err(|e| e.to_string())?;
     let line: Value = serde_json::from_str(lines.trim()).map_err(|e| e.to_string())?;
     assert_eq!(lines.trim().lines().count(), 1);
@@ -114,7 +140,14 @@ fn low_latency_set_runs_in_real_time_and_every_stage_wakes_by_prediction() -> Re
     let args = up_args(
         &prefix,
         &log,
-        &["--duration", "3", "--trajectory", "spiral-sim", "--wake", "low-latency"],
+        &[
+            "--duration",
+            "3",
+            "--trajectory",
+            "spiral-sim",
+            "--wake",
+            "low-latency",
+        ],
     );
     let run = run_taut(&args, &dir.dir)?;
     let v = run.json()?;
@@ -128,7 +161,11 @@ fn low_latency_set_runs_in_real_time_and_every_stage_wakes_by_prediction() -> Re
         .into_iter()
         .filter(|k| first_fault.is_none_or(|f| *k < f))
         .collect();
-    assert!(running.len() >= 1000, "only {} Running ticks", running.len());
+    assert!(
+        running.len() >= 1000,
+        "only {} Running ticks",
+        running.len()
+    );
     let setpoints = scan.first_per_tick(&topics::TENSION);
     let commands = scan.first_per_tick(&topics::DRIVE_COMMAND);
     let (mut skipped, mut stretch, mut longest) = (0u64, 0u64, 0u64);
@@ -154,7 +191,9 @@ fn low_latency_set_runs_in_real_time_and_every_stage_wakes_by_prediction() -> Re
             .iter()
             .flat_map(|l| l.lines())
             .find(|l| l.starts_with(stage) && l.contains("low-latency wake on"))
-            .ok_or(format!("{stage}: no low-latency report in its log:\n{logs:?}"))?;
+            .ok_or(format!(
+                "{stage}: no low-latency report in its log:\n{logs:?}"
+            ))?;
         let on_time = line
             .split("on time ")
             .nth(1)

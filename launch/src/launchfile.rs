@@ -377,10 +377,7 @@ fn check_placeholders(c: &Checker, key: &str, p: &ProcessSpec) -> Result<(), Con
 pub fn check_wake(c: &Checker, key: &str, w: &str) -> Result<(), ConfigError> {
     match w.parse::<taut::node::WakeStrategy>() {
         Ok(_) => Ok(()),
-        Err(_) => c.fail(
-            key,
-            format!("`{w}`: expected `event` or `low-latency`"),
-        ),
+        Err(_) => c.fail(key, format!("`{w}`: expected `event` or `low-latency`")),
     }
 }
 

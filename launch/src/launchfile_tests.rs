@@ -225,7 +225,9 @@ fn wake_and_real_time_keys_reach_the_process_environment() {
             .unwrap_or_default()
     };
     let pairs = |v: &[(&str, &str)]| -> Vec<(String, String)> {
-        v.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect()
+        v.iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect()
     };
     assert_eq!(
         env(0, None),

@@ -279,7 +279,8 @@ pub fn run_up(a: UpArgs) -> Result<()> {
                 spec.env.insert(taut::node::WAKE_ENV.into(), w.clone());
             }
             if let Some(s) = &a.sched {
-                spec.env.insert(taut::node::realtime::SCHED_ENV.into(), s.clone());
+                spec.env
+                    .insert(taut::node::realtime::SCHED_ENV.into(), s.clone());
             }
             (spec, expand(&p.args, &plan.vars))
         })

@@ -207,7 +207,10 @@ impl NodeBuilder {
         if wake == WakeStrategy::LowLatency {
             // Its absolute sleeps must end on time, not up to 50 µs late.
             if let Err(e) = realtime::tight_timer_slack() {
-                eprintln!("{}: warning: cannot set the timer slack to 1 ns ({e})", self.name);
+                eprintln!(
+                    "{}: warning: cannot set the timer slack to 1 ns ({e})",
+                    self.name
+                );
             }
         }
         let create_err = |reason: String| NodeError::Create {

@@ -109,7 +109,10 @@ pub fn run_chain(a: ChainArgs) -> Result<()> {
                 Kind::Udp => udp_source(&a, period)?,
                 _ => iox_source(&a, period)?,
             };
-            let out = a.out.as_ref().ok_or_else(|| anyhow!("the source needs --out"))?;
+            let out = a
+                .out
+                .as_ref()
+                .ok_or_else(|| anyhow!("the source needs --out"))?;
             std::fs::write(out, serde_json::to_vec(&r)?)
                 .with_context(|| format!("writing {}", out.display()))?;
             Ok(())
@@ -272,7 +275,7 @@ fn relay<I: Sample, O: Sample + Default>(
                     }
                 }
                 i = i.wrapping_add(1);
-                if i % 4096 == 0 && (node.termination_pending() || now_ns() >= end) {
+                if i.is_multiple_of(4096) && (node.termination_pending() || now_ns() >= end) {
                     break;
                 }
             }

@@ -114,7 +114,11 @@ pub fn run_bench(a: BenchArgs) -> Result<()> {
     }
     cleanup(&a, &dir)?;
     let out = if results.len() == 1 {
-        results.into_iter().next().map(|(_, v)| v).unwrap_or(Value::Null)
+        results
+            .into_iter()
+            .next()
+            .map(|(_, v)| v)
+            .unwrap_or(Value::Null)
     } else {
         Value::Object(results)
     };
@@ -177,7 +181,10 @@ fn bench_mode(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Value
         ("sockets_us", chain::Kind::Udp),
         ("busy_poll_us", chain::Kind::Spin),
     ] {
-        progress(a, &format!("{mode}: baseline {} ({} s)", kind_key(kind), a.seconds));
+        progress(
+            a,
+            &format!("{mode}: baseline {} ({} s)", kind_key(kind), a.seconds),
+        );
         let r = run_chain(a, exe, dir, kind, mode)?;
         let warm = (a.rate * 0.5) as usize;
         let p = taut::stats::percentiles_us(r.e2e_us.get(warm..).unwrap_or(&[]));
@@ -262,10 +269,22 @@ fn run_set(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<SetRun> 
     if let Some(f) = &a.launch_file {
         cmd.arg(f);
     }
-    cmd.args(["--quiet", "--json", "--wake", mode, "--trajectory", "spiral-exp"])
-        .args(["--rate", &a.rate.to_string(), "--duration", &a.seconds.to_string()])
-        .args(["--prefix", &prefix, "--log"])
-        .arg(&log);
+    cmd.args([
+        "--quiet",
+        "--json",
+        "--wake",
+        mode,
+        "--trajectory",
+        "spiral-exp",
+    ])
+    .args([
+        "--rate",
+        &a.rate.to_string(),
+        "--duration",
+        &a.seconds.to_string(),
+    ])
+    .args(["--prefix", &prefix, "--log"])
+    .arg(&log);
     if let Some(s) = &a.sched {
         cmd.args(["--sched", s]);
     }
@@ -277,17 +296,32 @@ fn run_set(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<SetRun> 
         .stderr(std::fs::File::create(&err_path)?)
         .spawn()
         .context("cannot start `taut up`")?;
-    progress(a, &format!("{mode}: taut up --wake {mode} for {} s after the Arm", a.seconds));
+    progress(
+        a,
+        &format!(
+            "{mode}: taut up --wake {mode} for {} s after the Arm",
+            a.seconds
+        ),
+    );
     let (status, watch) = watch_child(a, child)?;
     let stdout = std::fs::read_to_string(&out_path).unwrap_or_default();
     let err = std::fs::read_to_string(&err_path).unwrap_or_default();
     // A run that latched a fault (a stall on a loaded machine trips the drive watchdog)
     // still has figures up to its end: reported, with the failure beside them.
     let Ok(up) = serde_json::from_str::<Value>(&stdout) else {
-        bail!("`taut up` failed ({status}) and printed no summary: {}", err.trim());
+        bail!(
+            "`taut up` failed ({status}) and printed no summary: {}",
+            err.trim()
+        );
     };
     if !status.success() {
-        progress(a, &format!("{mode}: `taut up` ended with a failure (reported): {}", err.trim()));
+        progress(
+            a,
+            &format!(
+                "{mode}: `taut up` ended with a failure (reported): {}",
+                err.trim()
+            ),
+        );
     }
     let summary = crate::report::summarize(&log)?;
     Ok(SetRun {
@@ -300,7 +334,10 @@ fn run_set(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<SetRun> 
 }
 
 /// Samples the child's process tree every 200 ms until it exits; a progress line.
-fn watch_child(a: &BenchArgs, mut child: Child) -> Result<(std::process::ExitStatus, procstat::Watch)> {
+fn watch_child(
+    a: &BenchArgs,
+    mut child: Child,
+) -> Result<(std::process::ExitStatus, procstat::Watch)> {
     let mut watch = procstat::Watch::new(child.id());
     let start = Instant::now();
     let bound = Duration::from_secs_f64(a.seconds + 120.0);
@@ -360,7 +397,11 @@ fn run_chain(
     let out = dir.join(format!("{mode}.{k}.json"));
     let mut c = Command::new(exe);
     common(&mut c);
-    c.arg("source").arg("--out").arg(&out).stdout(Stdio::null()).stderr(err("source")?);
+    c.arg("source")
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(err("source")?);
     let status = c.status().context("cannot run the bench-chain source")?;
     for r in &mut relays {
         stop_child(r);
@@ -384,7 +425,10 @@ fn kind_value(k: chain::Kind) -> &'static str {
 
 /// SIGTERM to a relay we started, then wait (SIGKILL after 3 s).
 fn stop_child(c: &mut Child) {
-    if let Some(pid) = i32::try_from(c.id()).ok().and_then(rustix::process::Pid::from_raw) {
+    if let Some(pid) = i32::try_from(c.id())
+        .ok()
+        .and_then(rustix::process::Pid::from_raw)
+    {
         let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
     }
     let t = Instant::now();

@@ -204,7 +204,10 @@ mod tests {
     #[test]
     fn a_child_process_is_seen_with_its_cpu_and_policy() {
         let mut child = std::process::Command::new("sh")
-            .args(["-c", "i=0; while [ $i -lt 200000 ]; do i=$((i+1)); done; sleep 0.2"])
+            .args([
+                "-c",
+                "i=0; while [ $i -lt 200000 ]; do i=$((i+1)); done; sleep 0.2",
+            ])
             .spawn()
             .expect("sh");
         let mut w = Watch::new(std::process::id());
@@ -218,7 +221,9 @@ mod tests {
         let _ = child.wait();
         let cpu = w.cpu_pct(10.0);
         assert!(cpu.contains_key("sh"), "{cpu:?}");
-        assert!(cpu.values().all(|v| (0.0..=100.0 * cores() as f64 + 1.0).contains(v)));
+        assert!(cpu
+            .values()
+            .all(|v| (0.0..=100.0 * cores() as f64 + 1.0).contains(v)));
         let applied = w.applied();
         assert_eq!(applied.get("sh").map(|a| a.sched.as_str()), Some("other"));
         assert!(applied.get("sh").is_some_and(|a| !a.cpus.is_empty()));

@@ -13,7 +13,10 @@ pub fn print(v: &Value) {
         print_mode(m);
     }
     if let (Some(ev), Some(ll)) = (modes.get("event"), modes.get("low-latency")) {
-        let r = |k: &str| ev["e2e_us"][k].as_f64().unwrap_or(0.0) / ll["e2e_us"][k].as_f64().unwrap_or(0.0).max(1e-9);
+        let r = |k: &str| {
+            ev["e2e_us"][k].as_f64().unwrap_or(0.0)
+                / ll["e2e_us"][k].as_f64().unwrap_or(0.0).max(1e-9)
+        };
         println!(
             "\nend to end, event / low-latency:  p50 {:.2}x  p99 {:.2}x",
             r("p50"),
@@ -66,7 +69,11 @@ fn print_mode(v: &Value) {
     }
     if let Some(b) = v["baselines"].as_object() {
         for (k, p) in b {
-            let name = format!("{} ({})", k.trim_end_matches("_us"), p["kind"].as_str().unwrap_or("?"));
+            let name = format!(
+                "{} ({})",
+                k.trim_end_matches("_us"),
+                p["kind"].as_str().unwrap_or("?")
+            );
             row(&name, p);
         }
     }
@@ -83,7 +90,12 @@ fn print_mode(v: &Value) {
     if let Some(c) = v["cpu_pct"].as_object() {
         let list: Vec<String> = c
             .iter()
-            .map(|(k, p)| format!("{k} {}", p.as_f64().map_or("-".into(), |x| format!("{x:.1}"))))
+            .map(|(k, p)| {
+                format!(
+                    "{k} {}",
+                    p.as_f64().map_or("-".into(), |x| format!("{x:.1}"))
+                )
+            })
             .collect();
         println!("  cpu % of a core   {}", list.join("  "));
     }

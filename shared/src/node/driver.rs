@@ -339,26 +339,27 @@ pub fn run<S: Stage>(
 
     // One wait: blocks until an input, a command, the timer (`at`, else the stage's
     // deadline) or the beat. `None` on SIGINT/SIGTERM, else (timer fired, beat due).
-    let mut wait = |core: &mut Core<'_, S>, at: Option<u64>| -> Result<Option<(bool, bool)>, NodeError> {
-        timer.set(at)?;
-        let (mut timer_fired, mut beat_due) = (false, false);
-        let r = ws
-            .wait_and_process_once(|id| {
-                timer_fired |= id.has_event_from(&timer_guard);
-                beat_due |= id.has_event_from(&beat_guard);
-                let _ = id.has_event_from(&system_guard);
-                CallbackProgression::Continue
-            })
-            .map_err(|e| NodeError::Wait(format!("{e:?}")))?;
-        if r == iceoryx2::waitset::WaitSetRunResult::TerminationRequest {
-            return Ok(None);
-        }
-        if timer_fired {
-            timer.clear();
-        }
-        core.clear_events()?;
-        Ok(Some((timer_fired, beat_due)))
-    };
+    let mut wait =
+        |core: &mut Core<'_, S>, at: Option<u64>| -> Result<Option<(bool, bool)>, NodeError> {
+            timer.set(at)?;
+            let (mut timer_fired, mut beat_due) = (false, false);
+            let r = ws
+                .wait_and_process_once(|id| {
+                    timer_fired |= id.has_event_from(&timer_guard);
+                    beat_due |= id.has_event_from(&beat_guard);
+                    let _ = id.has_event_from(&system_guard);
+                    CallbackProgression::Continue
+                })
+                .map_err(|e| NodeError::Wait(format!("{e:?}")))?;
+            if r == iceoryx2::waitset::WaitSetRunResult::TerminationRequest {
+                return Ok(None);
+            }
+            if timer_fired {
+                timer.clear();
+            }
+            core.clear_events()?;
+            Ok(Some((timer_fired, beat_due)))
+        };
 
     // Lockstep has no period in wall time: events only.
     let ended = match (node.wake_strategy(), clock.lockstep) {
@@ -383,6 +384,11 @@ pub fn run<S: Stage>(
     Ok(ended)
 }
 
+/// The driver's one wait (see `run`): `None` on SIGINT/SIGTERM, else (timer fired, beat
+/// due).
+type WaitFn<'w, 'n, S> =
+    dyn FnMut(&mut Core<'n, S>, Option<u64>) -> Result<Option<(bool, bool)>, NodeError> + 'w;
+
 /// The low-latency loop ([`lowlat`](super::lowlat)): one predictor per input port that
 /// makes the stage produce (driveio produces on the setpoint and on the sensors, each on
 /// its own phase of the tick). It always waits on the same WaitSet as event mode, so an
@@ -392,10 +398,10 @@ pub fn run<S: Stage>(
 /// that input or the poll window closes; then it waits again. A late input costs an
 /// event wake, never a spin: a stalled upstream does not make every stage downstream
 /// burn the CPU it needs.
-fn low_latency<S: Stage>(
-    core: &mut Core<'_, S>,
+fn low_latency<'n, S: Stage>(
+    core: &mut Core<'n, S>,
     stage: &mut S,
-    wait: &mut dyn FnMut(&mut Core<'_, S>, Option<u64>) -> Result<Option<(bool, bool)>, NodeError>,
+    wait: &mut WaitFn<'_, 'n, S>,
 ) -> Result<Ended, RunError> {
     let period = crate::timing::period_ns(core.clock.rate_hz);
     let mut preds: Vec<Predictor> = (0..core.ports.inputs.len())
@@ -446,7 +452,11 @@ fn low_latency<S: Stage>(
         // Off the path: drop the notifications the publishers sent meanwhile.
         core.clear_events()?;
     };
-    for (i, p) in preds.iter().enumerate().filter(|(_, p)| p.counters().locks > 0) {
+    for (i, p) in preds
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.counters().locks > 0)
+    {
         let c = p.counters();
         eprintln!(
             "{}: low-latency wake on `{}`: on time {}, late wakes {}, give-ups {}, locks {}, margin {} µs, polled {:.2} s",
@@ -524,7 +534,8 @@ impl<S: Stage> Core<'_, S> {
                 self.batch.push((r.tick, i, r.t_pub_ns, r.item));
             }
         }
-        self.batch.sort_unstable_by_key(|(tick, port, ..)| (*tick, *port));
+        self.batch
+            .sort_unstable_by_key(|(tick, port, ..)| (*tick, *port));
         for (tick, port, t_pub, item) in self.batch.drain(..) {
             apply_due(stage, &mut self.schedule, tick, now, cx)?;
             cx.begin(now, tick);

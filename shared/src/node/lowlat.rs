@@ -381,7 +381,11 @@ mod tests {
             let late = if i == 50 { 900_000 } else { 20_000 };
             p.woke(1_000, 1_000 + late);
         }
-        assert!((29_900..=30_100).contains(&p.margin_ns()), "{}", p.margin_ns());
+        assert!(
+            (29_900..=30_100).contains(&p.margin_ns()),
+            "{}",
+            p.margin_ns()
+        );
         for _ in 0..100 {
             p.woke(1_000, 1_000 + 900_000);
         }

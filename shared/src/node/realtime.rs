@@ -252,7 +252,8 @@ fn lock_memory() -> Result<(), String> {
 /// Sets the calling thread's timer slack to 1 ns, so its absolute sleeps end on time
 /// (the default slack of a SCHED_OTHER thread is 50 µs).
 pub fn tight_timer_slack() -> Result<(), String> {
-    rustix::thread::set_current_timer_slack(core::num::NonZeroU64::new(1)).map_err(|e| e.to_string())
+    rustix::thread::set_current_timer_slack(core::num::NonZeroU64::new(1))
+        .map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
@@ -295,7 +296,9 @@ mod tests {
             (CPUS_ENV, ",", "no CPU"),
             (MLOCKALL_ENV, "yes", "expected 0 or 1"),
         ] {
-            let e = RealtimeSettings::from_lookup(env(&[(k, v)])).err().unwrap_or_default();
+            let e = RealtimeSettings::from_lookup(env(&[(k, v)]))
+                .err()
+                .unwrap_or_default();
             assert!(e.starts_with(k) && e.contains(want), "{k}={v}: {e}");
         }
     }

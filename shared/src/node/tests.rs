@@ -146,10 +146,7 @@ fn bad_prefix_and_unknown_wake_strategy_are_refused() {
         .prefix(&unique_prefix("ll"))
         .wake(WakeStrategy::LowLatency)
         .create();
-    assert_eq!(
-        ll.map(|n| n.wake_strategy()),
-        Ok(WakeStrategy::LowLatency)
-    );
+    assert_eq!(ll.map(|n| n.wake_strategy()), Ok(WakeStrategy::LowLatency));
 }
 
 /// FAULTS 15: a process built from another layout of a topic's sample (same type
