@@ -63,6 +63,9 @@ impl Watch {
                 name: st.name.clone(),
                 ..Seen::default()
             });
+            // Its name at the latest look: a child seen between fork and exec still
+            // bears its parent's.
+            e.name = st.name.clone();
             e.looks.push(Look {
                 at: now,
                 cpu_ticks: st.cpu_ticks,
