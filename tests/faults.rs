@@ -331,7 +331,8 @@ fn killed_mocap_trips_the_drive_watchdog_and_fresh_poses_do_not_resume_motion() 
     drive_commands_in_bounds(log);
 }
 
-/// FAULTS 8. Guarantee: when the camera loses the platform (frames report tracked = 0;
+/// FAULTS 8. Guarantee: when the camera loses the platform (frames report tracked = 0,
+/// or non-finite over VRPN;
 /// the sim injects a 0.5 s loss 1 s after Arm), the pose goes stale, the controller stops
 /// commanding and tension holds gravity from the 3rd stale tick; once the loss lasts
 /// 100 ms it is latched: the planner makes a controlled stop, and tension keeps holding
@@ -350,7 +351,8 @@ fn lost_tracking_holds_then_stops_and_fresh_frames_do_not_resume_motion() {
     let blind: Vec<u64> = log
         .samples(&topics::CAMERA)
         .iter()
-        .filter(|c| c.sample.tracked == 0)
+        // Over VRPN (no tracking flag) the sim reports a blinded frame non-finite.
+        .filter(|c| c.sample.tracked == 0 || !taut::msg::all_finite(&c.sample.position_m))
         .map(|c| c.sample.header.tick)
         .collect();
     let (Some(&k0), Some(&k1)) = (blind.first(), blind.last()) else {

@@ -23,8 +23,8 @@
 //! summary could be made). A process's role is its `role` key; without one, its binary
 //! `taut-<role>`, else its name `<role>`; else it has none (a helper process).
 //!
-//! **Placeholders** in `args`: `{robot}`, `{law}`, `{trajectory}`, `{gains}`, `{rate}`,
-//! `{log}` (values); `{lockstep}` (→ `--lockstep` or dropped); and the run's files for
+//! **Placeholders** in `args`: `{robot}`, `{law}`, `{trajectory}`, `{gains}`, `{world}`,
+//! `{mocap}` (the camera source string), `{rate}`, `{log}` (values); `{lockstep}` (→ `--lockstep` or dropped); and the run's files for
 //! the logger's MCAP attachments, `{robot_attach}`, `{gains_attach}`, `{launch_attach}`,
 //! `{trajectory_attach}`, each → `NAME=PATH` after an `--attach` argument, or
 //! `--attach=NAME=PATH` standing alone (`PATH` may be `builtin:lab-6c3d`, `builtin:sim`,
@@ -65,6 +65,10 @@ pub struct RunDefaults {
     /// The simulated world: lab, paper or a world file (the sim's plant; the law's
     /// velocity source and measurement latency). Default lab.
     pub world: String,
+    /// The camera source mocap reads (`{mocap}`): `sim` (the sim's VRPN server),
+    /// `sim:topic` (the sim's `camera` topic), `vrpn:NAME@HOST[:PORT]`,
+    /// `vrpn:NAME@tcp://HOST[:PORT]`, `natnet:...` or `replay:LOG.mcap`. Default sim.
+    pub mocap: String,
     /// Control rate, Hz, within taut::timing::MIN_RATE_HZ..=MAX_RATE_HZ (10 ..= 10000).
     /// Default 1000.
     pub rate_hz: f64,
@@ -84,6 +88,7 @@ impl Default for RunDefaults {
             trajectory: "spiral-sim".into(),
             gains: "sim".into(),
             world: "lab".into(),
+            mocap: "sim".into(),
             rate_hz: 1000.0,
             lockstep: false,
             ready_timeout_s: 20.0,
@@ -257,8 +262,9 @@ impl ProcessSpec {
 }
 
 /// The placeholders a launch file may use.
-pub const PLACEHOLDERS: [&str; 12] = [
+pub const PLACEHOLDERS: [&str; 13] = [
     "{robot}",
+    "{mocap}",
     "{law}",
     "{trajectory}",
     "{gains}",
@@ -448,6 +454,8 @@ pub struct Vars {
     pub trajectory: String,
     pub gains: String,
     pub world: String,
+    /// The camera source string (`run.mocap`, `taut up --mocap`).
+    pub mocap: String,
     pub rate: String,
     pub log: String,
     pub lockstep: bool,
@@ -464,6 +472,7 @@ impl Vars {
             "{trajectory}" => Some(self.trajectory.clone()),
             "{gains}" => Some(self.gains.clone()),
             "{world}" => Some(self.world.clone()),
+            "{mocap}" => Some(self.mocap.clone()),
             "{rate}" => Some(self.rate.clone()),
             "{log}" => Some(self.log.clone()),
             "{lockstep}" => Some(if self.lockstep { "--lockstep" } else { "" }.to_string()),

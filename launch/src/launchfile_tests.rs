@@ -120,6 +120,7 @@ fn vars() -> Vars {
         law: "pid".into(),
         trajectory: "triangle".into(),
         world: "lab".into(),
+        mocap: "sim".into(),
         gains: "sim".into(),
         rate: "500".into(),
         log: "x.mcap".into(),

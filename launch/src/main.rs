@@ -14,6 +14,8 @@ mod sim;
 mod state;
 mod stop;
 mod supervisor;
+mod track;
+mod track_stats;
 mod up;
 
 /// taut: real-time control of a cable-driven parallel robot (CDPR).
@@ -23,6 +25,7 @@ mod up;
 /// `taut report` recomputes a run's summary from its MCAP log;
 /// `taut drives probe` checks the link to real drives without moving anything.
 /// `taut stop` stops a running `taut up` in order.
+/// `taut track SOURCE` checks a camera link before arming.
 #[derive(Debug, Parser)]
 #[command(name = "taut", version, about, long_about = None)]
 struct Cli {
@@ -42,6 +45,8 @@ enum Cmd {
     Drives(drives::DrivesArgs),
     /// Stop a running `taut up` in order, as Ctrl-C does, and print its answer.
     Stop(stop::StopArgs),
+    /// Check a camera link before arming: rate, jitter, dropouts, the body's pose.
+    Track(track::TrackArgs),
 }
 
 fn main() {
@@ -52,6 +57,7 @@ fn main() {
         Cmd::Report(a) => report::run_report(a),
         Cmd::Drives(a) => drives::run_drives(a),
         Cmd::Stop(a) => stop::run_stop(a),
+        Cmd::Track(a) => track::run_track(a),
     };
     if let Err(e) = res {
         eprintln!("taut: error: {e:#}");

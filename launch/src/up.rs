@@ -42,6 +42,11 @@ pub struct UpArgs {
     /// The simulated world: lab, paper or a world file (overrides the launch file).
     #[arg(long)]
     pub world: Option<String>,
+    /// Camera source mocap reads: sim | sim:topic | vrpn:NAME@HOST[:PORT] |
+    /// vrpn:NAME@tcp://HOST[:PORT] | natnet:ID@HOST | replay:LOG.mcap (overrides the
+    /// launch file's `run.mocap`).
+    #[arg(long)]
+    pub mocap: Option<String>,
     /// Control rate, Hz, from 10 to 10000 (overrides the launch file).
     #[arg(long)]
     pub rate: Option<f64>,
@@ -125,6 +130,8 @@ fn plan(a: &UpArgs) -> Result<Plan> {
     let gains = a.gains.clone().unwrap_or_else(|| run.gains.clone());
     let world = a.world.clone().unwrap_or_else(|| run.world.clone());
     let world_model = World::from_arg(&world).context("--world")?;
+    let mocap = a.mocap.clone().unwrap_or_else(|| run.mocap.clone());
+    check_mocap(&mocap)?;
     let rate_hz = match a.rate {
         Some(r) => taut::service::check_rate(r).map_err(|why| anyhow!("--rate: {why}"))?,
         None => run.rate_hz,
@@ -172,6 +179,7 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         trajectory,
         gains,
         world,
+        mocap,
         rate: format!("{rate_hz}"),
         log: log.display().to_string(),
         lockstep: a.lockstep || run.lockstep,
@@ -188,12 +196,21 @@ fn plan(a: &UpArgs) -> Result<Plan> {
     })
 }
 
+/// The camera source string, checked before anything starts (`sim:topic` is the
+/// sim's direct path, which only the sim and mocap know).
+fn check_mocap(s: &str) -> Result<()> {
+    if s.trim() != "sim:topic" {
+        taut::camera::source::SourceSpec::parse(s.trim()).context("--mocap")?;
+    }
+    Ok(())
+}
+
 fn stem(p: &Path) -> PathBuf {
     p.with_extension("")
 }
 
 /// `YYYYMMDD-HHMMSS` in UTC, for file names only (never for timing).
-fn utc_stamp() -> String {
+pub(crate) fn utc_stamp() -> String {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())

@@ -270,13 +270,20 @@ impl PoseValidator {
         Ok(())
     }
 
+    /// A pose with `header_of`'s header and `pos_of`'s position; a Valid pose carries the
+    /// frame's measured velocity when it has a finite one (a non-finite velocity is
+    /// dropped, the position still counts: the law then uses its observer).
     fn pose_from(&self, header_of: &CameraFrame, pos_of: &CameraFrame, s: PoseStatus) -> Pose {
+        let velocity = pos_of
+            .velocity()
+            .filter(|v| s == PoseStatus::Valid && all_finite(v));
         Pose {
             header: header_of.header,
             position_m: pos_of.position_m,
             orientation_xyzw: pos_of.orientation_xyzw,
+            velocity_mps: velocity.unwrap_or([0.0; 3]),
             status: s as u32,
-            _pad: 0,
+            velocity_valid: u32::from(velocity.is_some()),
             rejected_total: self.counts.total(),
         }
     }
@@ -312,13 +319,16 @@ impl PoseValidator {
 
 pub use crate::timing::LOST_TRACKING_S;
 
-/// Watches the pose stream for lost tracking (FAULTS 8): counts consecutive stale
-/// ticks and latches once they last [`LOST_TRACKING_S`]. Fresh poses do not clear
-/// the latch; only an operator's re-arm does ([`TrackingWatch::rearm`]). The latch
-/// lives in mocap, which publishes it as [`PoseStatus::Lost`].
+/// Watches the pose stream for lost tracking (FAULTS 8): counts the ticks since the
+/// last valid pose while the poses are stale (a tick of silence included: the first
+/// Stale pose after a silence counts from the tick after the last valid one) and
+/// latches once they last [`LOST_TRACKING_S`]. Fresh poses do not clear the latch; only
+/// an operator's re-arm does ([`TrackingWatch::rearm`]). The latch lives in mocap,
+/// which publishes it as [`PoseStatus::Lost`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackingWatch {
     limit_ticks: u64,
+    last_valid: Option<u64>,
     first_stale: Option<u64>,
     latched: bool,
 }
@@ -328,6 +338,7 @@ impl TrackingWatch {
     pub fn new(rate_hz: f64) -> Self {
         Self {
             limit_ticks: crate::timing::ticks_for(LOST_TRACKING_S, rate_hz),
+            last_valid: None,
             first_stale: None,
             latched: false,
         }
@@ -335,12 +346,17 @@ impl TrackingWatch {
 
     /// Takes one pose; returns true while the loss is latched.
     pub fn on_pose(&mut self, p: &Pose) -> bool {
+        let tick = p.header.tick;
         match p.status() {
-            Ok(PoseStatus::Valid) => self.first_stale = None,
+            Ok(PoseStatus::Valid) => {
+                self.first_stale = None;
+                self.last_valid = Some(tick);
+            }
             Ok(PoseStatus::Lost) => self.latched = true,
             Ok(PoseStatus::Stale) | Err(_) => {
-                let first = *self.first_stale.get_or_insert(p.header.tick);
-                if p.header.tick.saturating_sub(first) + 1 >= self.limit_ticks {
+                let from = self.last_valid.map_or(tick, |v| (v + 1).min(tick));
+                let first = *self.first_stale.get_or_insert(from);
+                if tick.saturating_sub(first) + 1 >= self.limit_ticks {
                     self.latched = true;
                 }
             }
@@ -358,10 +374,12 @@ impl TrackingWatch {
         self.latched
     }
 
-    /// The operator re-armed: forget the loss.
+    /// The operator re-armed: forget the loss (and the last valid pose: a stretch
+    /// counts from the re-arm on).
     pub fn rearm(&mut self) {
         self.latched = false;
         self.first_stale = None;
+        self.last_valid = None;
     }
 }
 
@@ -529,6 +547,10 @@ mod tests {
         assert!(w.on_pose(&pose(151, true)));
         w.rearm();
         assert!(!w.on_pose(&pose(152, true)));
+        // A silence: the first Stale pose comes 100 ticks after the last valid one
+        // (one per tick of silence, from the staleness bound on): it latches at once.
+        assert!(w.on_pose(&pose(252, false)));
+        assert_eq!(w.stale_ticks(252), 100);
     }
 
     #[test]

@@ -55,21 +55,59 @@ impl Header {
     }
 }
 
-/// `camera`: one frame of the camera stream, as the tracking system (or the sim) reports it.
+/// `camera`: one frame of the camera stream as it entered the control chain: in the robot
+/// frame (after the camera transform), with its control tick, the camera's own marks and
+/// the receive time. Published by mocap for every frame its source delivered (whatever
+/// the validation made of it), so the log holds the raw stream and `replay:` reads it
+/// back.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("taut.CameraFrame.v1")]
+#[type_name("taut.CameraFrame.v2")]
 #[repr(C)]
 pub struct CameraFrame {
+    /// `t_meas_ns` is the **receive time** on the monotonic clock: end-to-end latency
+    /// starts here. `tick` is the control tick derived from the camera's frame time.
     pub header: Header,
-    /// Platform position in the frame coordinates, m.
+    /// Platform position in the robot frame, m.
     pub position_m: [f64; 3],
     /// Platform orientation as a unit quaternion, x, y, z, w.
     pub orientation_xyzw: [f64; 4],
+    /// Measured platform velocity in the robot frame, m/s; meaningful only when
+    /// `velocity_valid` is 1 (a sim whose world hands out its true velocity).
+    pub velocity_mps: [f64; 3],
+    /// The camera system's own time of the frame, ns on its clock (VRPN: the report's
+    /// time; NatNet: the frame timestamp); meaningful only when `has_frame_time` is 1.
+    pub t_frame_ns: u64,
+    /// The camera system's frame counter (NatNet); meaningful only when `has_frame_seq` is 1.
+    pub frame_seq: u64,
     /// 1 when the tracker reports the body as tracked, 0 when tracking is lost.
     pub tracked: u32,
+    /// 1 when `velocity_mps` holds a measured velocity.
+    pub velocity_valid: u32,
+    /// 1 when `t_frame_ns` holds the camera's frame time.
+    pub has_frame_time: u32,
+    /// 1 when `frame_seq` holds the camera's frame counter.
+    pub has_frame_seq: u32,
+    /// The source's session: +1 at every reconnect (the camera's clock and counter may
+    /// restart across sessions).
+    pub epoch: u32,
     pub _pad: u32,
+}
+
+impl CameraFrame {
+    /// The camera's frame time, if the protocol carried one.
+    pub fn frame_time_ns(&self) -> Option<u64> {
+        (self.has_frame_time != 0).then_some(self.t_frame_ns)
+    }
+    /// The camera's frame counter, if the protocol carried one.
+    pub fn frame_counter(&self) -> Option<u64> {
+        (self.has_frame_seq != 0).then_some(self.frame_seq)
+    }
+    /// The measured velocity, m/s, if the frame carries one.
+    pub fn velocity(&self) -> Option<[f64; 3]> {
+        (self.velocity_valid != 0).then_some(self.velocity_mps)
+    }
 }
 
 /// Outcome of the mocap validity checks for one pose sample.
@@ -90,7 +128,7 @@ pub enum PoseStatus {
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("taut.Pose.v1")]
+#[type_name("taut.Pose.v2")]
 #[repr(C)]
 pub struct Pose {
     pub header: Header,
@@ -98,11 +136,22 @@ pub struct Pose {
     pub position_m: [f64; 3],
     /// Platform orientation, unit quaternion x, y, z, w.
     pub orientation_xyzw: [f64; 4],
+    /// Measured platform velocity, m/s, carried from the camera frame; meaningful only
+    /// when `velocity_valid` is 1 (never on a Stale or Lost pose).
+    pub velocity_mps: [f64; 3],
     /// [`PoseStatus`] as u32.
     pub status: u32,
-    pub _pad: u32,
+    /// 1 when `velocity_mps` holds a measured velocity.
+    pub velocity_valid: u32,
     /// Frames rejected so far (non-finite, jump, duplicate, out of order, stale).
     pub rejected_total: u64,
+}
+
+impl Pose {
+    /// The measured velocity, m/s, if the pose carries one.
+    pub fn velocity(&self) -> Option<[f64; 3]> {
+        (self.velocity_valid != 0).then_some(self.velocity_mps)
+    }
 }
 
 /// Phase of the planner.
@@ -350,6 +399,156 @@ pub struct Truth {
     pub position_m: [f64; 3],
     /// True platform velocity, m/s.
     pub velocity_mps: [f64; 3],
+}
+
+/// `sim/camera-server`: where the sim serves its camera over VRPN (the project's own
+/// server), announced a few times a second so a mocap started later (or restarted) finds
+/// it on the prefix (`--source sim`).
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
+#[type_name("taut.CameraServer.v1")]
+#[repr(C)]
+pub struct CameraServer {
+    pub header: Header,
+    /// IPv4 address the server listens on (TCP and UDP), as a big-endian u32
+    /// (127.0.0.1 = 0x7f000001); 0.0.0.0 means every interface: connect to the loopback.
+    pub ipv4: u32,
+    /// The port (TCP and UDP).
+    pub port: u32,
+    /// The rigid body's sender name, NUL-padded ASCII.
+    pub body: [u8; 32],
+}
+
+impl CameraServer {
+    /// The body name as text.
+    pub fn body_str(&self) -> String {
+        read_text(&self.body)
+    }
+    /// Writes `name` into the body field (truncated to fit, NUL-padded).
+    pub fn set_body(&mut self, name: &str) {
+        self.body = [0; 32];
+        for (d, s) in self.body.iter_mut().zip(name.bytes().take(31)) {
+            *d = s;
+        }
+    }
+}
+
+/// Length of [`MocapStats::problem_text`], bytes.
+pub const PROBLEM_TEXT_LEN: usize = 256;
+
+/// `mocap/stats`: what mocap's camera source and its validation have counted since the
+/// process started, published a few times a second ([`crate::timing::MOCAP_STATS_PERIOD_NS`])
+/// and logged; `taut track` (and `taut status`) read it.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
+#[type_name("taut.MocapStats.v1")]
+#[repr(C)]
+pub struct MocapStats {
+    /// `tick`: the newest frame's tick; `t_meas_ns`: its receive time (0 before any).
+    pub header: Header,
+    /// Frames of the body the source delivered.
+    pub received: u64,
+    /// Poses published (Valid, Stale and Lost).
+    pub published: u64,
+    /// Frames refused: NaN or infinite values.
+    pub non_finite: u64,
+    /// Frames dropped: the same camera time, sequence or tick as an earlier one.
+    pub duplicate: u64,
+    /// Frames dropped: older than an earlier one.
+    pub out_of_order: u64,
+    /// Frames refused: farther than `v_max·dt + margin`.
+    pub jump: u64,
+    /// Lost: the protocol's tracking flag, or a tick of silence.
+    pub lost: u64,
+    /// Frames a newer one of the same burst overtook (after a stall): recorded, no pose.
+    pub overtaken: u64,
+    /// Input the source could not decode (each also a log line of the mocap process).
+    pub malformed: u64,
+    /// Reports before their sender or type was described (dropped).
+    pub unknown_sender: u64,
+    /// Reports of other bodies on the same link (ignored).
+    pub other_bodies: u64,
+    /// Sessions established with the server.
+    pub sessions: u64,
+    /// Sessions lost.
+    pub disconnects: u64,
+    /// Frames per second the source delivered over the last stats period.
+    pub rate_hz: f64,
+    /// The newest frame's position in the robot frame, m (zero before any).
+    pub last_position_m: [f64; 3],
+    /// [`crate::camera::LinkState`] as u32.
+    pub link: u32,
+    /// [`crate::camera::ProblemKind`] as u32 (0: none).
+    pub problem_kind: u32,
+    /// Why the source delivers nothing, if it does not (a person's words, with the
+    /// bodies the server offered), NUL-padded UTF-8.
+    #[serde(with = "text_field")]
+    #[schemars(with = "String")]
+    pub problem_text: [u8; PROBLEM_TEXT_LEN],
+}
+
+impl Default for MocapStats {
+    fn default() -> Self {
+        Self {
+            header: Header::default(),
+            received: 0,
+            published: 0,
+            non_finite: 0,
+            duplicate: 0,
+            out_of_order: 0,
+            jump: 0,
+            lost: 0,
+            overtaken: 0,
+            malformed: 0,
+            unknown_sender: 0,
+            other_bodies: 0,
+            sessions: 0,
+            disconnects: 0,
+            rate_hz: 0.0,
+            last_position_m: [0.0; 3],
+            link: 0,
+            problem_kind: 0,
+            problem_text: [0; PROBLEM_TEXT_LEN],
+        }
+    }
+}
+
+impl MocapStats {
+    /// The problem text (empty when there is none).
+    pub fn problem_message(&self) -> String {
+        read_text(&self.problem_text)
+    }
+    /// Sets the problem text, cut at a character boundary to fit.
+    pub fn set_problem_message(&mut self, s: &str) {
+        let mut end = s.len().min(PROBLEM_TEXT_LEN);
+        while !s.is_char_boundary(end) {
+            end -= 1;
+        }
+        self.problem_text = [0; PROBLEM_TEXT_LEN];
+        self.problem_text[..end].copy_from_slice(&s.as_bytes()[..end]);
+    }
+}
+
+/// A NUL-padded text field serialized as a JSON string (serde derives arrays only up to
+/// 32 elements).
+mod text_field {
+    use super::PROBLEM_TEXT_LEN;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[u8; PROBLEM_TEXT_LEN], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&super::read_text(v))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[u8; PROBLEM_TEXT_LEN], D::Error> {
+        let text = String::deserialize(d)?;
+        let mut out = [0u8; PROBLEM_TEXT_LEN];
+        let mut end = text.len().min(PROBLEM_TEXT_LEN);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        out[..end].copy_from_slice(&text.as_bytes()[..end]);
+        Ok(out)
+    }
 }
 
 /// Life-cycle state a node reports in its heartbeat.
@@ -950,6 +1149,8 @@ macro_rules! impl_sample {
 }
 impl_sample!(
     CameraFrame,
+    CameraServer,
+    MocapStats,
     Pose,
     Reference,
     WrenchCommand,
@@ -1073,6 +1274,9 @@ mod tests {
         // layout is the same on every target we build for.
         assert_eq!(core::mem::size_of::<Header>(), 32);
         assert_eq!(core::mem::size_of::<CameraFrame>() % 8, 0);
+        assert_eq!(core::mem::size_of::<Pose>() % 8, 0);
+        assert_eq!(core::mem::size_of::<CameraServer>() % 8, 0);
+        assert_eq!(core::mem::size_of::<MocapStats>() % 8, 0);
         assert_eq!(core::mem::size_of::<WrenchCommand>() % 8, 0);
         assert_eq!(core::mem::size_of::<Health>() % 8, 0);
         assert_eq!(core::mem::size_of::<LauncherRequest>() % 8, 0);

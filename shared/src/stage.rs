@@ -57,6 +57,17 @@ impl Order {
     }
 }
 
+/// An input a stage reads itself, from a device or link it owns ([`Stage::poll_inputs`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Polled<I> {
+    /// The control tick it belongs to (it reaches [`Stage::step`] in tick order).
+    pub tick: u64,
+    /// When it was received, monotonic ns (the start of the stage's hop; 0 unknown).
+    pub t_recv_ns: u64,
+    /// The input.
+    pub item: I,
+}
+
 /// An error a stage cannot ride through; the driver latches [`FaultKind::StageError`],
 /// beats it and ends the process (the supervisor decides about a restart).
 #[derive(Debug, thiserror::Error)]
@@ -339,6 +350,21 @@ pub trait Stage {
     /// were declared).
     fn step(&mut self, input: Self::In, cx: &mut Context<Self::Out>) -> Result<(), StageError>;
 
+    /// Inputs the stage reads itself from a device or link it owns (a camera source), on
+    /// every wake of the driver, after the ports are read: each joins the wake's batch
+    /// and reaches [`Stage::step`] in tick order, after the commands due at its tick,
+    /// like a port's sample. Must not publish; may ask for the wake its link needs
+    /// ([`Context::wake_at`]). Never blocks. The fd that wakes the driver for it is a
+    /// port of its own ([`crate::node::Ports::wake_on`]).
+    fn poll_inputs(
+        &mut self,
+        cx: &mut Context<Self::Out>,
+        out: &mut Vec<Polled<Self::In>>,
+    ) -> Result<(), StageError> {
+        let _ = (cx, out);
+        Ok(())
+    }
+
     /// The time asked for with [`Context::wake_at`] has come (watchdogs, timers, the
     /// sim's clock). Called with no input.
     fn on_deadline(&mut self, cx: &mut Context<Self::Out>) -> Result<(), StageError> {
@@ -543,6 +569,34 @@ pub mod testing {
             self.cx.begin(now_ns, tick);
             self.stage.step(input, &mut self.cx)?;
             Ok(self.cx.take_outputs().collect())
+        }
+
+        /// A wake of the driver at `now_ns` with no port input: the stage's own inputs
+        /// ([`Stage::poll_inputs`]) in tick order, each after the commands due at its
+        /// tick, then its deadline if it has come. Returns what it published.
+        pub fn poll(&mut self, now_ns: u64) -> Result<Vec<S::Out>, StageError> {
+            let tick = self.cx.tick();
+            self.cx.begin(now_ns, tick);
+            self.apply_due(tick)?;
+            let mut polled = Vec::new();
+            self.stage.poll_inputs(&mut self.cx, &mut polled)?;
+            polled.sort_by_key(|p| p.tick);
+            let mut out: Vec<S::Out> = self.cx.take_outputs().collect();
+            for p in polled {
+                self.cx.begin(now_ns, p.tick);
+                self.apply_due(p.tick)?;
+                self.cx.begin(now_ns, p.tick);
+                self.stage.step(p.item, &mut self.cx)?;
+                out.extend(self.cx.take_outputs());
+            }
+            if self.cx.fire_deadline(now_ns) {
+                let tick = self.cx.tick();
+                self.apply_due(tick)?;
+                self.cx.begin(now_ns, tick);
+                self.stage.on_deadline(&mut self.cx)?;
+                out.extend(self.cx.take_outputs());
+            }
+            Ok(out)
         }
 
         /// Calls the stage's deadline at `now_ns`, as the driver does once the deadline

@@ -89,6 +89,18 @@ pub fn saturation_latch_ticks(rate_hz: f64) -> u64 {
 /// (100–360 Hz), so a dropped datagram or two never counts.
 pub const CAMERA_STALE_NS: u64 = 100_000_000;
 
+/// mocap publishes its camera and validation counters (`mocap/stats`) this often, ns
+/// (5 Hz, the heartbeat's pace): `taut track`'s live line and its verdict read them.
+pub const MOCAP_STATS_PERIOD_NS: u64 = 200_000_000;
+
+/// The sim announces where it serves its camera (`sim/camera-server`) this often, ns: a
+/// mocap started (or restarted) after the sim finds the server within this.
+pub const CAMERA_ANNOUNCE_PERIOD_NS: u64 = 100_000_000;
+
+/// `taut-mocap --source sim` waits this long for the sim's announcement before it
+/// gives up (the sim starts before mocap in every launch file), s.
+pub const CAMERA_SERVER_WAIT_S: f64 = 10.0;
+
 /// The largest tick gap a controller integrates over in one step: a longer outage
 /// does not become one huge step.
 pub const MAX_GAP_TICKS: u64 = 100;

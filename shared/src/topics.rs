@@ -17,8 +17,9 @@
 //!   [`Qos::subscriber_buffer`] only (newest-wins, a stale backlog is useless).
 
 use crate::msg::{
-    CameraFrame, DriveCommand, DriveFeedback, Health, LauncherRequest, LauncherResponse, Pose,
-    Reference, Sample, SensorFrame, Slot, SystemCommand, TensionSetpoint, Truth, WrenchCommand,
+    CameraFrame, CameraServer, DriveCommand, DriveFeedback, Health, LauncherRequest,
+    LauncherResponse, MocapStats, Pose, Reference, Sample, SensorFrame, Slot, SystemCommand,
+    TensionSetpoint, Truth, WrenchCommand,
 };
 use core::marker::PhantomData;
 
@@ -88,8 +89,16 @@ impl<T: Sample> Topic<T> {
     }
 }
 
-/// `camera`: raw frames from the tracker (or the sim). A stream; mocap validates it.
+/// `camera`: every frame mocap's camera source delivered, in the robot frame with its
+/// tick, the camera's own time and the receive time, before validation: the raw record
+/// the log keeps and `replay:` reads. A stream (only mocap writes it).
 pub const CAMERA: Topic<CameraFrame> = Topic::new("camera", STREAM);
+/// `sim/camera-server`: where the sim serves its camera over VRPN (address, port, body),
+/// announced a few times a second for `taut-mocap --source sim`. A stream.
+pub const CAMERA_SERVER: Topic<CameraServer> = Topic::new("sim/camera-server", STREAM);
+/// `mocap/stats`: mocap's source and validation counters, a few times a second (read by
+/// `taut track`). A stream.
+pub const MOCAP_STATS: Topic<MocapStats> = Topic::new("mocap/stats", STREAM);
 /// `pose`: validated pose; wakes planner, controller and tension. A stream (only mocap writes).
 pub const POSE: Topic<Pose> = Topic::new("pose", STREAM);
 /// `reference`: x_d for the next tick. A command topic: a second planner is refused.
@@ -202,6 +211,8 @@ pub fn for_each_topic(v: &mut impl TopicVisitor) {
     v.visit(&SIM_TRUTH);
     v.visit(&HEALTH);
     v.visit(&SYSTEM_COMMAND);
+    v.visit(&CAMERA_SERVER);
+    v.visit(&MOCAP_STATS);
 }
 
 /// Names of every topic, in the order of [`for_each_topic`].
@@ -234,7 +245,7 @@ mod tests {
         }
         let mut c = Check(Vec::new());
         for_each_topic(&mut c);
-        assert_eq!(c.0.len(), 12);
+        assert_eq!(c.0.len(), 14);
     }
 
     #[test]

@@ -4,13 +4,21 @@
 //! Its logic is [`taut::stages::sim`]: frozen and idling until the operator's Arm takes
 //! effect, then one tick per period (real time) or per drive command (lockstep). Stops
 //! on Shutdown, SIGINT/SIGTERM or `--duration`.
+//!
+//! Its camera is served over VRPN by default (the project's own server, body
+//! `Platform`, announced on `sim/camera-server`), so mocap reads it through the same
+//! client as a lab tracker; `--mocap sim:topic` publishes it on the `camera` topic
+//! instead (the direct iceoryx2 path).
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use std::net::SocketAddrV4;
 use std::path::PathBuf;
-use taut::node::{NodeBuilder, Ports};
+use taut::control::VelocitySource;
+use taut::node::{FdHandle, NodeBuilder, Ports};
 use taut::plant::World;
 use taut::service::CommonArgs;
+use taut::stages::sim::camera::{CameraMode, SimCamera};
 use taut::stages::sim::{SimOptions, SimOut, SimStage};
 use taut::topics;
 
@@ -35,6 +43,13 @@ struct Args {
     /// ... for this long, s.
     #[arg(long, value_name = "S", default_value_t = 0.5)]
     lose_tracking_for: f64,
+    /// The source mocap reads (the launch file's `{mocap}`): `sim:topic` publishes the
+    /// camera on the `camera` topic; anything else serves it over VRPN.
+    #[arg(long, default_value = "sim")]
+    mocap: String,
+    /// Where the VRPN camera server listens (TCP and UDP). Port 0: a free port.
+    #[arg(long, default_value = "127.0.0.1:0")]
+    camera_bind: SocketAddrV4,
 }
 
 fn main() -> Result<()> {
@@ -46,17 +61,37 @@ fn main() -> Result<()> {
     if let Some(p) = &a.plant {
         world = world.with_plant_file(p).context("loading the plant")?;
     }
-    let mut stage = SimStage::new(robot, world.plant, opts);
+    let mode = if a.mocap.trim() == "sim:topic" {
+        CameraMode::Topic
+    } else {
+        CameraMode::Vrpn {
+            bind: a.camera_bind,
+        }
+    };
+    let measured = world.velocity == VelocitySource::Measured;
+    let camera = SimCamera::new(mode, a.common.rate, measured)
+        .with_context(|| format!("serving the camera over VRPN on {}", a.camera_bind))?;
+    let fd = camera.fd();
+    let mut stage = SimStage::new(robot, world.plant, opts).with_camera(camera);
 
     let node = NodeBuilder::new("sim")
         .create()
         .context("starting the node")?;
-    let ports = Ports::new()
-        .input(&node, &topics::DRIVE_COMMAND, |c| c)?
-        .output(&node, &topics::CAMERA, |o| match o {
+    let mut ports = Ports::new().input(&node, &topics::DRIVE_COMMAND, |c| c)?;
+    ports = match fd {
+        // The server owns the fd and lives (in the stage) as long as the driver runs.
+        Some(fd) => ports
+            .wake_on("camera-server", FdHandle::borrowed_raw(fd)?)
+            .output(&node, &topics::CAMERA_SERVER, |o| match o {
+                SimOut::CameraServer(c) => Some(*c),
+                _ => None,
+            })?,
+        None => ports.output(&node, &topics::CAMERA, |o| match o {
             SimOut::Camera(c) => Some(*c),
             _ => None,
-        })?
+        })?,
+    };
+    let ports = ports
         .output(&node, &topics::SIM_SENSORS, |o| match o {
             SimOut::Sensors(s) => Some(*s),
             _ => None,

@@ -161,6 +161,16 @@ impl Ingest {
         self.published
     }
 
+    /// Receive time of the newest frame (any outcome), monotonic ns.
+    pub fn last_frame_ns(&self) -> Option<u64> {
+        self.last_frame.map(|(t, _)| t)
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &IngestSettings {
+        &self.settings
+    }
+
     /// The tick clock (for its re-base count).
     pub fn ticks(&self) -> &TickClock {
         &self.ticks
@@ -178,7 +188,14 @@ impl Ingest {
             },
             position_m: t.position(f.position),
             orientation_xyzw: t.orientation(f.orientation_xyzw),
+            velocity_mps: f.velocity.map_or([0.0; 3], |v| t.velocity(v)),
+            t_frame_ns: f.t_frame_ns.unwrap_or(0),
+            frame_seq: f.frame_seq.unwrap_or(0),
             tracked: u32::from(f.tracked),
+            velocity_valid: u32::from(f.velocity.is_some()),
+            has_frame_time: u32::from(f.t_frame_ns.is_some()),
+            has_frame_seq: u32::from(f.frame_seq.is_some()),
+            epoch: f.epoch,
             _pad: 0,
         };
         let stamp = FrameStamp {
@@ -250,6 +267,7 @@ mod tests {
             frame_seq: None,
             tick: None,
             t_recv_ns: recv_ms * MS,
+            velocity: None,
             tracked: true,
             epoch: 1,
         }

@@ -58,6 +58,9 @@ pub struct SourceFrame {
     pub tick: Option<u64>,
     /// When the frame was received, monotonic ns (end-to-end latency starts here).
     pub t_recv_ns: u64,
+    /// A measured velocity in the camera's frame and unit per second, where the
+    /// source carries one (VRPN `vrpn_Tracker Velocity` reports of the same time).
+    pub velocity: Option<[f64; 3]>,
     /// The protocol's tracking flag (VRPN has none: true for every report).
     pub tracked: bool,
     /// Increments with each new session of the source (a reconnect, a server
@@ -87,6 +90,7 @@ pub struct SourceCounters {
 /// The state of a source's link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
+#[repr(u32)]
 pub enum LinkState {
     /// Trying to reach the server (connect, connect-back request, NatNet hello).
     Connecting,
@@ -100,6 +104,114 @@ pub enum LinkState {
     Backoff,
     /// A finite source (a replay) has delivered everything.
     Finished,
+}
+
+impl LinkState {
+    const ALL: [LinkState; 6] = [
+        LinkState::Connecting,
+        LinkState::Handshaking,
+        LinkState::Streaming,
+        LinkState::Stale,
+        LinkState::Backoff,
+        LinkState::Finished,
+    ];
+
+    /// The wire value (`mocap/stats`).
+    pub fn wire(self) -> u32 {
+        self as u32
+    }
+
+    /// Decodes a wire value.
+    pub fn decode(v: u32) -> Result<Self, crate::msg::Unknown> {
+        Self::ALL
+            .into_iter()
+            .find(|s| s.wire() == v)
+            .ok_or(crate::msg::Unknown {
+                what: "LinkState",
+                value: v,
+            })
+    }
+
+    /// Its name, as in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            LinkState::Connecting => "connecting",
+            LinkState::Handshaking => "handshaking",
+            LinkState::Streaming => "streaming",
+            LinkState::Stale => "stale",
+            LinkState::Backoff => "backoff",
+            LinkState::Finished => "finished",
+        }
+    }
+}
+
+/// What kind of [`LinkProblem`] a source has, as `mocap/stats` carries it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+#[repr(u32)]
+pub enum ProblemKind {
+    /// No problem.
+    None = 0,
+    Refused = 1,
+    VersionMismatch = 2,
+    Handshake = 3,
+    NoSuchBody = 4,
+    NoData = 5,
+    Timeout = 6,
+    Io = 7,
+}
+
+impl ProblemKind {
+    const ALL: [ProblemKind; 8] = [
+        ProblemKind::None,
+        ProblemKind::Refused,
+        ProblemKind::VersionMismatch,
+        ProblemKind::Handshake,
+        ProblemKind::NoSuchBody,
+        ProblemKind::NoData,
+        ProblemKind::Timeout,
+        ProblemKind::Io,
+    ];
+
+    /// The wire value.
+    pub fn wire(self) -> u32 {
+        self as u32
+    }
+
+    /// Decodes a wire value.
+    pub fn decode(v: u32) -> Result<Self, crate::msg::Unknown> {
+        Self::ALL
+            .into_iter()
+            .find(|s| s.wire() == v)
+            .ok_or(crate::msg::Unknown {
+                what: "ProblemKind",
+                value: v,
+            })
+    }
+
+    /// The kind of `p`.
+    pub fn of(p: &LinkProblem) -> Self {
+        match p {
+            LinkProblem::Refused { .. } => ProblemKind::Refused,
+            LinkProblem::VersionMismatch { .. } => ProblemKind::VersionMismatch,
+            LinkProblem::Handshake { .. } => ProblemKind::Handshake,
+            LinkProblem::NoSuchBody { .. } => ProblemKind::NoSuchBody,
+            LinkProblem::NoData { .. } => ProblemKind::NoData,
+            LinkProblem::Timeout { .. } => ProblemKind::Timeout,
+            LinkProblem::Io { .. } => ProblemKind::Io,
+        }
+    }
+}
+
+impl crate::msg::MocapStats {
+    /// `link` decoded.
+    pub fn link_state(&self) -> Result<LinkState, crate::msg::Unknown> {
+        LinkState::decode(self.link)
+    }
+    /// `problem_kind` decoded.
+    pub fn problem(&self) -> Result<ProblemKind, crate::msg::Unknown> {
+        ProblemKind::decode(self.problem_kind)
+    }
 }
 
 /// Why a source delivers nothing, for `taut track`'s exit message.

@@ -8,10 +8,12 @@
 //!   caller asks (after the chain has finished the previous tick).
 //!
 //! Each frame keeps its recorded tick (so a lockstep replay drives the
-//! controller through the same ticks as the run) and carries its recorded
-//! measurement time as the camera time. NaN and infinities, which JSON lacks,
-//! were logged as `null` and come back as NaN, so the validator sees what the
-//! run's mocap saw.
+//! controller through the same ticks as the run), its recorded camera marks
+//! (frame time, sequence, session) and its measured velocity, so the
+//! validator judges it as the run's mocap did; it is received anew (its
+//! receive time is the replay's). The frames were logged in the robot frame
+//! (after the run's camera transform): replay them with the identity. NaN and
+//! infinities, which JSON lacks, were logged as `null` and come back as NaN.
 
 use std::path::{Path, PathBuf};
 
@@ -167,12 +169,13 @@ impl ReplaySource {
             out.push(SourceFrame {
                 position: f.position_m,
                 orientation_xyzw: f.orientation_xyzw,
-                t_frame_ns: Some(f.header.t_meas_ns),
-                frame_seq: Some(f.header.seq),
+                t_frame_ns: f.frame_time_ns(),
+                frame_seq: f.frame_counter(),
                 tick: Some(f.header.tick),
                 t_recv_ns: now_ns,
+                velocity: f.velocity(),
                 tracked: f.tracked != 0,
-                epoch: 0,
+                epoch: f.epoch,
             });
             if self.pacing == Pacing::Lockstep {
                 break;
@@ -209,7 +212,14 @@ mod tests {
             },
             position_m: [0.1 * k as f64, 1.0 / 3.0, -0.2],
             orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            velocity_mps: [0.5, 0.0, -0.1 * k as f64],
+            t_frame_ns: 77_000_000 + k * 1_000_000,
+            frame_seq: 0,
             tracked: u32::from(k != 3),
+            velocity_valid: u32::from(k % 2 == 0),
+            has_frame_time: 1,
+            has_frame_seq: 0,
+            epoch: 2,
             _pad: 0,
         }
     }
@@ -235,7 +245,9 @@ mod tests {
         assert_eq!(r.link(), LinkState::Finished);
         for (k, f) in out.iter().enumerate() {
             assert_eq!(f.tick, Some(100 + k as u64));
-            assert_eq!(f.t_frame_ns, Some(frames[k].header.t_meas_ns));
+            assert_eq!(f.t_frame_ns, Some(frames[k].t_frame_ns), "the camera's own time");
+            assert_eq!((f.frame_seq, f.epoch), (None, 2));
+            assert_eq!(f.velocity.is_some(), k % 2 == 0);
             assert_eq!(f.tracked, k != 3);
             if k != 2 {
                 assert_eq!(

@@ -190,6 +190,22 @@ impl FrameTransform {
         out
     }
 
+    /// A camera velocity (camera unit per second) in the robot frame, m/s: the axes and
+    /// the unit, no offset.
+    pub fn velocity(&self, v: [f64; 3]) -> [f64; 3] {
+        let s = self.units.scale();
+        let mut out = [0.0; 3];
+        for (i, (idx, sign)) in self.axes.iter().enumerate() {
+            out[i] = sign * (s * v[*idx]);
+        }
+        out
+    }
+
+    /// Whether this is the identity in metres (nothing configured).
+    pub fn is_identity(&self) -> bool {
+        *self == Self::identity()
+    }
+
     /// A camera orientation (quaternion x, y, z, w) in the robot frame.
     pub fn orientation(&self, q: [f64; 4]) -> [f64; 4] {
         if self.axes == Self::identity().axes {
@@ -321,6 +337,19 @@ mod tests {
         let h = std::f64::consts::FRAC_1_SQRT_2;
         let q = t.orientation([0.0, h, 0.0, h]);
         assert!(close(&q, &[0.0, 0.0, h, h]), "{q:?}");
+    }
+
+    #[test]
+    fn a_velocity_takes_the_axes_and_the_unit_but_not_the_offset() {
+        let c = FrameConfig {
+            axes: Some(["x".into(), "-z".into(), "y".into()]),
+            units: Some(Units::Mm),
+            offset_m: Some([5.0, 5.0, 5.0]),
+        };
+        let t = FrameTransform::from_config(&c, "launch").expect("valid");
+        assert!(close(&t.velocity([100.0, 200.0, 300.0]), &[0.1, -0.3, 0.2]));
+        assert!(!t.is_identity());
+        assert!(FrameTransform::identity().is_identity());
     }
 
     #[test]

@@ -19,7 +19,9 @@
 
 use super::{now_ns, NodeError, Publisher, Subscriber, TautNode, WakeStrategy};
 use crate::msg::{Command, Health, NodeState, Sample, NO_SLOT};
-use crate::stage::{apply_order, Clock, Context, HealthState, Order, Schedule, Stage, StageError};
+use crate::stage::{
+    apply_order, Clock, Context, HealthState, Order, Polled, Schedule, Stage, StageError,
+};
 use crate::stats::Histogram;
 use crate::timing::HEARTBEAT_PERIOD_NS;
 use crate::topics::{self, Topic};
@@ -51,7 +53,12 @@ impl FdHandle {
 
     /// Borrows `fd`, which the caller keeps open as long as the handle lives.
     pub fn borrowed(fd: impl AsFd) -> Result<Self, NodeError> {
-        let raw = fd.as_fd().as_raw_fd();
+        Self::borrowed_raw(fd.as_fd().as_raw_fd())
+    }
+
+    /// Borrows the raw descriptor `raw` (a camera source's epoll fd), which its owner
+    /// keeps open as long as the handle lives.
+    pub fn borrowed_raw(raw: std::os::fd::RawFd) -> Result<Self, NodeError> {
         let fd = FileDescriptor::non_owning_new(raw)
             .ok_or_else(|| NodeError::Wait(format!("fd {raw} is not a valid descriptor")))?;
         Ok(Self { fd, _owned: None })
@@ -97,6 +104,28 @@ pub trait InPort<I> {
     fn clear(&self) -> Result<(), NodeError>;
     /// The next unread sample, if any; never blocks.
     fn receive(&self) -> Result<Option<Received<I>>, NodeError>;
+}
+
+/// A file descriptor that only wakes the driver: the stage reads what it signals itself
+/// ([`Stage::poll_inputs`]), e.g. a camera source's epoll fd.
+struct WakePort {
+    name: String,
+    handle: FdHandle,
+}
+
+impl<I> InPort<I> for WakePort {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn waitable(&self) -> Waitable<'_> {
+        Waitable::Fd(&self.handle)
+    }
+    fn clear(&self) -> Result<(), NodeError> {
+        Ok(())
+    }
+    fn receive(&self) -> Result<Option<Received<I>>, NodeError> {
+        Ok(None)
+    }
 }
 
 /// A stage's output: a publisher, a device.
@@ -183,6 +212,17 @@ impl<I: 'static, O: 'static> Ports<I, O> {
     /// Adds an input that is not a topic (a camera link, a device).
     pub fn source(mut self, port: Box<dyn InPort<I>>) -> Self {
         self.inputs.push(port);
+        self
+    }
+
+    /// Wakes the driver when `handle` becomes readable, with no input of its own: the
+    /// stage reads what it signals in [`Stage::poll_inputs`] (a level-triggered fd such
+    /// as a camera source's epoll set: the stage must drain it on each wake).
+    pub fn wake_on(mut self, name: &str, handle: FdHandle) -> Self {
+        self.inputs.push(Box::new(WakePort {
+            name: name.to_string(),
+            handle,
+        }));
         self
     }
 
@@ -321,6 +361,7 @@ pub fn run<S: Stage>(
     let mut beat = Beat::new();
     let mut schedule = Schedule::default();
     let mut batch: Vec<Pending<S::In>> = Vec::with_capacity(64);
+    let mut polled: Vec<Polled<S::In>> = Vec::with_capacity(64);
     cx.set_state(NodeState::Ready);
     cx.begin(now_ns(), 0);
     stage.start(&mut cx)?;
@@ -370,6 +411,15 @@ pub fn run<S: Stage>(
                 batch.push((r.tick, i, r.t_pub_ns, r.item));
             }
         }
+        // The stage's own inputs (a link it owns) join the batch after every port's.
+        cx.begin(now, cx.tick());
+        stage.poll_inputs(&mut cx, &mut polled)?;
+        let own = ports.inputs.len();
+        batch.extend(
+            polled
+                .drain(..)
+                .map(|p| (p.tick, own, p.t_recv_ns, p.item)),
+        );
         batch.sort_unstable_by_key(|(tick, port, ..)| (*tick, *port));
         for (tick, _, t_pub, item) in batch.drain(..) {
             apply_due(stage, &mut schedule, tick, now, &mut cx)?;

@@ -46,7 +46,7 @@ fn every_topic_log(path: &Path) {
 }
 
 /// An all-zero sample of `T`, built through its JSON Schema's field list: every sample
-/// type is plain numbers and arrays of numbers.
+/// type is plain numbers and arrays of numbers, and a few text fields.
 struct Zero<T>(std::marker::PhantomData<T>);
 impl<T: Sample> Zero<T> {
     fn get() -> serde_json::Value {
@@ -75,6 +75,8 @@ fn zero_of(s: &serde_json::Value, root: &serde_json::Value) -> serde_json::Value
             let n = s["minItems"].as_u64().unwrap_or(0) as usize;
             Value::Array(vec![zero_of(&s["items"], root); n])
         }
+        // Text fields (a NUL-padded byte array serialized as a string).
+        Some("string") => Value::from(""),
         _ => Value::from(0),
     }
 }

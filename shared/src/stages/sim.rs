@@ -12,12 +12,15 @@
 //! - **lockstep**: the sim steps as soon as the command of tick k − 1 arrives, or after
 //!   [`LOCKSTEP_SIM_WAIT_NS`] without it (counted as a miss).
 //!
-//! Each frame is the camera (`camera`), the force sensors and encoders
-//! (`sim/sensors`) and the true state (`sim/truth`).
+//! Each frame is the camera ([`camera`]: served over VRPN as the lab's cameras are, or
+//! published on `camera`), the force sensors and encoders (`sim/sensors`) and the true
+//! state (`sim/truth`).
+
+pub mod camera;
 
 use crate::msg::{
-    all_finite, CameraFrame, Command, DriveCommand, Header, NodeState, SensorFrame, Truth,
-    MAX_CABLES,
+    all_finite, CameraFrame, CameraServer, Command, DriveCommand, Header, NodeState, SensorFrame,
+    Truth, MAX_CABLES,
 };
 use crate::plant::{Plant, PlantParams};
 use crate::robot::Robot;
@@ -33,6 +36,8 @@ pub enum SimOut {
     Sensors(SensorFrame),
     /// `sim/truth`.
     Truth(Truth),
+    /// `sim/camera-server`: where the camera is served.
+    CameraServer(CameraServer),
 }
 
 /// Options of a simulated run.
@@ -128,6 +133,7 @@ pub struct SimStage {
     /// The newest drive command received.
     latest: Option<DriveCommand>,
     timer: Option<SimClock>,
+    camera: camera::SimCamera,
 }
 
 impl SimStage {
@@ -145,7 +151,14 @@ impl SimStage {
             armed_at: None,
             latest: None,
             timer: None,
+            camera: camera::SimCamera::topic(1000.0, false),
         }
+    }
+
+    /// The camera to hand frames to (default: the `camera` topic).
+    pub fn with_camera(mut self, camera: camera::SimCamera) -> Self {
+        self.camera = camera;
+        self
     }
 
     /// Publishes frame `self.k` and moves to the next tick.
@@ -159,13 +172,18 @@ impl SimStage {
             (Some(a), Some((from, to))) => a >= from && a < to,
             _ => false,
         };
-        cx.publish(SimOut::Camera(CameraFrame {
-            header,
+        let shot = camera::Shot {
+            tick: self.k,
             position_m: self.plant.camera().into(),
-            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
-            tracked: u32::from(!blind),
-            _pad: 0,
-        }));
+            velocity_mps: self.plant.truth().1.into(),
+            tracked: !blind,
+        };
+        if let Some(f) = self.camera.frame(&shot, cx.now_ns()) {
+            cx.publish(SimOut::Camera(f));
+        }
+        if let Some(a) = self.camera.announcement(cx.now_ns()) {
+            cx.publish(SimOut::CameraServer(a));
+        }
         let mut s = SensorFrame {
             header,
             ..SensorFrame::default()
@@ -247,6 +265,16 @@ impl Stage for SimStage {
         Ok(())
     }
 
+    /// Serves the camera link on every wake (its epoll fd is a wake port).
+    fn poll_inputs(
+        &mut self,
+        cx: &mut Context<SimOut>,
+        _out: &mut Vec<crate::stage::Polled<DriveCommand>>,
+    ) -> Result<(), StageError> {
+        self.camera.serve(cx.now_ns());
+        Ok(())
+    }
+
     fn step(&mut self, c: DriveCommand, cx: &mut Context<SimOut>) -> Result<(), StageError> {
         if self.armed.is_none() {
             return Ok(()); // frozen world: commands are read and dropped
@@ -312,6 +340,11 @@ mod tests {
                 started_ns: 0,
             },
         )
+    }
+
+    #[allow(dead_code)]
+    fn _camera_frame(f: CameraFrame) -> SimOut {
+        SimOut::Camera(f)
     }
 
     fn frames(out: &[SimOut]) -> Vec<u64> {

@@ -349,6 +349,7 @@ impl NatNetClient {
                 frame_seq: u64::try_from(f.frame_number).ok(),
                 tick: None,
                 t_recv_ns: now_ns,
+                velocity: None,
                 tracked: rb.tracking_valid,
                 epoch: self.epoch,
             });

@@ -31,7 +31,7 @@ use std::io;
 use std::net::{Ipv4Addr, SocketAddrV4, TcpListener, TcpStream, UdpSocket};
 use std::os::fd::{AsRawFd, RawFd};
 
-use super::codec::{self, CodecError, Header, Message, PosQuat, SystemType, Timestamp};
+use super::codec::{self, CodecError, Header, Message, PosQuat, SystemType, Timestamp, Velocity};
 use super::ids::IdMap;
 use crate::camera::io::{self as cio, Epoll, Interest, ReadState, TcpConn};
 use crate::camera::{LinkProblem, LinkState, SourceCounters, SourceFrame};
@@ -140,6 +140,8 @@ pub struct VrpnClient {
     stale_seen: bool,
     problem: Option<LinkProblem>,
     offered: BTreeSet<String>,
+    /// A velocity report (sensor, time, velocity) waiting for its position report.
+    pending_velocity: Option<(i32, Timestamp, [f64; 3])>,
     log: Vec<String>,
 }
 
@@ -157,6 +159,7 @@ impl VrpnClient {
             stale_seen: false,
             problem: None,
             offered: BTreeSet::new(),
+            pending_velocity: None,
             log: Vec::new(),
         })
     }

@@ -12,6 +12,9 @@
 //!   (dotted IPv4 + NUL, the port in the sender field).
 //! - **`vrpn_Tracker Pos_Quat`**: 64 bytes: int32 sensor, int32 sensor again,
 //!   3 × f64 position, 4 × f64 quaternion x, y, z, w.
+//! - **`vrpn_Tracker Velocity`**: 72 bytes: int32 sensor, int32 padding (the
+//!   reference writes the sensor twice), 3 × f64 velocity, 4 × f64 velocity
+//!   quaternion x, y, z, w (the rotation over `dt`), f64 dt (s);
 //! - **UDP connection request** (connect-back form): `"<ip> <port>\0"`.
 //!
 //! Every decoder returns a typed value or a [`CodecError`]; none panics or
@@ -39,8 +42,13 @@ pub const DEFAULT_PORT: u16 = 3883;
 /// Length of a `vrpn_Tracker Pos_Quat` body, bytes.
 pub const POS_QUAT_LEN: usize = 64;
 
+/// Length of a `vrpn_Tracker Velocity` body, bytes.
+pub const VELOCITY_LEN: usize = 72;
+
 /// Type name of a tracker position/orientation report.
 pub const POS_QUAT: &str = "vrpn_Tracker Pos_Quat";
+/// Type name of a tracker velocity report.
+pub const VELOCITY: &str = "vrpn_Tracker Velocity";
 /// Type name of the client's liveness request.
 pub const PING: &str = "vrpn_Base ping_message";
 /// Type name of the server's answer to a ping.
@@ -113,6 +121,9 @@ pub enum CodecError {
     /// A tracker report of another length than 64 bytes.
     #[error("Pos_Quat report of {len} bytes (must be {POS_QUAT_LEN})")]
     BadReportLength { len: usize },
+    /// A velocity report of another length than 72 bytes.
+    #[error("Velocity report of {len} bytes (must be {VELOCITY_LEN})")]
+    BadVelocityLength { len: usize },
     /// The timestamp's microseconds are 1 000 000 or more.
     #[error("bad timestamp: {usec} µs")]
     BadMicroseconds { usec: u32 },
@@ -463,6 +474,51 @@ impl PosQuat {
     }
 }
 
+/// One `vrpn_Tracker Velocity` report.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Velocity {
+    /// Sensor index within the tracker.
+    pub sensor: i32,
+    /// Linear velocity in the tracker's frame, its unit per second.
+    pub velocity: [f64; 3],
+    /// The rotation over `dt_s`, quaternion x, y, z, w.
+    pub quat_xyzw: [f64; 4],
+    /// The interval `quat_xyzw` spans, s.
+    pub dt_s: f64,
+}
+
+impl Velocity {
+    /// The 72-byte body.
+    pub fn encode(&self) -> [u8; VELOCITY_LEN] {
+        let mut b = [0u8; VELOCITY_LEN];
+        b[0..4].copy_from_slice(&self.sensor.to_be_bytes());
+        b[4..8].copy_from_slice(&self.sensor.to_be_bytes());
+        let words = self
+            .velocity
+            .iter()
+            .chain(&self.quat_xyzw)
+            .chain(std::iter::once(&self.dt_s));
+        for (i, v) in words.enumerate() {
+            b[8 + 8 * i..16 + 8 * i].copy_from_slice(&v.to_be_bytes());
+        }
+        b
+    }
+
+    /// Decodes a body; any length but 72 is refused.
+    pub fn decode(body: &[u8]) -> Result<Self, CodecError> {
+        if body.len() != VELOCITY_LEN {
+            return Err(CodecError::BadVelocityLength { len: body.len() });
+        }
+        let f = |i: usize| be_f64(body, 8 + 8 * i);
+        Ok(Self {
+            sensor: be_u32(body, 0) as i32,
+            velocity: [f(0), f(1), f(2)],
+            quat_xyzw: [f(3), f(4), f(5), f(6)],
+            dt_s: f(7),
+        })
+    }
+}
+
 /// Checks a timestamp (microseconds below one second).
 pub fn check_time(t: Timestamp) -> Result<Timestamp, CodecError> {
     if t.usec >= 1_000_000 {
@@ -584,6 +640,25 @@ mod tests {
         assert_eq!(
             PosQuat::decode(&b[..56]),
             Err(CodecError::BadReportLength { len: 56 })
+        );
+    }
+
+    #[test]
+    fn velocity_is_72_bytes_sensor_twice_velocity_quaternion_then_dt() {
+        let v = Velocity {
+            sensor: 1,
+            velocity: [0.5, -0.25, 2.0],
+            quat_xyzw: [0.0, 0.0, 0.0, 1.0],
+            dt_s: 0.001,
+        };
+        let b = v.encode();
+        assert_eq!(&b[0..8], &[0, 0, 0, 1, 0, 0, 0, 1]);
+        assert_eq!(&b[8..16], &0.5f64.to_be_bytes(), "velocity x first");
+        assert_eq!(&b[64..72], &0.001f64.to_be_bytes(), "dt last");
+        assert_eq!(Velocity::decode(&b), Ok(v));
+        assert_eq!(
+            Velocity::decode(&b[..64]),
+            Err(CodecError::BadVelocityLength { len: 64 })
         );
     }
 

@@ -19,16 +19,17 @@ use std::net::{Ipv4Addr, SocketAddrV4, TcpListener, UdpSocket};
 use std::os::fd::{AsRawFd, RawFd};
 
 use super::client::push_message;
-use super::codec::{self, CodecError, Message, PosQuat, SystemType, Timestamp};
+use super::codec::{self, CodecError, Message, PosQuat, SystemType, Timestamp, Velocity};
 use super::ids::IdMap;
 use crate::camera::io::{self as cio, Epoll, Interest, ReadState, TcpConn};
 
 /// Our sender 0, as in the reference.
 const CONTROL_SENDER: &str = "VRPN Control";
 /// Our type ids.
-const TYPES: [&str; 3] = [codec::POS_QUAT, codec::PING, codec::PONG];
+const TYPES: [&str; 4] = [codec::POS_QUAT, codec::PING, codec::PONG, codec::VELOCITY];
 const TYPE_POS_QUAT: i32 = 0;
 const TYPE_PONG: i32 = 2;
+const TYPE_VELOCITY: i32 = 3;
 /// Largest datagram the server builds (fits an Ethernet MTU), bytes.
 const MAX_DATAGRAM: usize = 1400;
 /// A connect-back or a handshake not done in this time drops the peer, ns.
@@ -169,21 +170,33 @@ impl VrpnServer {
     /// link (UDP where the client gave its port, TCP otherwise). Returns how
     /// many links it was queued for; 0 for a body the server does not serve.
     pub fn report(&mut self, body: &str, r: &PosQuat, t: Timestamp) -> usize {
+        self.queue(body, TYPE_POS_QUAT, &r.encode(), t)
+    }
+
+    /// Queues a `vrpn_Tracker Velocity` report of `body` with the camera time `t`, as
+    /// [`VrpnServer::report`] does. Queue it *before* the position report of the same
+    /// time: the client pairs a velocity with the next position of the same time.
+    pub fn report_velocity(&mut self, body: &str, v: &Velocity, t: Timestamp) -> usize {
+        self.queue(body, TYPE_VELOCITY, &v.encode(), t)
+    }
+
+    fn queue(&mut self, body: &str, type_id: i32, body_bytes: &[u8], t: Timestamp) -> usize {
         let Some(sender) = self.senders.iter().position(|s| s == body) else {
             return 0;
         };
-        let body_bytes = r.encode();
         let mut n = 0;
         for p in self.peers.iter_mut().filter(|p| p.peer_cookie) {
             let h = codec::Header {
                 body_len: body_bytes.len(),
                 time: t,
                 sender: sender as i32,
-                type_id: TYPE_POS_QUAT,
+                type_id,
                 seq: 0,
             };
             if let (Some(to), false) = (p.udp_to, p.tcp_only) {
-                if p.udp_buf.len() + codec::HEADER_LEN + body_bytes.len() > MAX_DATAGRAM {
+                if p.udp_buf.len() + codec::HEADER_LEN + codec::padded(body_bytes.len())
+                    > MAX_DATAGRAM
+                {
                     send_datagram(&self.udp, &mut p.udp_buf, to);
                 }
                 let h = codec::Header {
@@ -191,15 +204,15 @@ impl VrpnServer {
                     ..h
                 };
                 p.seq_udp = p.seq_udp.wrapping_add(1);
-                codec::encode_message(&mut p.udp_buf, &h, &body_bytes);
+                codec::encode_message(&mut p.udp_buf, &h, body_bytes);
             } else {
                 let h = codec::Header {
                     seq: p.seq_tcp,
                     ..h
                 };
                 p.seq_tcp = p.seq_tcp.wrapping_add(1);
-                let mut b = Vec::with_capacity(88);
-                codec::encode_message(&mut b, &h, &body_bytes);
+                let mut b = Vec::with_capacity(codec::HEADER_LEN + codec::padded(body_bytes.len()));
+                codec::encode_message(&mut b, &h, body_bytes);
                 // A peer that does not read is dropped at the next poll.
                 let _ = p.conn.send(&b);
             }

@@ -196,26 +196,55 @@ impl VrpnClient {
             self.stats.unknown_sender += 1;
             return Ok(());
         };
-        if ty != codec::POS_QUAT {
+        let velocity = ty == codec::VELOCITY;
+        if ty != codec::POS_QUAT && !velocity {
             // Pongs and any other type: liveness only (last_rx_ns is already set).
             return Ok(());
         }
         if sender != self.cfg.body {
-            self.stats.other_bodies += 1;
-            if self.offered.len() < MAX_OFFERED {
-                self.offered.insert(sender.to_string());
+            if !velocity {
+                self.stats.other_bodies += 1;
+                if self.offered.len() < MAX_OFFERED {
+                    self.offered.insert(sender.to_string());
+                }
+            }
+            return Ok(());
+        }
+        let t = codec::check_time(h.time).map_err(|e| e.to_string())?;
+        if velocity {
+            let v = Velocity::decode(m.body).map_err(|e| e.to_string())?;
+            if self.cfg.sensor.is_none_or(|want| want == v.sensor) {
+                self.take_velocity(v, t, out);
             }
             return Ok(());
         }
         let r = PosQuat::decode(m.body).map_err(|e| e.to_string())?;
-        let t = codec::check_time(h.time).map_err(|e| e.to_string())?;
         if self.cfg.sensor.is_some_and(|want| want != r.sensor) {
             return Ok(());
         }
         self.stats.received += 1;
         self.last_report_ns = Some(now_ns);
-        out.push(frame_of(&r, t, now_ns, self.epoch));
+        let mut f = frame_of(&r, t, now_ns, self.epoch);
+        if let Some((sensor, vt, v)) = self.pending_velocity.take() {
+            if sensor == r.sensor && vt == t {
+                f.velocity = Some(v);
+            }
+        }
+        out.push(f);
         Ok(())
+    }
+
+    /// A velocity report pairs with the position report of the same sensor and time:
+    /// one that came first (already in `out`, read in this poll) takes it; otherwise it
+    /// waits for the next position report, which takes it only if their times match.
+    fn take_velocity(&mut self, v: Velocity, t: Timestamp, out: &mut [SourceFrame]) {
+        if let Some(f) = out.last_mut() {
+            if f.t_frame_ns == Some(t.as_ns()) && f.velocity.is_none() {
+                f.velocity = Some(v.velocity);
+                return;
+            }
+        }
+        self.pending_velocity = Some((v.sensor, t, v.velocity));
     }
 }
 
@@ -227,6 +256,7 @@ fn frame_of(r: &PosQuat, t: Timestamp, now_ns: u64, epoch: u32) -> SourceFrame {
         frame_seq: None,
         tick: None,
         t_recv_ns: now_ns,
+        velocity: None,
         tracked: true,
         epoch,
     }

@@ -1,0 +1,431 @@
+//! `taut track SOURCE`: checks a camera link before arming, with no control.
+//!
+//! Runs the mocap process on the source (with the silence rule always on: a real camera
+//! streams all the time) and the logger, on a private prefix, for `--seconds`; prints a
+//! live line (frame rate, the newest position, the age of the newest frame, the
+//! validation counts) from `mocap/stats`; then reads its own MCAP log and judges the link
+//! from every frame in it: the rate, the spacing of the frames and its jitter, the
+//! dropouts, the receive delay's spread, mocap's own latency and the body's pose. Exits
+//! non-zero, with the reason, when nothing was received (connection refused, a
+//! handshake that failed, no such rigid body, with the names the server offered, no
+//! data).
+//!
+//! `sim` is the simulator's VRPN server of a running `taut up` (found on `--prefix`):
+//! track reads it as a second client, beside the set's own mocap.
+
+use crate::preflight;
+use crate::supervisor::{tail, Event, Supervisor};
+use crate::track_stats::{link_figures, LinkFigures};
+use anyhow::{anyhow, bail, Context, Result};
+use clap::Args;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+use taut::camera::source::SourceSpec;
+use taut::camera::{LinkState, ProblemKind};
+use taut::msg::{MocapStats, NodeState};
+use taut::node::{NodeBuilder, Subscriber, TautNode};
+use taut::runlog::RunLog;
+use taut::topics;
+
+/// The logger has this long to come up before track gives up, s.
+const LOGGER_READY_S: f64 = 10.0;
+/// Each process has this long to exit after SIGTERM, s.
+const STOP_GRACE_S: f64 = 3.0;
+/// The live line's period.
+const LIVE_PERIOD: Duration = Duration::from_millis(200);
+/// How long `track sim` looks for the sim's announcement on the prefix, s.
+const SIM_LOOKUP_S: f64 = 2.0;
+
+/// Check a camera link before arming: rate, jitter, dropouts, the body's pose.
+#[derive(Debug, Args)]
+pub struct TrackArgs {
+    /// Camera source: sim | vrpn:NAME@HOST[:PORT] | vrpn:NAME@tcp://HOST[:PORT] |
+    /// natnet:ID@HOST[...] | replay:LOG.mcap (the same string as `taut up --mocap`).
+    pub source: String,
+    /// How long to watch the link, s.
+    #[arg(long, visible_alias = "duration", default_value_t = 5.0)]
+    pub seconds: f64,
+    /// MCAP log to write (must not exist). Default: logs/track-<UTC timestamp>.mcap.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Unit of the camera's positions: m or mm. Default m.
+    #[arg(long)]
+    pub units: Option<String>,
+    /// Robot x, y, z as signed camera axes, comma-separated (e.g. `x,-z,y`).
+    #[arg(long, value_name = "A,B,C")]
+    pub axes: Option<String>,
+    /// Camera origin in the robot frame, m, comma-separated.
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    pub offset_m: Option<String>,
+    /// Control rate the frames are ticked at, Hz (as the run will use). Default 1000.
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Prefix of the running `taut up` whose sim serves `sim`. Default: $TAUT_PREFIX,
+    /// else `taut`.
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Print one JSON object at the end instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+    /// No live line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Validation counts by kind (JSON `rejected`).
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Rejected {
+    non_finite: u64,
+    duplicate: u64,
+    out_of_order: u64,
+    jump: u64,
+}
+
+/// The final verdict, as `--json` prints it.
+#[derive(Debug, Serialize)]
+struct Verdict {
+    source: String,
+    ok: bool,
+    reason: Option<String>,
+    problem: Option<ProblemKind>,
+    link: Option<LinkState>,
+    seconds: f64,
+    received: u64,
+    published: u64,
+    rejected: Rejected,
+    lost: u64,
+    malformed: u64,
+    unknown_sender: u64,
+    other_bodies: u64,
+    sessions: u64,
+    disconnects: u64,
+    rate_hz: f64,
+    #[serde(flatten)]
+    figures: LinkFigures,
+    log: String,
+}
+
+/// The private prefix track runs its mocap and logger on.
+fn private_prefix() -> String {
+    format!("track{}", std::process::id())
+}
+
+/// `sim` as the VRPN server a running sim announces on `prefix`.
+fn sim_server(prefix: &str) -> Result<SourceSpec> {
+    let node = NodeBuilder::new("track-lookup")
+        .prefix(prefix)
+        .handle_signals(false)
+        .create()
+        .context("opening the prefix")?;
+    let sub = node.subscriber(&topics::CAMERA_SERVER)?;
+    let deadline = Instant::now() + Duration::from_secs_f64(SIM_LOOKUP_S);
+    while Instant::now() < deadline {
+        if let Some(a) = sub.latest()? {
+            let port = u16::try_from(a.port)
+                .ok()
+                .filter(|p| *p != 0)
+                .ok_or_else(|| anyhow!("the sim announced an invalid port {}", a.port))?;
+            let mut spec = SourceSpec::sim_vrpn(port);
+            if let SourceSpec::Vrpn { host, body, .. } = &mut spec {
+                *host = std::net::Ipv4Addr::from(a.ipv4).to_string();
+                *body = a.body_str();
+            }
+            return Ok(spec);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    bail!(
+        "`sim`: no sim announces its camera server on prefix `{prefix}` (start `taut up` first, or name the server: vrpn:Platform@HOST:PORT)"
+    )
+}
+
+fn mocap_args(a: &TrackArgs, spec: &str) -> Vec<String> {
+    let mut v = vec![
+        "--source".to_string(),
+        spec.to_string(),
+        "--watch-always".into(),
+        "--rate".into(),
+        format!("{}", a.rate),
+    ];
+    for (flag, val) in [
+        ("--units", &a.units),
+        ("--axes", &a.axes),
+        ("--offset-m", &a.offset_m),
+    ] {
+        if let Some(val) = val {
+            v.push(format!("{flag}={val}"));
+        }
+    }
+    v
+}
+
+fn spec_of(binary: &str, name: &str) -> Result<crate::launchfile::ProcessSpec> {
+    toml::from_str(&format!("name = {name:?}\nbinary = {binary:?}\n"))
+        .map_err(|e| anyhow!("process spec `{name}`: {e}"))
+}
+
+/// Waits for node `name`'s heartbeat on the private prefix.
+fn wait_ready(health: &Subscriber<taut::msg::Health>, name: &str, within_s: f64) -> Result<()> {
+    let deadline = Instant::now() + Duration::from_secs_f64(within_s);
+    while Instant::now() < deadline {
+        while let Some(h) = health.receive()? {
+            let up = matches!(h.state(), Ok(NodeState::Ready | NodeState::Running));
+            if h.name_str() == name && up {
+                return Ok(());
+            }
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    bail!("the {name} did not come up within {within_s} s")
+}
+
+/// `taut track`.
+pub fn run_track(a: TrackArgs) -> Result<()> {
+    if !(a.seconds.is_finite() && a.seconds > 0.0 && a.seconds <= 86_400.0) {
+        bail!("--seconds: must be a positive number of seconds up to a day");
+    }
+    taut::service::check_rate(a.rate).map_err(|why| anyhow!("--rate: {why}"))?;
+    let given = a.source.trim().to_string();
+    let spec = match SourceSpec::parse(&given).context("SOURCE")? {
+        SourceSpec::Sim => sim_server(&preflight::resolve_prefix(a.prefix.as_deref())?)?,
+        s => s,
+    };
+    let log = match &a.log {
+        Some(p) => p.clone(),
+        None => PathBuf::from("logs").join(format!("track-{}.mcap", crate::up::utc_stamp())),
+    };
+    preflight::check_log_path(&log)?;
+    if let Some(dir) = log.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("log {}: cannot create its folder", log.display()))?;
+    }
+    let prefix = private_prefix();
+    let logger = (
+        spec_of("taut-logger", "logger")?,
+        vec![
+            "--out".to_string(),
+            log.display().to_string(),
+            "--meta".into(),
+            format!("source={spec}"),
+        ],
+    );
+    let mocap = (spec_of("taut-mocap", "mocap")?, mocap_args(&a, &spec.to_string()));
+    let stem = log.with_extension("");
+    let mut sup = Supervisor::new(vec![logger, mocap], &stem, &prefix)?;
+    let node = NodeBuilder::new("track")
+        .prefix(&prefix)
+        .create()
+        .context("starting the node")?;
+    let health = node.subscriber_with_buffer(&topics::HEALTH, 64)?;
+    let stats = node.subscriber_with_buffer(&topics::MOCAP_STATS, 16)?;
+    sup.start(0)?;
+    wait_ready(&health, "logger", LOGGER_READY_S)?;
+    sup.start(1)?;
+    let watched = watch(&a, &node, &mut sup, &stats, &stem);
+    let ended = sup.stop_all(Duration::from_secs_f64(STOP_GRACE_S));
+    if !a.quiet && !a.json {
+        eprintln!();
+    }
+    let (seconds, mut last) = watched?;
+    for (name, how) in &ended {
+        if !how.success() && name == "mocap" && last.is_none() {
+            bail!(
+                "mocap ended {how} before it reported anything:\n{}",
+                tail(&PathBuf::from(format!("{}.mocap.log", stem.display())), 5)
+            );
+        }
+    }
+    let run = RunLog::read(&log).with_context(|| format!("reading {}", log.display()))?;
+    if let Some(s) = run.samples(&topics::MOCAP_STATS).last() {
+        last = Some(s.sample);
+    }
+    let v = verdict(&given, seconds, last, &run, &log);
+    print_verdict(&a, &v)?;
+    if !v.ok {
+        bail!(
+            "{given}: {}",
+            v.reason.as_deref().unwrap_or("nothing received")
+        );
+    }
+    Ok(())
+}
+
+/// Watches for `--seconds` (from the mocap's start); the live line. Returns the time
+/// watched and the newest stats.
+fn watch(
+    a: &TrackArgs,
+    node: &TautNode,
+    sup: &mut Supervisor,
+    stats: &Subscriber<MocapStats>,
+    stem: &Path,
+) -> Result<(f64, Option<MocapStats>)> {
+    let t0 = Instant::now();
+    let end = t0 + Duration::from_secs_f64(a.seconds);
+    let mut last: Option<MocapStats> = None;
+    let mut next_line = t0;
+    while Instant::now() < end && !node.shutdown_requested() {
+        if let Some(s) = stats.latest()? {
+            last = Some(s);
+        }
+        for ev in sup.poll() {
+            if let Event::Exited { name, ended, .. } = ev {
+                let log = PathBuf::from(format!("{}.{name}.log", stem.display()));
+                bail!("{name} ended {ended}:\n{}", tail(&log, 5));
+            }
+        }
+        if !a.quiet && !a.json && Instant::now() >= next_line {
+            live_line(t0.elapsed().as_secs_f64(), last.as_ref());
+            next_line += LIVE_PERIOD;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok((t0.elapsed().as_secs_f64(), last))
+}
+
+fn live_line(t: f64, s: Option<&MocapStats>) {
+    let mut err = std::io::stderr();
+    let line = match s {
+        None => format!("{t:5.1} s  waiting for mocap"),
+        Some(s) => {
+            let age = match s.header.t_meas_ns {
+                0 => "-".to_string(),
+                t => format!(
+                    "{:.0} ms",
+                    taut::node::now_ns().saturating_sub(t) as f64 * 1e-6
+                ),
+            };
+            let p = s.last_position_m;
+            let link = s.link_state().map_or("?", |l| l.name());
+            format!(
+                "{t:5.1} s  {link:<11} {:7.1} Hz  pos m {:+.4} {:+.4} {:+.4}  age {age:>7}  recv {} pub {} nan {} dup {} ooo {} jump {} lost {} bad {}",
+                s.rate_hz, p[0], p[1], p[2], s.received, s.published, s.non_finite,
+                s.duplicate, s.out_of_order, s.jump, s.lost, s.malformed
+            )
+        }
+    };
+    let _ = write!(err, "\r{line:<150}");
+    let _ = err.flush();
+}
+
+fn verdict(
+    source: &str,
+    seconds: f64,
+    last: Option<MocapStats>,
+    run: &RunLog,
+    log: &Path,
+) -> Verdict {
+    let s = last.unwrap_or_default();
+    let frames: Vec<_> = run
+        .samples(&topics::CAMERA)
+        .iter()
+        .map(|l| l.sample)
+        .collect();
+    let poses: Vec<_> = run
+        .samples(&topics::POSE)
+        .iter()
+        .map(|l| l.sample)
+        .collect();
+    let figures = link_figures(&frames, &poses);
+    let problem = s.problem().ok().filter(|p| *p != ProblemKind::None);
+    let reason = (s.received == 0).then(|| {
+        let text = s.problem_message();
+        if text.is_empty() {
+            format!("no data from the source in {seconds:.1} s")
+        } else {
+            text
+        }
+    });
+    Verdict {
+        source: source.to_string(),
+        ok: s.received > 0,
+        reason,
+        problem,
+        link: s.link_state().ok(),
+        seconds,
+        received: s.received,
+        published: s.published,
+        rejected: Rejected {
+            non_finite: s.non_finite,
+            duplicate: s.duplicate,
+            out_of_order: s.out_of_order,
+            jump: s.jump,
+        },
+        lost: s.lost,
+        malformed: s.malformed,
+        unknown_sender: s.unknown_sender,
+        other_bodies: s.other_bodies,
+        sessions: s.sessions,
+        disconnects: s.disconnects,
+        rate_hz: if seconds > 0.0 {
+            s.received as f64 / seconds
+        } else {
+            0.0
+        },
+        figures,
+        log: log.display().to_string(),
+    }
+}
+
+fn print_verdict(a: &TrackArgs, v: &Verdict) -> Result<()> {
+    if a.json {
+        println!("{}", serde_json::to_string(v)?);
+        return Ok(());
+    }
+    let f = &v.figures;
+    println!("source         {}", v.source);
+    println!(
+        "frames         received {}  published {}  rate {:.1} Hz  ({:.1} s)",
+        v.received, v.published, v.rate_hz, v.seconds
+    );
+    println!(
+        "rejected       non-finite {}  duplicate {}  out-of-order {}  jump {}  lost {}  malformed {}",
+        v.rejected.non_finite,
+        v.rejected.duplicate,
+        v.rejected.out_of_order,
+        v.rejected.jump,
+        v.lost,
+        v.malformed
+    );
+    println!(
+        "link           sessions {}  disconnects {}  other bodies' reports {}",
+        v.sessions, v.disconnects, v.other_bodies
+    );
+    if let Some(i) = &f.interval_ms {
+        println!(
+            "frame spacing  p50 {:.3} ms  p99 {:.3} ms  max {:.3} ms  (jitter p99-p50 {:.3} ms)",
+            i.p50,
+            i.p99,
+            i.max,
+            i.p99 - i.p50
+        );
+    }
+    println!(
+        "dropouts       {}  (longest {:.1} ms)",
+        f.dropouts, f.longest_gap_ms
+    );
+    if let Some(d) = &f.delay_spread_us {
+        println!(
+            "receive delay  above its minimum: p50 {:.1} µs  p99 {:.1} µs  (camera clock vs ours)",
+            d.p50, d.p99
+        );
+    }
+    if let Some(l) = &f.mocap_latency_us {
+        println!(
+            "mocap latency  receive->pose p50 {:.1} µs  p99 {:.1} µs",
+            l.p50, l.p99
+        );
+    }
+    if let Some(p) = f.position_m {
+        println!(
+            "pose           x {:+.5}  y {:+.5}  z {:+.5} m   (spread {:.3} mm)",
+            p[0],
+            p[1],
+            p[2],
+            f.position_spread_mm.unwrap_or(0.0)
+        );
+    }
+    println!("log            {}", v.log);
+    Ok(())
+}
