@@ -16,8 +16,8 @@ use taut::msg::PlanPhase;
 use taut::runlog::RunLog;
 use taut::topics;
 use taut_tests::{
-    heavy, rmse_mm, run_taut, ticks_in_phase, unique_prefix, up_args, Actual, ProcessSet,
-    Scratch, TautRun,
+    heavy, rmse_mm, run_taut, spawn_taut, ticks_in_phase, unique_prefix, up_args, Actual,
+    Observer, Scratch, TautRun,
 };
 
 /// A port that was free a moment ago on the loopback, TCP and UDP.
@@ -153,18 +153,39 @@ fn default_taut_up_reads_the_sims_camera_over_vrpn_and_tracks() -> Result<(), St
     Ok(())
 }
 
-/// Contract: `taut track` reads the sim's own VRPN server, named explicitly in both
-/// connection forms and as `sim` (found through the sim's announcement on the prefix),
-/// and reports the body at the robot's home, with nothing rejected.
+/// Contract: `taut track` reads the VRPN server of the sim of a running `taut up`, as a
+/// second client beside the set's mocap, named explicitly in both connection forms and
+/// as `sim` (found through the sim's announcement on the prefix), and reports the body
+/// at the robot's home (trajectory `hold`) with nothing rejected. (An idle, unarmed sim
+/// is no camera to check: its frames come at 10 Hz with a camera clock at 1 ms a frame.)
 #[test]
 fn taut_track_reads_the_sims_vrpn_server_in_both_forms_and_as_sim() -> Result<(), String> {
     let _heavy = heavy();
     let dir = Scratch::new("camera-track-sim")?;
-    let port = free_port()?;
     let prefix = unique_prefix("trksim");
-    let mut set = ProcessSet::new(&prefix);
-    let bind = format!("127.0.0.1:{port}");
-    set.start("sim", &["--camera-bind", &bind])?;
+    let up = up_args(
+        &prefix,
+        &dir.path("up.mcap"),
+        &["--duration", "20", "--trajectory", "hold"],
+    );
+    // Dropped at the end: SIGTERM, the set stops in order.
+    let set = spawn_taut(&up, &dir.dir)?;
+    let mut obs = Observer::open(&prefix)?;
+    obs.armed_pid("mocap")?;
+    let announced = obs
+        .node
+        .subscriber(&topics::CAMERA_SERVER)
+        .map_err(|e| e.to_string())?;
+    let t0 = Instant::now();
+    let port = loop {
+        if let Some(a) = announced.latest().map_err(|e| e.to_string())? {
+            break a.port;
+        }
+        if t0.elapsed() > Duration::from_secs(5) {
+            return Err("no announcement on sim/camera-server".into());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
     let home = taut::robot::Robot::lab_default()
         .map_err(|e| e.to_string())?
         .home_m;
@@ -181,19 +202,21 @@ fn taut_track_reads_the_sims_vrpn_server_in_both_forms_and_as_sim() -> Result<()
         )?;
         assert!(r.status.success(), "{r}");
         let v = r.json()?;
-        // The idle sim sends 10 frames a second.
-        assert!(num(&v, "received") >= 5, "{spec}: {v}");
+        assert!(num(&v, "received") >= 500, "{spec}: {v}");
         assert_eq!(num(&v, "malformed"), 0, "{spec}: {v}");
         for k in ["non_finite", "out_of_order", "jump"] {
             assert_eq!(v["rejected"][k], 0, "{spec}: {k}: {v}");
         }
-        let p = v["position_m"].as_array().ok_or(format!("{spec}: no pose: {v}"))?;
+        let p = v["position_m"]
+            .as_array()
+            .ok_or(format!("{spec}: no pose: {v}"))?;
         for (a, want) in p.iter().zip(home.iter()) {
             let got = a.as_f64().unwrap_or(f64::NAN);
-            // The lab world's camera noise is 0.2 mm.
+            // The lab world's camera noise is 0.2 mm; the hold settles within a few.
             assert!((got - want).abs() < 0.005, "{spec}: {p:?} vs home {home:?}");
         }
     }
+    drop(set);
     Ok(())
 }
 
