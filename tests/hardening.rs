@@ -390,9 +390,11 @@ fn no_control_tick_after_the_arm_fails_the_run_with_the_reason() -> Result<(), S
     let v = r.json()?;
     assert_eq!(v["ended_by"], "failure", "{r}");
     let why = v["failures"][0].as_str().unwrap_or_default();
+    // The silent process is the camera source itself: mocap records the frames the
+    // chain runs on (`camera`), so the reason is that the camera never reached the tick.
     for w in [
         "no control tick within 5 s after Arm",
-        "processed no setpoint",
+        "the camera never reached the Arm tick",
         "ticks since Arm",
         "driveio 0",
     ] {
