@@ -16,8 +16,8 @@ use taut::msg::PlanPhase;
 use taut::runlog::RunLog;
 use taut::topics;
 use taut_tests::{
-    heavy, rmse_mm, run_taut, spawn_taut, ticks_in_phase, unique_prefix, up_args, Actual,
-    Observer, Scratch, TautRun,
+    heavy, rmse_mm, run_taut, spawn_taut, ticks_in_phase, unique_prefix, up_args, Actual, Observer,
+    Scratch, TautRun,
 };
 
 /// A port that was free a moment ago on the loopback, TCP and UDP.
@@ -98,7 +98,11 @@ impl Drop for Streamer {
 fn track(dir: &Scratch, log: &str, args: &[&str]) -> Result<TautRun, String> {
     let mut v: Vec<String> = vec!["track".into()];
     v.extend(args.iter().map(|s| s.to_string()));
-    v.extend(["--json".into(), "--log".into(), dir.path(log).display().to_string()]);
+    v.extend([
+        "--json".into(),
+        "--log".into(),
+        dir.path(log).display().to_string(),
+    ]);
     run_taut(&v, &dir.dir)
 }
 
@@ -225,18 +229,25 @@ fn taut_track_reads_the_sims_vrpn_server_in_both_forms_and_as_sim() -> Result<()
 /// exactly, and writes a log whose pose channel holds exactly the published poses; an
 /// unknown body fails naming the bodies offered; a refused connection fails saying so.
 #[test]
-fn taut_track_checks_the_link_names_the_offered_bodies_and_a_refused_host() -> Result<(), String>
-{
+fn taut_track_checks_the_link_names_the_offered_bodies_and_a_refused_host() -> Result<(), String> {
     let _heavy = heavy();
     let dir = Scratch::new("camera-track-own")?;
     let port = free_port()?;
     let srv = Streamer::start(port, &["Base", "Rig", "Tool"], 100)?;
-    let r = track(&dir, "rig.mcap", &[&format!("vrpn:Rig@127.0.0.1:{port}"), "--seconds", "1.5"])?;
+    let r = track(
+        &dir,
+        "rig.mcap",
+        &[&format!("vrpn:Rig@127.0.0.1:{port}"), "--seconds", "1.5"],
+    )?;
     assert!(r.status.success(), "{r}");
     let v = r.json()?;
     assert!(num(&v, "received") > 50, "{v}");
     assert!(num(&v, "other_bodies") > 50, "{v}");
-    assert_eq!(v["position_m"], serde_json::json!([0.2, -0.05, 0.25]), "{v}");
+    assert_eq!(
+        v["position_m"],
+        serde_json::json!([0.2, -0.05, 0.25]),
+        "{v}"
+    );
     assert_eq!(num(&v, "dropouts"), 0, "{v}");
     let scan = RunLog::read(&dir.path("rig.mcap")).map_err(|e| e.to_string())?;
     assert_eq!(
@@ -245,7 +256,11 @@ fn taut_track_checks_the_link_names_the_offered_bodies_and_a_refused_host() -> R
         "the pose channel holds exactly the published poses"
     );
 
-    let r = track(&dir, "nope.mcap", &[&format!("vrpn:Nope@127.0.0.1:{port}"), "--seconds", "2.5"])?;
+    let r = track(
+        &dir,
+        "nope.mcap",
+        &[&format!("vrpn:Nope@127.0.0.1:{port}"), "--seconds", "2.5"],
+    )?;
     assert!(!r.status.success(), "{r}");
     let v = r.json()?;
     assert_eq!(v["problem"], "no_such_body", "{v}");
@@ -255,7 +270,15 @@ fn taut_track_checks_the_link_names_the_offered_bodies_and_a_refused_host() -> R
     srv.stop()?;
 
     let closed = free_port()?;
-    let r = track(&dir, "refused.mcap", &[&format!("vrpn:Rig@tcp://127.0.0.1:{closed}"), "--seconds", "1"])?;
+    let r = track(
+        &dir,
+        "refused.mcap",
+        &[
+            &format!("vrpn:Rig@tcp://127.0.0.1:{closed}"),
+            "--seconds",
+            "1",
+        ],
+    )?;
     assert!(!r.status.success(), "{r}");
     assert_eq!(r.json()?["problem"], "refused", "{r}");
     assert!(r.stderr.contains("refused"), "{r}");
@@ -276,7 +299,13 @@ fn a_vrpn_server_restart_mid_track_reconnects_and_the_gap_counts_as_lost() -> Re
     let log = dir.path("restart.mcap");
     let tracker = std::thread::spawn(move || {
         let args: Vec<String> = [
-            "track", &spec, "--seconds", "4", "--json", "--log", &log.display().to_string(),
+            "track",
+            &spec,
+            "--seconds",
+            "4",
+            "--json",
+            "--log",
+            &log.display().to_string(),
         ]
         .iter()
         .map(|s| s.to_string())
@@ -303,6 +332,9 @@ fn a_vrpn_server_restart_mid_track_reconnects_and_the_gap_counts_as_lost() -> Re
         .map(|f| f.sample.epoch)
         .collect();
     let (first, last) = (epochs.first().copied(), epochs.last().copied());
-    assert!(first < last, "no frames from the second session: {first:?} {last:?}");
+    assert!(
+        first < last,
+        "no frames from the second session: {first:?} {last:?}"
+    );
     Ok(())
 }

@@ -40,7 +40,15 @@ fn run(bin: &Path, name: &'static str, mocap: &str, secs: &str, dir: &Path) -> R
     let prefix = format!("cam{}{}", std::process::id(), &name[..2]);
     let out = Command::new(bin.join("taut"))
         .args(["up", "--quiet", "--json", "--trajectory", "spiral-sim"])
-        .args(["--mocap", mocap, "--duration", secs, "--prefix", &prefix, "--log"])
+        .args([
+            "--mocap",
+            mocap,
+            "--duration",
+            secs,
+            "--prefix",
+            &prefix,
+            "--log",
+        ])
         .arg(&log)
         .output()
         .map_err(|e| format!("cannot run taut: {e}"))?;
@@ -99,7 +107,9 @@ fn main() {
     };
     let dir: PathBuf = std::env::temp_dir().join(format!("taut-camera-{}", std::process::id()));
     let _ = std::fs::create_dir_all(&dir);
-    println!("taut camera hop: simulated robot, spiral-sim, smc-ht, real time 1 kHz, {secs} s each");
+    println!(
+        "taut camera hop: simulated robot, spiral-sim, smc-ht, real time 1 kHz, {secs} s each"
+    );
     let dur = format!("{secs}");
     let results = [
         run(&bin, "vrpn", "sim", &dur, &dir),

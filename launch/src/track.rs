@@ -211,7 +211,10 @@ pub fn run_track(a: TrackArgs) -> Result<()> {
             format!("source={spec}"),
         ],
     );
-    let mocap = (spec_of("taut-mocap", "mocap")?, mocap_args(&a, &spec.to_string()));
+    let mocap = (
+        spec_of("taut-mocap", "mocap")?,
+        mocap_args(&a, &spec.to_string()),
+    );
     let stem = log.with_extension("");
     let mut sup = Supervisor::new(vec![logger, mocap], &stem, &prefix)?;
     let node = NodeBuilder::new("track")

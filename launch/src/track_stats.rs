@@ -170,7 +170,11 @@ mod tests {
             .collect();
         let f = link_figures(&frames, &[]);
         assert_eq!(f.dropouts, 1);
-        assert!((f.longest_gap_ms - 110.0).abs() < 0.5, "{}", f.longest_gap_ms);
+        assert!(
+            (f.longest_gap_ms - 110.0).abs() < 0.5,
+            "{}",
+            f.longest_gap_ms
+        );
         let d = f.delay_spread_us.expect("frame times");
         assert!(d.p50 < 10.0 && (d.max - 3000.0).abs() < 10.0, "{d:?}");
         let i = f.interval_ms.expect("intervals");

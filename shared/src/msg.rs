@@ -539,7 +539,9 @@ mod text_field {
         s.serialize_str(&super::read_text(v))
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[u8; PROBLEM_TEXT_LEN], D::Error> {
+    pub fn deserialize<'de, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<[u8; PROBLEM_TEXT_LEN], D::Error> {
         let text = String::deserialize(d)?;
         let mut out = [0u8; PROBLEM_TEXT_LEN];
         let mut end = text.len().min(PROBLEM_TEXT_LEN);

@@ -61,7 +61,9 @@ fn transform(a: &Args) -> Result<FrameTransform> {
             let v: Vec<String> = s.split(',').map(|x| x.trim().to_string()).collect();
             match <[String; 3]>::try_from(v) {
                 Ok(axes) => Some(axes),
-                Err(_) => bail!("--axes: must be three comma-separated axes such as x,-z,y, got {s:?}"),
+                Err(_) => {
+                    bail!("--axes: must be three comma-separated axes such as x,-z,y, got {s:?}")
+                }
             }
         }
     };

@@ -245,7 +245,11 @@ mod tests {
         assert_eq!(r.link(), LinkState::Finished);
         for (k, f) in out.iter().enumerate() {
             assert_eq!(f.tick, Some(100 + k as u64));
-            assert_eq!(f.t_frame_ns, Some(frames[k].t_frame_ns), "the camera's own time");
+            assert_eq!(
+                f.t_frame_ns,
+                Some(frames[k].t_frame_ns),
+                "the camera's own time"
+            );
             assert_eq!((f.frame_seq, f.epoch), (None, 2));
             assert_eq!(f.velocity.is_some(), k % 2 == 0);
             assert_eq!(f.tracked, k != 3);

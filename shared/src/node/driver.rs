@@ -415,11 +415,7 @@ pub fn run<S: Stage>(
         cx.begin(now, cx.tick());
         stage.poll_inputs(&mut cx, &mut polled)?;
         let own = ports.inputs.len();
-        batch.extend(
-            polled
-                .drain(..)
-                .map(|p| (p.tick, own, p.t_recv_ns, p.item)),
-        );
+        batch.extend(polled.drain(..).map(|p| (p.tick, own, p.t_recv_ns, p.item)));
         batch.sort_unstable_by_key(|(tick, port, ..)| (*tick, *port));
         for (tick, _, t_pub, item) in batch.drain(..) {
             apply_due(stage, &mut schedule, tick, now, &mut cx)?;

@@ -257,7 +257,11 @@ impl MocapStage {
         }
         c.frames_then = c.frames;
         c.last_ns = now_ns;
-        let src = self.source.as_ref().map(|s| s.counters()).unwrap_or_default();
+        let src = self
+            .source
+            .as_ref()
+            .map(|s| s.counters())
+            .unwrap_or_default();
         let r = self.ingest.counts();
         let link = match &self.source {
             Some(s) => s.link(now_ns),
@@ -287,7 +291,10 @@ impl MocapStage {
             rate_hz: c.rate_hz,
             last_position_m: c.last.map_or([0.0; 3], |f| f.position_m),
             link: link.wire(),
-            problem_kind: problem.as_ref().map_or(ProblemKind::None, ProblemKind::of).wire(),
+            problem_kind: problem
+                .as_ref()
+                .map_or(ProblemKind::None, ProblemKind::of)
+                .wire(),
             ..MocapStats::default()
         };
         if let Some(p) = &problem {

@@ -104,7 +104,11 @@ fn stage_with(
 }
 
 /// Frame k due at k ms (plus `at` ms).
-fn stream(ticks: std::ops::Range<u64>, at: u64, tracked: impl Fn(u64) -> bool) -> Vec<(u64, SourceFrame)> {
+fn stream(
+    ticks: std::ops::Range<u64>,
+    at: u64,
+    tracked: impl Fn(u64) -> bool,
+) -> Vec<(u64, SourceFrame)> {
     ticks
         .map(|k| ((k + at) * MS, frame(k, 0.0, tracked(k))))
         .collect()
@@ -144,7 +148,11 @@ fn run(h: &mut Harness<MocapStage>, from: u64, to: u64) -> Result<Vec<MocapOut>,
 #[test]
 fn lost_tracking_latches_after_100_ms_and_fresh_frames_stay_lost_until_rearm(
 ) -> Result<(), StageError> {
-    let mut h = stage_with(false, Watch::Armed, stream(1..104, 0, |k| k == 1 || k > 101))?;
+    let mut h = stage_with(
+        false,
+        Watch::Armed,
+        stream(1..104, 0, |k| k == 1 || k > 101),
+    )?;
     h.command(Command::Arm, Slot::A, 1);
     let out = run(&mut h, 1, 101)?;
     let s = statuses(&out);
@@ -174,10 +182,7 @@ fn a_command_takes_effect_at_its_frame_even_when_one_wake_brings_several_frames(
     assert!(h.cx.fault().is_some());
     h.command(Command::Arm, Slot::A, 201);
     let p = poses(&h.poll(300 * MS)?);
-    assert_eq!(
-        p,
-        [(200, PoseStatus::Lost), (201, PoseStatus::Valid)]
-    );
+    assert_eq!(p, [(200, PoseStatus::Lost), (201, PoseStatus::Valid)]);
     Ok(())
 }
 
@@ -203,7 +208,11 @@ fn a_burst_after_a_stall_is_recorded_whole_but_only_its_newest_frames_become_pos
             _ => None,
         })
         .collect();
-    assert_eq!(recorded, (4..13).collect::<Vec<_>>(), "every frame recorded");
+    assert_eq!(
+        recorded,
+        (4..13).collect::<Vec<_>>(),
+        "every frame recorded"
+    );
     let s = h.stage.stats(60 * MS);
     assert_eq!((s.received, s.overtaken, s.published), (12, 7, 5));
     Ok(())
@@ -228,14 +237,17 @@ fn silence_while_armed_publishes_stale_ticks_and_latches_100_ms_after_the_last_f
     // The first tick whose silence exceeds the bound, 101 ticks after the last valid one.
     assert_eq!(p.first(), Some(&(111, PoseStatus::Lost)), "{p:?}");
     assert!(p.iter().all(|(_, s)| *s == PoseStatus::Lost));
-    assert!(p.windows(2).all(|w| w[1].0 == w[0].0 + 1), "one per tick: {p:?}");
+    assert!(
+        p.windows(2).all(|w| w[1].0 == w[0].0 + 1),
+        "one per tick: {p:?}"
+    );
     assert_eq!(h.cx.fault().map(|f| f.kind), Some(FaultKind::LostTracking));
     Ok(())
 }
 
 #[test]
-fn before_arm_silence_is_no_fault_and_taut_tracks_watch_counts_it_as_lost(
-) -> Result<(), StageError> {
+fn before_arm_silence_is_no_fault_and_taut_tracks_watch_counts_it_as_lost() -> Result<(), StageError>
+{
     for watch in [Watch::Armed, Watch::Always] {
         let mut h = stage_with(false, watch, stream(1..3, 0, |_| true))?;
         run(&mut h, 1, 400)?;
@@ -262,7 +274,11 @@ fn every_frame_is_recorded_on_camera_duplicates_publish_no_pose() -> Result<(), 
     assert_eq!(recorded(&out), [1, 1, 2, 3], "the raw stream, every frame");
     assert_eq!(
         poses(&out),
-        [(1, PoseStatus::Valid), (2, PoseStatus::Stale), (3, PoseStatus::Stale)]
+        [
+            (1, PoseStatus::Valid),
+            (2, PoseStatus::Stale),
+            (3, PoseStatus::Stale)
+        ]
     );
     let c = h.stage.ingest().counts();
     assert_eq!((c.duplicate, c.non_finite, c.jump), (1, 1, 1));
@@ -271,8 +287,8 @@ fn every_frame_is_recorded_on_camera_duplicates_publish_no_pose() -> Result<(), 
 }
 
 #[test]
-fn lockstep_silence_latches_after_the_lockstep_bound_without_stale_ticks(
-) -> Result<(), StageError> {
+fn lockstep_silence_latches_after_the_lockstep_bound_without_stale_ticks() -> Result<(), StageError>
+{
     let mut h = stage_with(true, Watch::Armed, stream(1..3, 0, |_| true))?;
     h.command(Command::Arm, Slot::A, 1);
     run(&mut h, 1, 2)?;
@@ -346,15 +362,19 @@ fn stats_carry_the_counts_by_kind_the_rate_and_the_problem() -> Result<(), Stage
     assert_eq!((s.received, s.published, s.out_of_order), (51, 50, 1));
     assert!((s.rate_hz - 51.0 / 0.2).abs() < 1e-9, "{}", s.rate_hz);
     assert_eq!(s.problem(), Ok(ProblemKind::NoSuchBody));
-    assert!(s.problem_message().contains("Tracker1"), "{}", s.problem_message());
+    assert!(
+        s.problem_message().contains("Tracker1"),
+        "{}",
+        s.problem_message()
+    );
     assert_eq!(s.link_state(), Ok(LinkState::Streaming));
     assert_eq!(s.header.tick, 40);
     Ok(())
 }
 
 #[test]
-fn camera_topic_frames_take_the_same_boundary_and_are_not_recorded_again(
-) -> Result<(), StageError> {
+fn camera_topic_frames_take_the_same_boundary_and_are_not_recorded_again() -> Result<(), StageError>
+{
     let mut h = Harness::new(MocapStage::new(settings(false, Watch::Armed), None))?;
     let mut f = CameraFrame {
         position_m: [0.1, 0.0, 0.0],

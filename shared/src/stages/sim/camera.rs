@@ -226,10 +226,16 @@ mod tests {
     }
 
     /// Frames until `n` of them have a camera time of at least `from_ns`; those.
-    fn receive(cam: &mut SimCamera, c: &mut VrpnClient, n: usize, from_ns: u64) -> Vec<SourceFrame> {
+    fn receive(
+        cam: &mut SimCamera,
+        c: &mut VrpnClient,
+        n: usize,
+        from_ns: u64,
+    ) -> Vec<SourceFrame> {
         let mut out = Vec::new();
         let t0 = now();
-        let late = |out: &Vec<SourceFrame>| out.iter().filter(|f| f.t_frame_ns >= Some(from_ns)).count();
+        let late =
+            |out: &Vec<SourceFrame>| out.iter().filter(|f| f.t_frame_ns >= Some(from_ns)).count();
         while late(&out) < n {
             assert!(now() - t0 < 5_000_000_000, "frames lost: {}", out.len());
             cam.serve(now());
