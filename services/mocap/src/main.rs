@@ -187,7 +187,7 @@ fn main() -> Result<()> {
             _ => None,
         })?
         .output(&node, &topics::MOCAP_STATS, |o| match o {
-            MocapOut::Stats(s) => Some(*s),
+            MocapOut::Stats(s) => Some(**s),
             _ => None,
         })?;
     taut::node::run(&node, args.common.clock(), &mut stage, ports)?;

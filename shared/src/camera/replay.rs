@@ -216,7 +216,7 @@ mod tests {
             t_frame_ns: 77_000_000 + k * 1_000_000,
             frame_seq: 0,
             tracked: u32::from(k != 3),
-            velocity_valid: u32::from(k % 2 == 0),
+            velocity_valid: u32::from(k.is_multiple_of(2)),
             has_frame_time: 1,
             has_frame_seq: 0,
             epoch: 2,

@@ -69,14 +69,14 @@ pub enum MocapIn {
 pub const BURST_KEEP: usize = 2;
 
 /// What the mocap stage publishes.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum MocapOut {
     /// `pose`.
     Pose(Pose),
     /// `camera`: a frame of the stage's own source as it entered the chain.
     Camera(CameraFrame),
-    /// `mocap/stats`.
-    Stats(MocapStats),
+    /// `mocap/stats` (boxed: five a second, and far larger than a pose).
+    Stats(Box<MocapStats>),
 }
 
 /// When the silence rule applies.
@@ -424,7 +424,7 @@ impl Stage for MocapStage {
         let now = cx.now_ns();
         if now >= self.counts.next_ns {
             let s = self.stats(now);
-            cx.publish(MocapOut::Stats(s));
+            cx.publish(MocapOut::Stats(Box::new(s)));
             self.counts.next_ns = now + MOCAP_STATS_PERIOD_NS;
         }
         self.set_state(cx);
@@ -451,7 +451,7 @@ impl Stage for MocapStage {
 
     fn stop(&mut self, cx: &mut Context<MocapOut>) {
         let s = self.stats(cx.now_ns());
-        cx.publish(MocapOut::Stats(s));
+        cx.publish(MocapOut::Stats(Box::new(s)));
     }
 }
 

@@ -354,7 +354,7 @@ fn stats_carry_the_counts_by_kind_the_rate_and_the_problem() -> Result<(), Stage
     let stats: Vec<MocapStats> = out
         .iter()
         .filter_map(|o| match o {
-            MocapOut::Stats(s) => Some(*s),
+            MocapOut::Stats(s) => Some(**s),
             _ => None,
         })
         .collect();
