@@ -15,6 +15,8 @@ mod sim;
 mod state;
 mod stop;
 mod supervisor;
+mod track;
+mod track_stats;
 mod up;
 
 /// taut: real-time control of a cable-driven parallel robot (CDPR).
@@ -24,6 +26,7 @@ mod up;
 /// `taut report` recomputes a run's summary from its MCAP log;
 /// `taut drives probe` checks the link to real drives without moving anything.
 /// `taut stop` stops a running `taut up` in order.
+/// `taut track SOURCE` checks a camera link before arming.
 #[derive(Debug, Parser)]
 #[command(name = "taut", version, about, long_about = None)]
 struct Cli {
@@ -49,6 +52,8 @@ enum Cmd {
     /// One process of a `taut bench` baseline chain (started by `taut bench`).
     #[command(hide = true)]
     BenchChain(bench::chain::ChainArgs),
+    /// Check a camera link before arming: rate, jitter, dropouts, the body's pose.
+    Track(track::TrackArgs),
 }
 
 fn main() {
@@ -61,6 +66,7 @@ fn main() {
         Cmd::Stop(a) => stop::run_stop(a),
         Cmd::Bench(a) => bench::run_bench(a),
         Cmd::BenchChain(a) => bench::chain::run_chain(a),
+        Cmd::Track(a) => track::run_track(a),
     };
     if let Err(e) = res {
         eprintln!("taut: error: {e:#}");

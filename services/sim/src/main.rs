@@ -8,17 +8,24 @@
 //! With `--drives ads:HOST/NET.ID:PORT` it serves its drives over ADS at that address,
 //! as a PLC with the symbol map of `--drives-map` (driveio given the same spec talks
 //! to it), and says at its end what taut last wrote to `enable`.
+//!
+//! Its camera is served over VRPN by default (the project's own server, body
+//! `Platform`, announced on `sim/camera-server`), so mocap reads it through the same
+//! client as a lab tracker; `--mocap sim:topic` publishes it on the `camera` topic
+//! instead (the direct iceoryx2 path).
+
+mod ads;
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use std::net::SocketAddrV4;
 use std::path::PathBuf;
-use taut::drive::plc_type::PlcType;
-use taut::drive::sim_plc::{AdsFault, SimPlc};
-use taut::drive::spec::DriveSpec;
-use taut::drive::symbols::SymbolMap;
-use taut::node::{NodeBuilder, Ports};
+use taut::control::VelocitySource;
+use taut::drive::sim_plc::AdsFault;
+use taut::node::{FdHandle, NodeBuilder, Ports};
 use taut::plant::World;
 use taut::service::CommonArgs;
+use taut::stages::sim::camera::{CameraMode, SimCamera};
 use taut::stages::sim::{SimOptions, SimOut, SimStage};
 use taut::topics;
 
@@ -61,34 +68,13 @@ struct Args {
     /// `GVL_Taut.setpoint_n=ARRAY [1..6] OF REAL`).
     #[arg(long, value_name = "SYMBOL=TYPE")]
     ads_mistype: Option<String>,
-}
-
-/// The drives served over ADS, when `--drives` names an ADS target.
-fn serve_ads(a: &Args, n: usize) -> Result<Option<SimPlc>> {
-    let t = match a.drives.parse::<DriveSpec>().context("--drives")? {
-        DriveSpec::Sim => return Ok(None),
-        DriveSpec::Ads(t) => t,
-    };
-    let map = match &a.drives_map {
-        Some(p) => SymbolMap::load(p)?,
-        None => SymbolMap::default(),
-    };
-    map.validate()?;
-    let plc = SimPlc::serve(&t, &map, n)?;
-    if let Some(m) = &a.ads_mistype {
-        let (sym, ty) = m
-            .split_once('=')
-            .context("--ads-mistype: expected SYMBOL=TYPE")?;
-        let ty = PlcType::parse(ty.trim())
-            .with_context(|| format!("--ads-mistype: unknown PLC type `{ty}`"))?;
-        anyhow::ensure!(
-            plc.mistype(sym.trim(), ty),
-            "--ads-mistype: `{sym}` is not a symbol of {}",
-            map.source
-        );
-    }
-    eprintln!("sim: serving the drives over ADS at {t} ({})", map.source);
-    Ok(Some(plc))
+    /// The source mocap reads (the launch file's `{mocap}`): `sim:topic` publishes the
+    /// camera on the `camera` topic; anything else serves it over VRPN.
+    #[arg(long, default_value = "sim")]
+    mocap: String,
+    /// Where the VRPN camera server listens (TCP and UDP). Port 0: a free port.
+    #[arg(long, default_value = "127.0.0.1:0")]
+    camera_bind: SocketAddrV4,
 }
 
 fn main() -> Result<()> {
@@ -100,9 +86,25 @@ fn main() -> Result<()> {
     if let Some(p) = &a.plant {
         world = world.with_plant_file(p).context("loading the plant")?;
     }
+    let mode = if a.mocap.trim() == "sim:topic" {
+        CameraMode::Topic
+    } else {
+        CameraMode::Vrpn {
+            bind: a.camera_bind,
+        }
+    };
+    let measured = world.velocity == VelocitySource::Measured;
+    let camera = SimCamera::new(mode, a.common.rate, measured)
+        .with_context(|| format!("serving the camera over VRPN on {}", a.camera_bind))?;
+    let fd = camera.fd();
     let n = robot.n_cables();
-    let mut stage = SimStage::new(robot, world.plant, opts);
-    if let Some(plc) = serve_ads(&a, n)? {
+    let mut stage = SimStage::new(robot, world.plant, opts).with_camera(camera);
+    if let Some(plc) = ads::serve(
+        &a.drives,
+        a.drives_map.as_deref(),
+        a.ads_mistype.as_deref(),
+        n,
+    )? {
         let ticks = (a.ads_fault_at / dt).round().max(1.0) as u64;
         stage = stage.with_ads(plc, a.ads_fault.map(|f| (ticks, f)));
     }
@@ -110,12 +112,21 @@ fn main() -> Result<()> {
     let node = NodeBuilder::new("sim")
         .create()
         .context("starting the node")?;
-    let ports = Ports::new()
-        .input(&node, &topics::DRIVE_COMMAND, |c| c)?
-        .output(&node, &topics::CAMERA, |o| match o {
+    let mut ports = Ports::new().input(&node, &topics::DRIVE_COMMAND, |c| c)?;
+    ports = match fd {
+        // The server owns the fd and lives (in the stage) as long as the driver runs.
+        Some(fd) => ports
+            .wake_on("camera-server", FdHandle::borrowed_raw(fd)?)
+            .output(&node, &topics::CAMERA_SERVER, |o| match o {
+                SimOut::CameraServer(c) => Some(*c),
+                _ => None,
+            })?,
+        None => ports.output(&node, &topics::CAMERA, |o| match o {
             SimOut::Camera(c) => Some(*c),
             _ => None,
-        })?
+        })?,
+    };
+    let ports = ports
         .output(&node, &topics::SIM_SENSORS, |o| match o {
             SimOut::Sensors(s) => Some(*s),
             _ => None,
@@ -126,17 +137,7 @@ fn main() -> Result<()> {
         })?;
     let res = taut::node::run(&node, a.common.clock(), &mut stage, ports);
     if let Some(p) = stage.ads() {
-        let e = p.enable_seen();
-        let word = |b: bool| if b { "TRUE" } else { "FALSE" };
-        let fell = e
-            .fell_at_tick
-            .map_or("never".to_string(), |k| format!("at tick {k}"));
-        eprintln!(
-            "sim: ADS enable at the end: {} ({} writes, TRUE at some point: {}, first fell to FALSE: {fell})",
-            word(e.value),
-            e.writes,
-            if e.ever_true { "yes" } else { "no" }
-        );
+        ads::report_enable(p);
     }
     res?;
     Ok(())

@@ -25,7 +25,9 @@
 use super::lowlat::{LowLatencySettings, Predictor};
 use super::{now_ns, NodeError, Publisher, Subscriber, TautNode, WakeStrategy};
 use crate::msg::{Command, Health, NodeState, Sample, NO_SLOT};
-use crate::stage::{apply_order, Clock, Context, HealthState, Order, Schedule, Stage, StageError};
+use crate::stage::{
+    apply_order, Clock, Context, HealthState, Order, Polled, Schedule, Stage, StageError,
+};
 use crate::stats::Histogram;
 use crate::timing::HEARTBEAT_PERIOD_NS;
 use crate::topics::{self, Topic};
@@ -57,7 +59,12 @@ impl FdHandle {
 
     /// Borrows `fd`, which the caller keeps open as long as the handle lives.
     pub fn borrowed(fd: impl AsFd) -> Result<Self, NodeError> {
-        let raw = fd.as_fd().as_raw_fd();
+        Self::borrowed_raw(fd.as_fd().as_raw_fd())
+    }
+
+    /// Borrows the raw descriptor `raw` (a camera source's epoll fd), which its owner
+    /// keeps open as long as the handle lives.
+    pub fn borrowed_raw(raw: std::os::fd::RawFd) -> Result<Self, NodeError> {
         let fd = FileDescriptor::non_owning_new(raw)
             .ok_or_else(|| NodeError::Wait(format!("fd {raw} is not a valid descriptor")))?;
         Ok(Self { fd, _owned: None })
@@ -103,6 +110,28 @@ pub trait InPort<I> {
     fn clear(&self) -> Result<(), NodeError>;
     /// The next unread sample, if any; never blocks.
     fn receive(&self) -> Result<Option<Received<I>>, NodeError>;
+}
+
+/// A file descriptor that only wakes the driver: the stage reads what it signals itself
+/// ([`Stage::poll_inputs`]), e.g. a camera source's epoll fd.
+struct WakePort {
+    name: String,
+    handle: FdHandle,
+}
+
+impl<I> InPort<I> for WakePort {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn waitable(&self) -> Waitable<'_> {
+        Waitable::Fd(&self.handle)
+    }
+    fn clear(&self) -> Result<(), NodeError> {
+        Ok(())
+    }
+    fn receive(&self) -> Result<Option<Received<I>>, NodeError> {
+        Ok(None)
+    }
 }
 
 /// A stage's output: a publisher, a device.
@@ -189,6 +218,17 @@ impl<I: 'static, O: 'static> Ports<I, O> {
     /// Adds an input that is not a topic (a camera link, a device).
     pub fn source(mut self, port: Box<dyn InPort<I>>) -> Self {
         self.inputs.push(port);
+        self
+    }
+
+    /// Wakes the driver when `handle` becomes readable, with no input of its own: the
+    /// stage reads what it signals in [`Stage::poll_inputs`] (a level-triggered fd such
+    /// as a camera source's epoll set: the stage must drain it on each wake).
+    pub fn wake_on(mut self, name: &str, handle: FdHandle) -> Self {
+        self.inputs.push(Box::new(WakePort {
+            name: name.to_string(),
+            handle,
+        }));
         self
     }
 
@@ -329,6 +369,7 @@ pub fn run<S: Stage>(
         beat: Beat::new(),
         schedule: Schedule::default(),
         batch: Vec::with_capacity(64),
+        polled: Vec::with_capacity(64),
         produced: vec![None; ports.inputs.len()],
     };
     core.cx.set_state(NodeState::Ready);
@@ -483,6 +524,8 @@ struct Core<'n, S: Stage> {
     beat: Beat,
     schedule: Schedule,
     batch: Vec<Pending<S::In>>,
+    /// The stage's own inputs of this wake ([`Stage::poll_inputs`]).
+    polled: Vec<Polled<S::In>>,
     /// Per input port, the newest input (tick, t_pub) whose step produced an output
     /// since last taken: what the low-latency predictors learn the loop's phase from.
     produced: Vec<Option<(u64, u64)>>,
@@ -534,6 +577,15 @@ impl<S: Stage> Core<'_, S> {
                 self.batch.push((r.tick, i, r.t_pub_ns, r.item));
             }
         }
+        // The stage's own inputs (a link it owns) join the batch after every port's.
+        cx.begin(now, cx.tick());
+        stage.poll_inputs(cx, &mut self.polled)?;
+        let own = self.ports.inputs.len();
+        self.batch.extend(
+            self.polled
+                .drain(..)
+                .map(|p| (p.tick, own, p.t_recv_ns, p.item)),
+        );
         self.batch
             .sort_unstable_by_key(|(tick, port, ..)| (*tick, *port));
         for (tick, port, t_pub, item) in self.batch.drain(..) {

@@ -12,8 +12,9 @@
 //! - **lockstep**: the sim steps as soon as the command of tick k − 1 arrives, or after
 //!   [`LOCKSTEP_SIM_WAIT_NS`] without it (counted as a miss).
 //!
-//! Each frame is the camera (`camera`), the force sensors and encoders
-//! (`sim/sensors`) and the true state (`sim/truth`).
+//! Each frame is the camera ([`camera`]: served over VRPN as the lab's cameras are, or
+//! published on `camera`), the force sensors and encoders (`sim/sensors`) and the true
+//! state (`sim/truth`).
 //!
 //! **Drives over ADS** ([`SimStage::with_ads`]): the sim serves its drives as a PLC
 //! ([`SimPlc`]); each step takes the setpoints (and their tick) driveio wrote over ADS
@@ -21,10 +22,12 @@
 //! go to the PLC variables driveio reads. In lockstep the record's arrival still
 //! triggers the step: driveio publishes it after its sum-write has been answered.
 
+pub mod camera;
+
 use crate::drive::sim_plc::{AdsFault, SimPlc};
 use crate::msg::{
-    all_finite, CameraFrame, Command, DriveCommand, Header, NodeState, SensorFrame, Truth,
-    MAX_CABLES,
+    all_finite, CameraFrame, CameraServer, Command, DriveCommand, Header, NodeState, SensorFrame,
+    Truth, MAX_CABLES,
 };
 use crate::plant::{Plant, PlantParams};
 use crate::robot::Robot;
@@ -40,6 +43,8 @@ pub enum SimOut {
     Sensors(SensorFrame),
     /// `sim/truth`.
     Truth(Truth),
+    /// `sim/camera-server`: where the camera is served.
+    CameraServer(CameraServer),
 }
 
 /// Options of a simulated run.
@@ -139,6 +144,7 @@ pub struct SimStage {
     ads: Option<SimPlc>,
     /// Fault injection: this fault at this armed tick.
     ads_fault: Option<(u64, AdsFault)>,
+    camera: camera::SimCamera,
 }
 
 impl SimStage {
@@ -158,7 +164,14 @@ impl SimStage {
             timer: None,
             ads: None,
             ads_fault: None,
+            camera: camera::SimCamera::topic(1000.0, false),
         }
+    }
+
+    /// The camera to hand frames to (default: the `camera` topic).
+    pub fn with_camera(mut self, camera: camera::SimCamera) -> Self {
+        self.camera = camera;
+        self
     }
 
     /// The same stage with its drives served over ADS by `plc`; `fault`: inject this at
@@ -185,13 +198,18 @@ impl SimStage {
             (Some(a), Some((from, to))) => a >= from && a < to,
             _ => false,
         };
-        cx.publish(SimOut::Camera(CameraFrame {
-            header,
+        let shot = camera::Shot {
+            tick: self.k,
             position_m: self.plant.camera().into(),
-            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
-            tracked: u32::from(!blind),
-            _pad: 0,
-        }));
+            velocity_mps: self.plant.truth().1.into(),
+            tracked: !blind,
+        };
+        if let Some(f) = self.camera.frame(&shot, cx.now_ns()) {
+            cx.publish(SimOut::Camera(f));
+        }
+        if let Some(a) = self.camera.announcement(cx.now_ns()) {
+            cx.publish(SimOut::CameraServer(a));
+        }
         let mut s = SensorFrame {
             header,
             ..SensorFrame::default()
@@ -296,6 +314,16 @@ impl Stage for SimStage {
         Ok(())
     }
 
+    /// Serves the camera link on every wake (its epoll fd is a wake port).
+    fn poll_inputs(
+        &mut self,
+        cx: &mut Context<SimOut>,
+        _out: &mut Vec<crate::stage::Polled<DriveCommand>>,
+    ) -> Result<(), StageError> {
+        self.camera.serve(cx.now_ns());
+        Ok(())
+    }
+
     fn step(&mut self, c: DriveCommand, cx: &mut Context<SimOut>) -> Result<(), StageError> {
         if self.armed.is_none() {
             return Ok(()); // frozen world: commands are read and dropped
@@ -361,6 +389,11 @@ mod tests {
                 started_ns: 0,
             },
         )
+    }
+
+    #[allow(dead_code)]
+    fn _camera_frame(f: CameraFrame) -> SimOut {
+        SimOut::Camera(f)
     }
 
     fn frames(out: &[SimOut]) -> Vec<u64> {
