@@ -20,7 +20,21 @@
 //! taking one huge step. Until the trajectory starts (and at its first tick) the law
 //! starts afresh every tick, as `closed_loop::run` does at t = 0, so the idle frames
 //! before Arm leave no integral or filter state behind and lockstep runs reproduce.
+//!
+//! **Following (hot-swap, `docs/swap.md`).** A controller reads the other slot's
+//! commands and, before each tick, seeds itself from the newest Active one of an
+//! earlier tick (so in Standby, and at the switch tick from the old controller's last
+//! Active command) ([`crate::control::transfer`]: its observer and last inputs, PID's
+//! integral back-calculated). Given the law and gains of the controller it takes over
+//! from ([`ControllerStage::taking_over_from`]), it also runs a replica of that law,
+//! seeded from the same command: its command is then the replica's, which is the active
+//! controller's own for that tick (the same code on the same state and inputs), and once
+//! it is Active it blends from the replica to its own law over
+//! [`crate::control::transfer::TRANSFER_DECAY_S`] (raised cosine). So at the switch tick
+//! the new controller commands what the old one computed for that tick, between
+//! different laws too, and two instances of the same law continue bit for bit.
 
+use crate::control::{transfer, transfer_fade as fade, TRANSFER_DECAY_S};
 use crate::control::{Controller, LawInput, LawKind};
 use crate::msg::{
     ControllerMode, LawState, NodeState, PlanPhase, Pose, PoseStatus, Reference, Slot,
@@ -37,11 +51,25 @@ pub enum ControllerIn {
     Reference(Reference),
     /// A measured pose.
     Pose(Pose),
+    /// A command of the other slot (a standby controller follows the active one).
+    Other(WrenchCommand),
 }
 
 /// References not yet used, newest last (a few ticks are plenty: the planner runs one
 /// tick ahead).
 const REF_QUEUE: usize = 8;
+
+/// The law of the controller this one takes over from, run beside its own while the
+/// transfer blends (see the module docs).
+#[derive(Debug)]
+struct Replica {
+    law: Controller,
+    state: LawState,
+    /// Time since the last seed, s (the blend is complete at [`TRANSFER_DECAY_S`]).
+    age_s: f64,
+    /// Seeded from a command of this replica's law: its output is meaningful.
+    seeded: bool,
+}
 
 /// The controller stage.
 #[derive(Debug)]
@@ -57,6 +85,12 @@ pub struct ControllerStage {
     pending: Option<Pose>,
     started: bool,
     last_tick: Option<u64>,
+    /// The newest Active command of the other slot not yet seeded from.
+    other: Option<WrenchCommand>,
+    replica: Option<Replica>,
+    /// Test-only fault injection: publish NaN from this many commands on.
+    nan_after: Option<u64>,
+    published: u64,
 }
 
 impl ControllerStage {
@@ -74,7 +108,33 @@ impl ControllerStage {
             pending: None,
             started: false,
             last_tick: None,
+            other: None,
+            replica: None,
+            nan_after: None,
+            published: 0,
         }
+    }
+
+    /// The same stage, told the law (with its gains) of the controller it takes over
+    /// from: while it follows, it runs a replica of that law and commands what it does,
+    /// and after the switch it blends to its own law (see the module docs).
+    pub fn taking_over_from(mut self, old: Controller) -> Self {
+        self.replica = Some(Replica {
+            law: old,
+            state: LawState::default(),
+            age_s: TRANSFER_DECAY_S,
+            seeded: false,
+        });
+        self
+    }
+
+    /// **Test-only fault injection** (`taut-controller --test-fault nan`): every wrench
+    /// from the `n`-th command on is NaN, so the hot-swap's refusal of a controller that
+    /// publishes non-finite commands can be tested with real processes. Never used
+    /// otherwise.
+    pub fn inject_nan_after(mut self, n: u64) -> Self {
+        self.nan_after = Some(n);
+        self
     }
 
     /// The law's internal state after the last tick.
@@ -97,6 +157,37 @@ impl ControllerStage {
         self.refs[(k % REF_QUEUE as u64) as usize].filter(|r| r.header.tick == k)
     }
 
+    /// Seeds the law (and the replica) from the other slot's newest Active
+    /// command, if it is of a tick before `k` and not older than this stage's own last
+    /// tick (a late one is no better than what this stage computed itself).
+    fn follow(&mut self, k: u64) {
+        let Some(c) = self.other else { return };
+        let f = c.header.tick;
+        if f >= k || self.last_tick.is_some_and(|t| f < t) {
+            return;
+        }
+        self.other = None;
+        let Ok(id) = c.law() else { return };
+        let from = LawKind::from_id(id);
+        let w = nalgebra::Vector3::new(c.wrench_n[0], c.wrench_n[1], c.wrench_n[2]);
+        self.state = transfer(&self.law, from, &c.state, &w);
+        if self.state.initialized == 0 {
+            return;
+        }
+        if let Some(r) = self.replica.as_mut() {
+            r.seeded = r.law.kind == from;
+            if r.seeded {
+                r.state = c.state;
+                r.age_s = 0.0;
+                // The replica makes up the difference; no offset of its own on top.
+                self.state.transfer_offset_n = [0.0; 3];
+                self.state.transfer_age_s = 0.0;
+            }
+        }
+        self.started = true;
+        self.last_tick = Some(f);
+    }
+
     /// Computes the command for the pending pose if its reference is there (or, in real
     /// time, with the newest reference, counted as late).
     fn try_compute(&mut self, cx: &mut Context<WrenchCommand>) {
@@ -114,6 +205,9 @@ impl ControllerStage {
             },
         };
         self.pending = None;
+        // Active commands of the other slot exist only for ticks before this one's slot
+        // became the active one: at the switch tick the last of them seeds it once more.
+        self.follow(k);
         if !self.started {
             self.state = LawState::default();
             self.started = r.phase() == Ok(PlanPhase::Running);
@@ -134,7 +228,22 @@ impl ControllerStage {
             dt_s: cx.clock().dt_s() * gap.min(MAX_GAP_TICKS) as f64,
             measured_velocity_mps: None,
         };
-        let o = self.law.step(&mut self.state, &input);
+        let mut o = self.law.step(&mut self.state, &input);
+        if let Some(r) = self.replica.as_mut().filter(|r| r.seeded) {
+            if r.age_s < TRANSFER_DECAY_S {
+                let ro = r.law.step(&mut r.state, &input);
+                let f = fade(r.age_s);
+                if f >= 1.0 {
+                    o.wrench_n = ro.wrench_n;
+                    o.jacobian_position_m = ro.jacobian_position_m;
+                } else {
+                    // own + f·(replica − own): exactly own when the two agree.
+                    o.wrench_n += (ro.wrench_n - o.wrench_n) * f;
+                    o.jacobian_position_m += (ro.jacobian_position_m - o.jacobian_position_m) * f;
+                }
+                r.age_s += input.dt_s;
+            }
+        }
         let mode = if self.active {
             ControllerMode::Active
         } else {
@@ -151,6 +260,10 @@ impl ControllerStage {
             ..WrenchCommand::default()
         };
         cmd.wrench_n[..3].copy_from_slice(o.wrench_n.as_slice());
+        self.published += 1;
+        if self.nan_after.is_some_and(|n| self.published >= n) {
+            cmd.wrench_n[..3].fill(f64::NAN);
+        }
         cmd.header.tick = k;
         cmd.header.t_meas_ns = p.header.t_meas_ns;
         cx.publish(cmd);
@@ -191,6 +304,13 @@ impl Stage for ControllerStage {
                 }
                 self.pending = (p.status() == Ok(PoseStatus::Valid)).then_some(p);
             }
+            ControllerIn::Other(c) => {
+                let newer = self.other.is_none_or(|o| c.header.tick >= o.header.tick);
+                if c.mode() == Ok(ControllerMode::Active) && newer {
+                    self.other = Some(c);
+                }
+                return Ok(());
+            }
         }
         self.try_compute(cx);
         Ok(())
@@ -220,19 +340,155 @@ mod tests {
     use crate::stage::testing::Harness;
     use crate::stage::Clock;
 
-    fn controller(slot: Slot, lockstep: bool) -> Result<Harness<ControllerStage>, StageError> {
+    fn law(kind: LawKind) -> Result<Controller, StageError> {
         let fail = |e: crate::config::ConfigError| StageError::Failed(e.to_string());
         let robot = Robot::lab_default().map_err(fail)?;
         let gains = Gains::from_arg("sim").map_err(fail)?;
-        let law = Controller::new(LawKind::SmcHt, &gains, &robot);
+        Ok(Controller::new(kind, &gains, &robot))
+    }
+
+    fn harness(
+        stage: ControllerStage,
+        lockstep: bool,
+    ) -> Result<Harness<ControllerStage>, StageError> {
         Harness::with_clock(
-            ControllerStage::new(law, slot, 7),
+            stage,
             Clock {
                 rate_hz: 1000.0,
                 lockstep,
                 started_ns: 0,
             },
         )
+    }
+
+    fn controller(slot: Slot, lockstep: bool) -> Result<Harness<ControllerStage>, StageError> {
+        harness(
+            ControllerStage::new(law(LawKind::SmcHt)?, slot, 7),
+            lockstep,
+        )
+    }
+
+    /// A moving measurement and reference for tick `k` (1 kHz).
+    fn moving(k: u64) -> (ControllerIn, ControllerIn) {
+        let t = k as f64 * 1e-3;
+        let mut r = Reference {
+            phase: PlanPhase::Running.wire(),
+            position_m: [0.05 * t.sin(), 0.05 * t.cos(), 0.01 * t],
+            velocity_mps: [0.05 * t.cos(), -0.05 * t.sin(), 0.01],
+            ..Reference::default()
+        };
+        r.header.tick = k;
+        let mut p = Pose {
+            position_m: [
+                0.05 * t.sin() + 0.002 * (7.0 * t).sin(),
+                0.05 * t.cos(),
+                0.01 * t - 0.001,
+            ],
+            status: PoseStatus::Valid.wire(),
+            ..Pose::default()
+        };
+        p.header.tick = k;
+        (ControllerIn::Reference(r), ControllerIn::Pose(p))
+    }
+
+    /// Runs the active controller `a` (slot A) and the follower `b` (slot B) for ticks
+    /// 1..=n with the switch to B at `switch`; `b` gets `a`'s command of tick k − 1
+    /// before its pose of tick k, as in real time. Returns (a's, b's) wrench per tick.
+    fn swap_run(
+        a: ControllerStage,
+        b: ControllerStage,
+        switch: u64,
+        n: u64,
+    ) -> Result<Vec<([f64; 3], [f64; 3])>, StageError> {
+        let (mut ha, mut hb) = (harness(a, false)?, harness(b, false)?);
+        for h in [&mut ha, &mut hb] {
+            h.command(Command::Arm, Slot::A, 1);
+            h.command(Command::Select, Slot::B, switch);
+        }
+        let mut out = Vec::new();
+        let mut last_a: Option<WrenchCommand> = None;
+        let mut last_b: Option<WrenchCommand> = None;
+        for k in 1..=n {
+            let (r, p) = moving(k);
+            ha.step(r, k, 0)?;
+            if let Some(c) = last_b {
+                ha.step(ControllerIn::Other(c), k - 1, 0)?;
+            }
+            let wa = ha.step(p, k, 0)?;
+            hb.step(r, k, 0)?;
+            if let Some(c) = last_a {
+                hb.step(ControllerIn::Other(c), k - 1, 0)?;
+            }
+            let wb = hb.step(p, k, 0)?;
+            let (Some(ca), Some(cb)) = (wa.first(), wb.first()) else {
+                return Err(StageError::Failed(format!("no command at tick {k}")));
+            };
+            out.push((
+                [ca.wrench_n[0], ca.wrench_n[1], ca.wrench_n[2]],
+                [cb.wrench_n[0], cb.wrench_n[1], cb.wrench_n[2]],
+            ));
+            (last_a, last_b) = (Some(*ca), Some(*cb));
+        }
+        Ok(out)
+    }
+
+    fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+        (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
+    }
+
+    #[test]
+    fn a_follower_of_the_same_law_continues_bit_for_bit_across_the_switch() -> Result<(), StageError>
+    {
+        let a = ControllerStage::new(law(LawKind::SmcHt)?, Slot::A, 1);
+        let b = ControllerStage::new(law(LawKind::SmcHt)?, Slot::B, 2);
+        let out = swap_run(a, b, 100, 300)?;
+        // From its second tick on, b commands exactly what a commands (a follows b after
+        // the switch), and the active command never changes hands with a jump.
+        for (i, (wa, wb)) in out.iter().enumerate().skip(1) {
+            assert_eq!(wa, wb, "tick {}", i + 1);
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_pid_taking_over_from_smc_ht_commands_the_old_wrench_at_the_switch_then_blends_to_pid(
+    ) -> Result<(), StageError> {
+        let a = ControllerStage::new(law(LawKind::SmcHt)?, Slot::A, 1);
+        let b = ControllerStage::new(law(LawKind::Pid)?, Slot::B, 2)
+            .taking_over_from(law(LawKind::SmcHt)?);
+        let switch = 100;
+        let out = swap_run(a, b, switch, 1200)?;
+        let at = |k: u64| out[(k - 1) as usize];
+        // In shadow and at the switch tick: the old law's own wrench.
+        for k in 2..=switch {
+            let (wa, wb) = at(k);
+            assert!(dist(&wa, &wb) < 1e-9, "tick {k}: {wa:?} vs {wb:?}");
+        }
+        // The blend moves smoothly: no tick-to-tick step larger than the laws' own.
+        let step = |k: u64| dist(&at(k).1, &at(k - 1).1);
+        let own_max = (3..switch).map(step).fold(0.0, f64::max);
+        let blend_max = (switch + 1..switch + 600).map(step).fold(0.0, f64::max);
+        assert!(blend_max < 3.0 * own_max + 0.01, "{blend_max} vs {own_max}");
+        // After the blend, b is PID: a fresh PID seeded from it commands the same.
+        let (wa, wb) = at(1200);
+        assert!(dist(&wa, &wb) > 1e-6, "b never became PID: {wa:?} {wb:?}");
+        Ok(())
+    }
+
+    #[test]
+    fn the_test_only_nan_fault_makes_every_wrench_nan_from_its_tick() -> Result<(), StageError> {
+        let mut h = harness(
+            ControllerStage::new(law(LawKind::SmcHt)?, Slot::B, 3).inject_nan_after(3),
+            false,
+        )?;
+        let mut w = Vec::new();
+        for k in 1..6 {
+            let (r, p) = moving(k);
+            h.step(r, k, 0)?;
+            w.extend(h.step(p, k, 0)?.iter().map(|c| c.wrench_n[2].is_nan()));
+        }
+        assert_eq!(w, [false, false, true, true, true]);
+        Ok(())
     }
 
     fn reference(k: u64, phase: PlanPhase) -> ControllerIn {
