@@ -12,8 +12,10 @@ mod report;
 mod run;
 mod sim;
 mod state;
+mod status;
 mod stop;
 mod supervisor;
+mod swap;
 mod up;
 
 /// taut: real-time control of a cable-driven parallel robot (CDPR).
@@ -22,7 +24,8 @@ mod up;
 /// `taut sim` runs the closed loop in one process, faster than real time;
 /// `taut report` recomputes a run's summary from its MCAP log;
 /// `taut drives probe` checks the link to real drives without moving anything.
-/// `taut stop` stops a running `taut up` in order.
+/// `taut stop` stops a running `taut up` in order; `taut swap controller` replaces its
+/// controller while the robot moves; `taut status` shows every node of it.
 #[derive(Debug, Parser)]
 #[command(name = "taut", version, about, long_about = None)]
 struct Cli {
@@ -42,6 +45,10 @@ enum Cmd {
     Drives(drives::DrivesArgs),
     /// Stop a running `taut up` in order, as Ctrl-C does, and print its answer.
     Stop(stop::StopArgs),
+    /// Hot-swap the controller of a running `taut up` while the robot moves.
+    Swap(swap::SwapArgs),
+    /// Every node of a running `taut up`: pid, role, slot, state, rate, latency, faults.
+    Status(status::StatusArgs),
 }
 
 fn main() {
@@ -52,6 +59,8 @@ fn main() {
         Cmd::Report(a) => report::run_report(a),
         Cmd::Drives(a) => drives::run_drives(a),
         Cmd::Stop(a) => stop::run_stop(a),
+        Cmd::Swap(a) => swap::run_swap(a),
+        Cmd::Status(a) => status::run_status(a),
     };
     if let Err(e) = res {
         eprintln!("taut: error: {e:#}");

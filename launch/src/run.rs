@@ -10,9 +10,11 @@ use anyhow::{bail, Result};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
+pub use swap::SwapSettings;
+use swap::{Ctl, Job};
 use taut::msg::{
-    CameraFrame, Command, FaultKind, Health, NodeState, PlanPhase, Reference, SystemCommand,
-    NO_SLOT,
+    CameraFrame, Command, FaultKind, Health, NodeState, PlanPhase, Reference, Slot, SystemCommand,
+    TensionSetpoint, WrenchCommand, NO_SLOT,
 };
 use taut::node::{now_ns, NodeBuilder, NodeError, Publisher, Subscriber, TautNode};
 use taut::request::{self, Incoming};
@@ -22,6 +24,10 @@ use taut::topics;
 /// The node name the launcher beats under (only when it latches a fault of its own).
 pub const LAUNCHER: &str = "launcher";
 
+/// Buffer of the swap's subscribers, samples: a second of a 1 kHz run between two of
+/// the launcher's wakes.
+const SWAP_BUFFER: usize = 1024;
+
 /// The launcher's own ports.
 pub struct Ports {
     pub node: TautNode,
@@ -30,6 +36,10 @@ pub struct Ports {
     pub health: Subscriber<Health>,
     reference: Subscriber<Reference>,
     camera: Subscriber<CameraFrame>,
+    /// Both controller slots and tension, read only while a swap runs (the shadow's
+    /// comparison, the switch, the ticks without an active command).
+    wrench: [Subscriber<WrenchCommand>; 2],
+    tension: Subscriber<TensionSetpoint>,
     pub requests: request::Server,
 }
 
@@ -52,6 +62,11 @@ impl Ports {
             health: node.subscriber_with_buffer(&topics::HEALTH, 64)?,
             reference: node.subscriber(&topics::REFERENCE)?,
             camera: node.subscriber(&topics::CAMERA)?,
+            wrench: [
+                node.subscriber_with_buffer(&topics::WRENCH_A, SWAP_BUFFER)?,
+                node.subscriber_with_buffer(&topics::WRENCH_B, SWAP_BUFFER)?,
+            ],
+            tension: node.subscriber_with_buffer(&topics::TENSION, SWAP_BUFFER)?,
             own_health: node.publisher(&topics::HEALTH)?,
             command,
             requests,
@@ -75,6 +90,8 @@ pub struct RunSettings {
     /// The longest the ordered stop may take, s (told to `taut stop`).
     pub stop_bound_s: f64,
     pub progress: bool,
+    /// What a hot-swap needs of the run.
+    pub swap: SwapSettings,
 }
 
 /// The Arm as sent.
@@ -127,6 +144,14 @@ pub struct Run<'a, 'w, 's> {
     pub stop_tick: u64,
     /// The ordered stop has begun: a fault latched from now on does not decide the run.
     stopping: bool,
+    /// The controller slot that drives (every command carries it).
+    pub active_slot: Slot,
+    /// The controller process of each slot.
+    ctl: [Option<Ctl>; 2],
+    /// The swap in progress.
+    swap: Option<Job>,
+    /// Swaps started so far (names the new controllers).
+    swaps: u32,
 }
 
 impl<'a, 'w, 's> Run<'a, 'w, 's> {
@@ -158,7 +183,16 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             tty: std::io::stderr().is_terminal(),
             stop_tick: 0,
             stopping: false,
+            active_slot: Slot::A,
+            ctl: [None, None],
+            swap: None,
+            swaps: 0,
         }
+    }
+
+    /// Learns the controllers of the set as the supervisor started them.
+    pub fn learn_controllers(&mut self, sup: &Supervisor) {
+        self.ctl = swap::controllers(sup);
     }
 
     /// Monotonic ns of the Arm, if sent.
@@ -190,7 +224,7 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
         };
         self.ports.command.publish(SystemCommand {
             command: c.wire(),
-            active_slot: 0,
+            active_slot: self.active_slot.wire(),
             epoch: self.epoch,
             at_tick,
             ..Default::default()
@@ -217,7 +251,11 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             }
         }
         if w.children || sup.next_restart().is_some_and(|t| t <= Instant::now()) {
-            notes.extend(sup.poll().into_iter().map(Note::Child));
+            for ev in sup.poll() {
+                if let Some(ev) = self.swap_child(sup, ev)? {
+                    notes.push(Note::Child(ev));
+                }
+            }
         }
         let mut beats = false;
         while let Some(h) = self.ports.health.receive()? {
@@ -240,8 +278,9 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             self.ports.command.update_connections()?;
         }
         if w.request {
-            self.serve_requests(&mut notes)?;
+            self.serve_requests(sup, &mut notes)?;
         }
+        self.advance_swap(sup)?;
         self.read_camera()?;
         if let Some(r) = self.ports.reference.latest()? {
             self.phase = r.phase().ok();
@@ -466,6 +505,7 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             if let Some(t) = sup.next_restart() {
                 deadlines.push(t.saturating_duration_since(Instant::now()));
             }
+            deadlines.extend(self.swap_poll());
             let timeout = deadlines.into_iter().min().unwrap_or_default();
             let notes = self.step(sup, timeout)?;
             for n in notes {
@@ -593,6 +633,10 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
         grace: Duration,
     ) -> Vec<(String, crate::supervisor::Ended)> {
         let settle = Duration::from_secs_f64(timing::STOP_SETTLE_S);
+        if self.swap.is_some() {
+            let why = format!("the run ended ({}) during the swap", end.key());
+            let _ = self.finish_swap(sup, Some(why));
+        }
         if *end == End::Fault {
             let _ = self.settle(sup, settle);
             // The aftermath goes into the log too: the set holds, supervised, for a while
@@ -616,3 +660,9 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
 
 #[path = "run_io.rs"]
 mod io;
+
+#[path = "run_status.rs"]
+mod status;
+
+#[path = "run_swap.rs"]
+pub mod swap;

@@ -8,7 +8,11 @@ use taut::msg::{FaultKind, LauncherResponse, RequestKind, ResponseStatus};
 use taut::timing;
 
 impl Run<'_, '_, '_> {
-    pub(super) fn serve_requests(&mut self, notes: &mut Vec<Note>) -> Result<()> {
+    pub(super) fn serve_requests(
+        &mut self,
+        sup: &mut crate::supervisor::Supervisor,
+        notes: &mut Vec<Note>,
+    ) -> Result<()> {
         while let Some(inc) = self.ports.requests.receive()? {
             let req = *inc.request();
             match req.kind() {
@@ -31,6 +35,8 @@ impl Run<'_, '_, '_> {
                         notes.push(Note::StopRequest);
                     }
                 }
+                Ok(RequestKind::Swap) => self.start_swap(sup, inc)?,
+                Ok(RequestKind::Status) => self.answer_status(sup, &inc)?,
                 Ok(k) => {
                     let text = format!(
                         "this `taut up` does not serve `{}` requests yet",

@@ -170,13 +170,25 @@ pub struct Proc {
     next_start: Option<Instant>,
     /// Given up on: ended and will not be restarted.
     pub gone: Option<Ended>,
+    /// Stopped on purpose while the set runs (the old controller after a hot-swap, or a
+    /// refused new one): no longer part of the set.
+    pub retired: bool,
 }
 
 impl Proc {
-    /// The process id while it runs (for `taut status`, issue 8).
-    #[allow(dead_code)]
+    /// The process id while it runs.
     pub fn pid(&self) -> Option<u32> {
         self.running.as_ref().map(|r| r.child.id())
+    }
+
+    /// Restarts inside the current window.
+    pub fn restarts(&self) -> usize {
+        self.restarts.len()
+    }
+
+    /// Whether a restart is pending (it ended and comes back after the backoff).
+    pub fn restarting(&self) -> bool {
+        self.next_start.is_some()
     }
 }
 
@@ -346,6 +358,7 @@ impl Supervisor {
             restarts: Vec::new(),
             next_start: None,
             gone: None,
+            retired: false,
         })
     }
 
@@ -418,9 +431,8 @@ impl Supervisor {
     }
 
     /// Adds a process while the set runs and starts it: from then on it is supervised
-    /// like any other (restart policy, budget, ordered stop). Returns its index. The
-    /// seam for hot-swap (`taut swap`, issue 8), which starts a controller mid-run.
-    #[allow(dead_code)]
+    /// like any other (restart policy, budget, ordered stop). Returns its index. Hot-swap
+    /// (`taut swap`) starts its new controller this way.
     pub fn add(&mut self, spec: ProcessSpec, args: Vec<String>) -> Result<usize> {
         let p = self.resolve(spec, args)?;
         self.procs.push(p);
@@ -526,6 +538,17 @@ impl Supervisor {
         }
     }
 
+    /// Takes the process at `i` out of the set while the set runs: no restart, SIGTERM,
+    /// SIGKILL after `grace` (blocking on its pidfd). How it ended, if it was running.
+    pub fn retire(&mut self, i: usize, grace: Duration) -> Option<Ended> {
+        let p = self.procs.get_mut(i)?;
+        p.next_start = None;
+        p.retired = true;
+        let r = p.running.take()?;
+        self.watch.remove(&r.pidfd);
+        Some(end_one(r, grace))
+    }
+
     /// Stops every process in reverse start order: SIGTERM, then SIGKILL after
     /// `grace`, blocking on each one's pidfd (no polling). Returns (name, how it
     /// ended) for each process that was running.
@@ -533,28 +556,32 @@ impl Supervisor {
         let mut ended = Vec::new();
         for i in (0..self.procs.len()).rev() {
             self.procs[i].next_start = None;
-            let Some(mut r) = self.procs[i].running.take() else {
+            let Some(r) = self.procs[i].running.take() else {
                 continue;
             };
             self.watch.remove(&r.pidfd);
-            send(&r.child, Signal::TERM);
-            let how = if wait_ended(&r.pidfd, grace) {
-                match r.child.wait() {
-                    Ok(st) => Ended::from_status(st),
-                    Err(e) => Ended::SpawnFailed {
-                        reason: format!("wait: {e}"),
-                    },
-                }
-            } else {
-                send(&r.child, Signal::KILL);
-                let _ = r.child.wait();
-                Ended::KilledAfterGrace {
-                    grace_s: grace.as_secs_f64(),
-                }
-            };
-            ended.push((self.procs[i].spec.name.clone(), how));
+            ended.push((self.procs[i].spec.name.clone(), end_one(r, grace)));
         }
         ended
+    }
+}
+
+/// SIGTERM, then SIGKILL after `grace`; how the process ended.
+fn end_one(mut r: Running, grace: Duration) -> Ended {
+    send(&r.child, Signal::TERM);
+    if wait_ended(&r.pidfd, grace) {
+        match r.child.wait() {
+            Ok(st) => Ended::from_status(st),
+            Err(e) => Ended::SpawnFailed {
+                reason: format!("wait: {e}"),
+            },
+        }
+    } else {
+        send(&r.child, Signal::KILL);
+        let _ = r.child.wait();
+        Ended::KilledAfterGrace {
+            grace_s: grace.as_secs_f64(),
+        }
     }
 }
 

@@ -81,6 +81,8 @@ struct Plan {
     traj_duration_s: f64,
     rate_hz: f64,
     duration: Option<Duration>,
+    robot: taut::robot::Robot,
+    velocity: taut::control::VelocitySource,
 }
 
 /// A launch-file duration as a `Duration` (validated finite and bounded there).
@@ -154,6 +156,7 @@ fn plan(a: &UpArgs) -> Result<Plan> {
     let traj = Trajectory::from_arg(&trajectory, &robot)?;
     let traj_duration_s = traj.duration_s();
     let dt = 1.0 / rate_hz.min(100.0);
+    let robot_kept = robot.clone();
     preflight::within(
         "the trajectory's feasibility check",
         secs(timing::STARTUP_CHECK_S),
@@ -185,6 +188,8 @@ fn plan(a: &UpArgs) -> Result<Plan> {
         traj_duration_s,
         rate_hz,
         duration,
+        robot: robot_kept,
+        velocity: world_model.velocity,
     })
 }
 
@@ -242,6 +247,11 @@ fn settings(a: &UpArgs, plan: &Plan) -> Result<RunSettings> {
             + n * file.run.stop_grace_s
             + timing::REQUEST_ANSWER_S,
         progress: !a.quiet && !a.json,
+        swap: crate::run::SwapSettings {
+            robot: plan.robot.clone(),
+            velocity: plan.velocity,
+            grace_s: file.run.stop_grace_s,
+        },
     })
 }
 
@@ -281,6 +291,7 @@ pub fn run_up(a: UpArgs) -> Result<()> {
         },
     )?;
     let mut run = Run::new(&settings, &ports, &reactor, &interrupt);
+    run.learn_controllers(&sup);
     run.send(taut::msg::Command::Standby)?;
     if settings.progress {
         eprintln!(

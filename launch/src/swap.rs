@@ -1,0 +1,137 @@
+//! `taut swap controller`: asks the `taut up` running on a prefix, through its request
+//! channel, to replace the active controller while the robot moves (`docs/swap.md`),
+//! and prints what the launcher measured. Exits non-zero when the swap is refused.
+
+use crate::preflight::resolve_prefix;
+use crate::run::swap::test_fault_code;
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Args, Subcommand};
+use std::time::Duration;
+use taut::control::{Gains, LawKind};
+use taut::msg::{LauncherRequest, LauncherResponse, RequestKind, ResponseStatus};
+use taut::request::Client;
+use taut::timing;
+
+/// Hot-swap a running set's parts.
+#[derive(Debug, Args)]
+pub struct SwapArgs {
+    #[command(subcommand)]
+    pub what: SwapWhat,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum SwapWhat {
+    /// Replace the active controller while the robot moves, without a missed tick or a
+    /// jump: start the new one in the free slot, shadow, switch at a tick, stop the old.
+    Controller(SwapControllerArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct SwapControllerArgs {
+    /// The new controller's law: smc-ht, pid, olc or smc-ht-dob.
+    #[arg(long)]
+    pub law: String,
+    /// Its gains: sim, exp or a file (checked here and by the launcher before anything
+    /// starts).
+    #[arg(long, default_value = "sim")]
+    pub gains: String,
+    /// Topic prefix of the run. Default: $TAUT_PREFIX, else `taut`.
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Print the answer as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// TEST ONLY: start the new controller with this injected fault (exit, nan,
+    /// slow-start), to test the refusals.
+    #[arg(long, hide = true)]
+    pub test_fault: Option<String>,
+}
+
+/// The longest `taut swap` waits for the final answer after an `Accepted`, s.
+const MAX_SWAP_WAIT_S: f64 = 120.0;
+
+/// The gains argument as the launcher must read it: a file becomes an absolute path
+/// (the launcher runs in another folder), after it loads here.
+fn gains_arg(g: &str) -> Result<String> {
+    Gains::from_arg(g).with_context(|| format!("--gains {g}"))?;
+    if matches!(g, "sim" | "exp") {
+        return Ok(g.to_string());
+    }
+    let abs = std::fs::canonicalize(g).with_context(|| format!("--gains {g}"))?;
+    Ok(abs.display().to_string())
+}
+
+fn print(a: &SwapControllerArgs, prefix: &str, r: &LauncherResponse) -> Result<()> {
+    let status = r.status().map(|s| format!("{s:?}").to_lowercase());
+    let status = status.unwrap_or_else(|e| e.to_string());
+    let text = r.text();
+    let mut v: serde_json::Value =
+        serde_json::from_str(&text).unwrap_or_else(|_| serde_json::json!({ "refused": text }));
+    v["prefix"] = serde_json::json!(prefix);
+    v["status"] = serde_json::json!(status);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    let side = |s: &serde_json::Value| {
+        format!(
+            "{} (pid {}, slot {}, gains {})",
+            s["law"].as_str().unwrap_or("?"),
+            s["pid"],
+            s["slot"].as_str().unwrap_or("?"),
+            s["gains"].as_str().unwrap_or("?")
+        )
+    };
+    match v["refused"].as_str() {
+        Some(why) => println!("taut swap: prefix `{prefix}`: refused: {why}"),
+        None => {
+            println!("taut swap: prefix `{prefix}`: done");
+            println!("  old           {}", side(&v["old"]));
+            println!("  new           {}", side(&v["new"]));
+            println!("  switch tick   {}", v["switch_tick"]);
+            println!(
+                "  switch ms     {:.1}",
+                v["switch_ms"].as_f64().unwrap_or(f64::NAN)
+            );
+            println!("  missed ticks  {}", v["missed_ticks"]);
+            println!(
+                "  wrench jump   {:.6} N",
+                v["wrench_jump_n"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+    }
+    Ok(())
+}
+
+pub fn run_swap(a: SwapArgs) -> Result<()> {
+    let SwapWhat::Controller(a) = a.what;
+    let prefix = resolve_prefix(a.prefix.as_deref())?;
+    let law: LawKind = a.law.parse().map_err(|e: String| anyhow!("--law: {e}"))?;
+    let gains = gains_arg(&a.gains)?;
+    let mut req = LauncherRequest::new(RequestKind::Swap, 1);
+    req.set_text(0, law.name())?;
+    req.set_text(1, &gains).context("--gains")?;
+    if let Some(f) = &a.test_fault {
+        req.value = test_fault_code(f).ok_or_else(|| anyhow!("--test-fault: unknown `{f}`"))?;
+    }
+    let client = Client::open(&prefix)?;
+    let pending = client.send(req)?;
+    let first = client.wait(&pending, Duration::from_secs_f64(timing::REQUEST_ANSWER_S))?;
+    let last = match first.status() {
+        Ok(ResponseStatus::Accepted) => {
+            if !a.json {
+                eprintln!("taut swap: prefix `{prefix}`: {}", first.text());
+            }
+            let bound = first.value.clamp(0.0, MAX_SWAP_WAIT_S) + timing::REQUEST_ANSWER_S;
+            client.wait(&pending, Duration::from_secs_f64(bound))?
+        }
+        _ => first,
+    };
+    client.done(pending);
+    print(&a, &prefix, &last)?;
+    match last.status() {
+        Ok(ResponseStatus::Done) => Ok(()),
+        Ok(s) => bail!("the swap was not done ({s:?})"),
+        Err(e) => bail!("`taut up` on prefix `{prefix}` answered {e}"),
+    }
+}
