@@ -205,6 +205,8 @@ fn answer_json(job: &Job, refused: Option<&str>) -> String {
             "missed_ticks": job.missed,
             "wrench_jump_n": job.jump,
             "switch_ms": job.switch_ms,
+            "request_tick": job.request_tick,
+            "end_tick": job.last_tension,
             "old": job.old.json(),
             "new": job.new.json(),
             "refused": why,

@@ -124,11 +124,15 @@ fn main() -> Result<()> {
     }
 
     let node = NodeBuilder::new(&format!("controller-{}", a.slot)).create()?;
-    let ports = Ports::new()
+    let mut ports = Ports::new()
         .input(&node, &topics::REFERENCE, ControllerIn::Reference)?
-        .input(&node, &topics::POSE, ControllerIn::Pose)?
-        .input(&node, &topics::wrench(a.slot.other()), ControllerIn::Other)?
-        .output(&node, &topics::wrench(a.slot), |c: &WrenchCommand| Some(*c))?;
+        .input(&node, &topics::POSE, ControllerIn::Pose)?;
+    if a.follow_law.is_some() {
+        // Only a controller that takes over reads the other slot: the active one is
+        // never woken by its shadow.
+        ports = ports.input(&node, &topics::wrench(a.slot.other()), ControllerIn::Other)?;
+    }
+    let ports = ports.output(&node, &topics::wrench(a.slot), |c: &WrenchCommand| Some(*c))?;
     taut::node::run(&node, a.common.clock(), &mut stage, ports)?;
     Ok(())
 }

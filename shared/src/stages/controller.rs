@@ -21,8 +21,9 @@
 //! starts afresh every tick, as `closed_loop::run` does at t = 0, so the idle frames
 //! before Arm leave no integral or filter state behind and lockstep runs reproduce.
 //!
-//! **Following (hot-swap, `docs/swap.md`).** A controller reads the other slot's
-//! commands and, before each tick, seeds itself from the newest Active one of an
+//! **Following (hot-swap, `docs/swap.md`).** A controller that takes over (its
+//! service reads the other slot's commands only then) gets the other slot's commands
+//! and, before each tick, seeds itself from the newest Active one of an
 //! earlier tick (so in Standby, and at the switch tick from the old controller's last
 //! Active command) ([`crate::control::transfer`]: its observer and last inputs, PID's
 //! integral back-calculated). Given the law and gains of the controller it takes over

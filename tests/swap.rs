@@ -1,0 +1,316 @@
+//! Hot-swap of the controller while the robot moves (`taut swap controller`,
+//! `docs/swap.md`, FAULTS 25), with real processes at 1 kHz in real time during
+//! spiral-sim, checked from the MCAP log as well as from what `taut swap` answers.
+//! Nothing here asserts a time: the waits are hang guards.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use taut::msg::{NodeState, PlanPhase, TensionStatus, WrenchCommand};
+use taut::runlog::RunLog;
+use taut::topics;
+use taut_tests::{
+    fixture, rmse_mm, run_taut, run_to_end, ticks_in_phase, Actual, Ended, Live, TautRun,
+};
+
+/// The bumpless bound: 1 % of the gravity load of the 1 kg platform, N.
+const MAX_JUMP_N: f64 = 0.098;
+
+fn swap(live: &Live, law: &str, extra: &[&str]) -> Result<TautRun, String> {
+    let mut args: Vec<String> = ["swap", "controller", "--law", law, "--json", "--prefix"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    args.push(live.prefix.to_string());
+    args.extend(extra.iter().map(|s| s.to_string()));
+    run_taut(&args, live.dir)
+}
+
+fn status(live: &Live) -> Result<Value, String> {
+    let args: Vec<String> = ["status", "--json", "--prefix", live.prefix]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let r = run_taut(&args, live.dir)?;
+    if !r.status.success() {
+        return Err(format!("taut status failed:\n{r}"));
+    }
+    r.json()
+}
+
+/// Waits until the set moves along the trajectory (the sim runs armed, and a little
+/// of the path is behind us).
+fn moving(live: &mut Live) -> Result<(), String> {
+    live.obs.armed_pid("sim")?;
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(1500) {
+        live.obs.pump();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(())
+}
+
+/// Both slots' commands per tick (first of each).
+fn slot_commands(log: &RunLog) -> [BTreeMap<u64, &WrenchCommand>; 2] {
+    [
+        log.first_per_tick(&topics::WRENCH_A),
+        log.first_per_tick(&topics::WRENCH_B),
+    ]
+}
+
+fn dist(a: &WrenchCommand, b: &WrenchCommand) -> f64 {
+    (0..3)
+        .map(|i| (a.wrench_n[i] - b.wrench_n[i]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Ticks in `from..=to` whose tension setpoint is a Hold or missing.
+fn ticks_without_an_active_command(log: &RunLog, from: u64, to: u64) -> Vec<u64> {
+    let t = log.first_per_tick(&topics::TENSION);
+    (from..=to)
+        .filter(|k| {
+            t.get(k)
+                .is_none_or(|s| s.status() == Ok(TensionStatus::Hold))
+        })
+        .collect()
+}
+
+/// Of `ticks` (held or missing), those the chain's own lateness does not explain: no
+/// pose, reference or command of the slot in force for that tick or the
+/// [`taut::timing::HOLD_TICKS`] before it is missing or reached its reader more than
+/// one period after the measurement. On a shared, loaded machine a process can be
+/// descheduled for milliseconds, with or without a swap (a run without one holds a few
+/// ticks too); a hold the swap caused (a handover with no Active command, a new
+/// controller that is late) has on-time inputs and is left here.
+fn not_explained_by_a_stall(
+    log: &RunLog,
+    ticks: &[u64],
+    slot_at: impl Fn(u64) -> usize,
+) -> Vec<u64> {
+    let period_ns = 1_000_000u64;
+    let late = |h: &taut::msg::Header| h.t_pub_ns.saturating_sub(h.t_meas_ns) > period_ns;
+    let pose = log.first_per_tick(&topics::POSE);
+    let refs = log.first_per_tick(&topics::REFERENCE);
+    let cmds = slot_commands(log);
+    ticks
+        .iter()
+        .copied()
+        .filter(|&k| {
+            let stalled = (k.saturating_sub(taut::timing::HOLD_TICKS)..=k).any(|j| {
+                pose.get(&j).is_none_or(|p| late(&p.header))
+                    || refs.get(&j).is_none_or(|r| late(&r.header))
+                    || cmds[slot_at(j)].get(&j).is_none_or(|c| late(&c.header))
+            });
+            !stalled
+        })
+        .collect()
+}
+
+/// The controller instance whose command tension followed at tick `k`.
+fn followed(log: &RunLog, k: u64) -> Option<u64> {
+    log.first_per_tick(&topics::TENSION)
+        .get(&k)
+        .map(|s| s.controller_id)
+}
+
+#[test]
+fn smc_ht_to_pid_and_back_under_motion_misses_no_tick_and_jumps_less_than_one_percent_of_gravity(
+) -> Result<(), String> {
+    let mut answers = Vec::new();
+    let mut statuses = Vec::new();
+    let end: Ended = run_to_end("swap-laws", &[], |live| {
+        moving(live)?;
+        statuses.push(status(live)?);
+        for law in ["pid", "smc-ht"] {
+            let r = swap(live, law, &[])?;
+            if !r.status.success() {
+                return Err(format!("swap to {law} failed:\n{r}"));
+            }
+            answers.push(r.json()?);
+            statuses.push(status(live)?);
+        }
+        Ok(())
+    })?;
+    end.succeeded()?;
+    let log = end.log()?;
+    let cmds = slot_commands(log);
+    for a in &answers {
+        // What `taut swap` said ...
+        assert_eq!(a["refused"], Value::Null, "{a}");
+        assert_eq!(a["missed_ticks"], 0, "{a}");
+        let jump = a["wrench_jump_n"].as_f64().unwrap_or(f64::NAN);
+        assert!(jump <= MAX_JUMP_N, "{a}");
+        assert!(a["switch_ms"].as_f64().is_some_and(|m| m > 0.0), "{a}");
+        let s = a["switch_tick"]
+            .as_u64()
+            .ok_or(format!("no switch tick: {a}"))?;
+        let (old, new) = (
+            a["old"]["slot"].as_str().unwrap_or(""),
+            a["new"]["slot"].as_str().unwrap_or(""),
+        );
+        assert_ne!(old, new, "{a}");
+        // ... and what the log shows: both slots computed the switch tick, the new
+        // command is within the bound of the old one's, and tension follows the new
+        // controller from that very tick.
+        let slot = |l: &str| usize::from(l == "b");
+        let (Some(wo), Some(wn)) = (cmds[slot(old)].get(&s), cmds[slot(new)].get(&s)) else {
+            return Err(format!(
+                "the log lacks a slot's command at the switch tick {s}"
+            ));
+        };
+        let d = dist(wo, wn);
+        assert!(d <= MAX_JUMP_N, "tick {s}: jump {d} N in the log");
+        assert!(
+            (d - jump).abs() < 1e-9,
+            "the answer's jump {jump} vs the log's {d}"
+        );
+        assert_eq!(followed(log, s), Some(wn.controller_id), "tick {s}");
+        assert_eq!(
+            followed(log, s - 1),
+            Some(wo.controller_id),
+            "tick {}",
+            s - 1
+        );
+    }
+    // From each request to the end of its swap: the answer's count is the log's, and
+    // no tick went without an active command because of the swap (the handover ticks
+    // none at all; elsewhere, none that a stall of the chain does not explain).
+    let s1 = answers[0]["switch_tick"].as_u64().unwrap_or(0);
+    let s2 = answers[1]["switch_tick"].as_u64().unwrap_or(0);
+    let first_slot = answers[0]["old"]["slot"] == "b";
+    let slot_at = |k: u64| usize::from(first_slot ^ (k >= s1) ^ (k >= s2));
+    for a in &answers {
+        let (from, to) = (
+            a["request_tick"].as_u64().unwrap_or(0),
+            a["end_tick"].as_u64().unwrap_or(0),
+        );
+        let t = log.first_per_tick(&topics::TENSION);
+        let from = (from..=to).find(|k| t.contains_key(k)).unwrap_or(from);
+        let missed = ticks_without_an_active_command(log, from, to);
+        assert_eq!(a["missed_ticks"], missed.len(), "{a}: the log's {missed:?}");
+        let s = a["switch_tick"].as_u64().unwrap_or(0);
+        let handover: Vec<&u64> = missed.iter().filter(|k| k.abs_diff(s) <= 3).collect();
+        assert!(handover.is_empty(), "held at the handover: {handover:?}");
+        let swap_caused = not_explained_by_a_stall(log, &missed, slot_at);
+        assert!(
+            swap_caused.is_empty(),
+            "held with on-time inputs: {swap_caused:?} of {missed:?}"
+        );
+    }
+    // The run tracked as SMC-HT and PID do.
+    let running = ticks_in_phase(log, PlanPhase::Running);
+    let rmse = rmse_mm(log, &running, Actual::Truth).ok_or("no RMSE")?;
+    assert!(rmse.iter().all(|e| *e < 8.0), "RMSE {rmse:?} mm");
+    // `taut status` lists every node, and after each swap the new controller active and
+    // the old one gone.
+    for (i, st) in statuses.iter().enumerate() {
+        let nodes = st["nodes"].as_array().ok_or(format!("no nodes: {st}"))?;
+        for role in [
+            "logger",
+            "sim",
+            "driveio",
+            "tension",
+            "controller",
+            "planner",
+            "mocap",
+        ] {
+            assert!(
+                nodes.iter().any(|n| n["role"] == role && n["pid"].is_u64()),
+                "status {i} lacks a running {role}: {st}"
+            );
+        }
+        let controllers: Vec<&Value> = nodes.iter().filter(|n| n["role"] == "controller").collect();
+        assert_eq!(controllers.len(), 1, "status {i}: {st}");
+        assert_eq!(controllers[0]["state"], "active", "status {i}: {st}");
+        if i > 0 {
+            let a = &answers[i - 1];
+            assert_eq!(controllers[0]["pid"], a["new"]["pid"], "status {i}: {st}");
+            assert_eq!(controllers[0]["slot"], a["new"]["slot"], "status {i}: {st}");
+            assert!(
+                !nodes.iter().any(|n| n["pid"] == a["old"]["pid"]),
+                "status {i} still lists the old controller: {st}"
+            );
+            assert_eq!(st["active_slot"], a["new"]["slot"], "status {i}: {st}");
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn a_new_controller_that_exits_publishes_nan_or_starts_too_slowly_is_refused_and_the_old_one_stays_in_control(
+) -> Result<(), String> {
+    let mut answers = Vec::new();
+    let mut active_id = None;
+    let end = run_to_end("swap-refused", &[], |live| {
+        moving(live)?;
+        let before = live.obs.pid("controller-a");
+        // A gains file that does not validate: refused before anything starts.
+        let bad = swap(live, "pid", &["--gains", &fixture("up/negative_gain.toml")])?;
+        if bad.status.success() || !bad.stderr.contains("kp_n_per_m") {
+            return Err(format!("a bad gains file was not refused by name:\n{bad}"));
+        }
+        for fault in ["exit", "nan", "slow-start"] {
+            let r = swap(live, "pid", &["--test-fault", fault])?;
+            if r.status.success() {
+                return Err(format!(
+                    "the swap to a controller with `{fault}` was done:\n{r}"
+                ));
+            }
+            answers.push((fault, r.json()?));
+        }
+        live.obs.pump();
+        if live.obs.pid("controller-a") != before
+            || live.obs.state("controller-a") != Some(NodeState::Running)
+        {
+            return Err(format!(
+                "controller-a did not stay in control: pid {:?} -> {:?}, state {:?}",
+                before,
+                live.obs.pid("controller-a"),
+                live.obs.state("controller-a")
+            ));
+        }
+        active_id = Some(());
+        Ok(())
+    })?;
+    end.succeeded()?;
+    assert!(active_id.is_some());
+    let reasons = [
+        ("exit", "exited"),
+        ("nan", "non-finite"),
+        ("slow-start", "healthy ticks in a row"),
+    ];
+    for ((fault, a), (f2, why)) in answers.iter().zip(reasons) {
+        assert_eq!(*fault, f2);
+        let refused = a["refused"].as_str().unwrap_or("");
+        assert!(refused.contains(why), "{fault}: {a}");
+        assert_eq!(a["switch_tick"], Value::Null, "{fault}: {a}");
+    }
+    // From the log: tension followed slot a's one controller on every tick of the path,
+    // never held, and the tracking is SMC-HT's.
+    let log = end.log()?;
+    let running = ticks_in_phase(log, PlanPhase::Running);
+    let (Some(&first), Some(&last)) = (running.first(), running.last()) else {
+        return Err("no Running ticks".into());
+    };
+    let missed = ticks_without_an_active_command(log, first + 1, last);
+    let not_stalls = not_explained_by_a_stall(log, &missed, |_| 0);
+    assert!(
+        not_stalls.is_empty(),
+        "held with on-time inputs: {not_stalls:?} of {missed:?}"
+    );
+    let a = log.first_per_tick(&topics::WRENCH_A);
+    let ids: std::collections::BTreeSet<u64> = (first + 1..=last)
+        .filter_map(|k| followed(log, k))
+        .collect();
+    let a_ids: std::collections::BTreeSet<u64> = a.values().map(|c| c.controller_id).collect();
+    assert_eq!(ids.len(), 1, "tension followed {ids:?}");
+    assert!(
+        ids.is_subset(&a_ids),
+        "tension followed {ids:?}, slot a is {a_ids:?}"
+    );
+    let rmse = rmse_mm(log, &running, Actual::Truth).ok_or("no RMSE")?;
+    assert!(rmse.iter().all(|e| *e < 3.0), "RMSE {rmse:?} mm");
+    Ok(())
+}
