@@ -185,8 +185,6 @@ fn smc_ht_to_pid_and_back_under_motion_misses_no_tick_and_jumps_less_than_one_pe
             a["request_tick"].as_u64().unwrap_or(0),
             a["end_tick"].as_u64().unwrap_or(0),
         );
-        let t = log.first_per_tick(&topics::TENSION);
-        let from = (from..=to).find(|k| t.contains_key(k)).unwrap_or(from);
         let missed = ticks_without_an_active_command(log, from, to);
         assert_eq!(a["missed_ticks"], missed.len(), "{a}: the log's {missed:?}");
         let s = a["switch_tick"].as_u64().unwrap_or(0);

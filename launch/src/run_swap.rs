@@ -420,8 +420,10 @@ impl Run<'_, '_, '_> {
             if k < job.request_tick || job.last_tension.is_some_and(|l| k <= l) {
                 continue;
             }
-            if let Some(l) = job.last_tension {
-                job.missed += k - l - 1;
+            match job.last_tension {
+                Some(l) => job.missed += k - l - 1,
+                // Counted from the first setpoint read after the request.
+                None => job.request_tick = k,
             }
             job.last_tension = Some(k);
             if t.status() == Ok(TensionStatus::Hold) {
