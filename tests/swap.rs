@@ -77,13 +77,16 @@ fn ticks_without_an_active_command(log: &RunLog, from: u64, to: u64) -> Vec<u64>
         .collect()
 }
 
-/// Of `ticks` (held or missing), those the chain's own lateness does not explain: no
-/// pose, reference or command of the slot in force for that tick or the
-/// [`taut::timing::HOLD_TICKS`] before it is missing or reached its reader more than
-/// one period after the measurement. On a shared, loaded machine a process can be
-/// descheduled for milliseconds, with or without a swap (a run without one holds a few
-/// ticks too); a hold the swap caused (a handover with no Active command, a new
-/// controller that is late) has on-time inputs and is left here.
+/// Of `ticks` (held or missing, ascending), those the chain's own lateness does not
+/// explain. A tick is explained by a stall when a pose, reference or command of the slot
+/// in force for it or the [`taut::timing::HOLD_TICKS`] ticks before it is missing or
+/// reached its reader more than one period after the measurement; when tension itself
+/// was late (its next setpoint was published more than a period after its measurement:
+/// tension was descheduled and its newest-wins inputs moved on); or when the tick before
+/// was held for an explained reason (a hold lasts until a command beats its pose). On a
+/// shared, loaded machine a process is descheduled for milliseconds, with or without a
+/// swap (a run without one holds a few ticks too); a hold the swap causes (a handover
+/// with no Active command, a late new controller) has on-time inputs and is left here.
 fn not_explained_by_a_stall(
     log: &RunLog,
     ticks: &[u64],
@@ -93,19 +96,27 @@ fn not_explained_by_a_stall(
     let late = |h: &taut::msg::Header| h.t_pub_ns.saturating_sub(h.t_meas_ns) > period_ns;
     let pose = log.first_per_tick(&topics::POSE);
     let refs = log.first_per_tick(&topics::REFERENCE);
+    let tension = log.first_per_tick(&topics::TENSION);
     let cmds = slot_commands(log);
-    ticks
-        .iter()
-        .copied()
-        .filter(|&k| {
-            let stalled = (k.saturating_sub(taut::timing::HOLD_TICKS)..=k).any(|j| {
-                pose.get(&j).is_none_or(|p| late(&p.header))
-                    || refs.get(&j).is_none_or(|r| late(&r.header))
-                    || cmds[slot_at(j)].get(&j).is_none_or(|c| late(&c.header))
-            });
-            !stalled
-        })
-        .collect()
+    let mut explained = std::collections::BTreeSet::new();
+    let mut left = Vec::new();
+    for &k in ticks {
+        let inputs_late = (k.saturating_sub(taut::timing::HOLD_TICKS)..=k).any(|j| {
+            pose.get(&j).is_none_or(|p| late(&p.header))
+                || refs.get(&j).is_none_or(|r| late(&r.header))
+                || cmds[slot_at(j)].get(&j).is_none_or(|c| late(&c.header))
+        });
+        let tension_late = tension
+            .range(k..)
+            .next()
+            .is_some_and(|(_, t)| late(&t.header));
+        if inputs_late || tension_late || explained.contains(&k.saturating_sub(1)) {
+            explained.insert(k);
+        } else {
+            left.push(k);
+        }
+    }
+    left
 }
 
 /// The controller instance whose command tension followed at tick `k`.
