@@ -125,6 +125,98 @@ pub struct Job {
     new_id: u64,
 }
 
+impl Job {
+    fn new(
+        inc: Incoming,
+        req: LauncherRequest,
+        old: Side,
+        new: Side,
+        request_tick: u64,
+        s: &super::RunSettings,
+    ) -> Self {
+        Self {
+            inc,
+            req,
+            t0: Instant::now(),
+            t0_ns: now_ns(),
+            request_tick,
+            old,
+            new,
+            phase: Phase::Shadow,
+            cmds: [BTreeMap::new(), BTreeMap::new()],
+            evaluated: None,
+            streak: 0,
+            need: timing::ticks_for(HEALTHY_S, s.rate_hz),
+            agree_n: AGREE_SHARE_OF_GRAVITY * s.swap.robot.gravity_load().norm(),
+            on_time_ns: timing::hold_stale_ns(s.rate_hz, s.lockstep),
+            why_not: "no command from it yet".into(),
+            last_tension: None,
+            missed: 0,
+            switch_tick: None,
+            switch_ms: None,
+            jump: None,
+            new_id: 0,
+        }
+    }
+
+    /// Counts a tension setpoint: a Hold, or the ticks skipped before it, are ticks
+    /// without an active command; the first one of the switch tick or later times it.
+    fn count_tension(&mut self, t: &taut::msg::TensionSetpoint) {
+        let k = t.header.tick;
+        if k < self.request_tick || self.last_tension.is_some_and(|l| k <= l) {
+            return;
+        }
+        match self.last_tension {
+            Some(l) => self.missed += k - l - 1,
+            // Counted from the first setpoint read after the request.
+            None => self.request_tick = k,
+        }
+        self.last_tension = Some(k);
+        if t.status() == Ok(TensionStatus::Hold) {
+            self.missed += 1;
+        }
+        if let Phase::Switching { at_tick, .. } = self.phase {
+            if k >= at_tick && self.switch_ms.is_none() && t.controller_id != 0 {
+                self.switch_ms = Some(t.header.t_pub_ns.saturating_sub(self.t0_ns) as f64 * 1e-6);
+                self.new_id = t.controller_id;
+            }
+        }
+    }
+
+    /// Where the swap stands after what arrived.
+    fn verdict(&mut self) -> Verdict {
+        let (o, n) = (self.old.slot.wire() as usize, self.new.slot.wire() as usize);
+        let v = match self.phase {
+            Phase::Shadow => shadow(self, o, n),
+            Phase::Switching { at_tick, sent } => {
+                let both = (self.cmds[o].get(&at_tick), self.cmds[n].get(&at_tick));
+                if let (Some(a), Some(b), Some(_)) = (both.0, both.1, self.switch_ms) {
+                    self.jump = Some(norm3(&a.wrench_n, &b.wrench_n));
+                    self.phase = Phase::Overlap {
+                        until: Instant::now() + Duration::from_secs_f64(OVERLAP_S),
+                    };
+                }
+                if self.jump.is_none() && sent.elapsed().as_secs_f64() > SWITCH_TIMEOUT_S {
+                    Verdict::Refuse(format!(
+                        "tension did not follow slot {} within {SWITCH_TIMEOUT_S} s of the switch tick {at_tick}",
+                        self.new.slot
+                    ))
+                } else {
+                    Verdict::Wait
+                }
+            }
+            Phase::Overlap { until } if Instant::now() >= until => Verdict::Done,
+            Phase::Overlap { .. } => Verdict::Wait,
+        };
+        for m in &mut self.cmds {
+            if let Some(&last) = m.keys().next_back() {
+                m.retain(|k, _| *k + KEEP_TICKS > last);
+            }
+        }
+        v
+    }
+}
+
 /// `--flag value` or `--flag=value` in `args`.
 pub fn flag(args: &[String], name: &str) -> Option<String> {
     let eq = format!("{name}=");
@@ -195,6 +287,33 @@ pub fn test_fault_code(name: &str) -> Option<f64> {
         "slow-start" => Some(3.0),
         _ => None,
     }
+}
+
+/// The new controller's process: the old one's, named `controller@<n>`, on the free
+/// slot's node, with its own law and gains, told the old law and gains to follow.
+fn new_controller(
+    old_proc: &crate::supervisor::Proc,
+    n: u32,
+    old: &Ctl,
+    law: LawKind,
+    gains: &str,
+    free: Slot,
+    req: &LauncherRequest,
+) -> (crate::launchfile::ProcessSpec, Vec<String>) {
+    let mut spec = old_proc.spec.clone();
+    let mut args = old_proc.args.clone();
+    spec.name = format!("controller@{n}");
+    spec.node = Some(format!("controller-{free}"));
+    spec.wait_ready = false;
+    set_flag(&mut args, "--slot", free.letter());
+    set_flag(&mut args, "--law", law.name());
+    set_flag(&mut args, "--gains", gains);
+    set_flag(&mut args, "--follow-law", &old.law);
+    set_flag(&mut args, "--follow-gains", &old.gains);
+    if let Some(f) = test_fault(req.value) {
+        set_flag(&mut args, "--test-fault", f);
+    }
+    (spec, args)
 }
 
 /// The answer's JSON (the response text): cut to fit, the reason shortened first.
@@ -301,20 +420,8 @@ impl Run<'_, '_, '_> {
             Err(why) => return self.refuse_now(&inc, &why),
         };
         let old_proc = &sup.procs[old.proc];
-        let mut spec = old_proc.spec.clone();
-        let mut args = old_proc.args.clone();
         self.swaps += 1;
-        spec.name = format!("controller@{}", self.swaps + 1);
-        spec.node = Some(format!("controller-{free}"));
-        spec.wait_ready = false;
-        set_flag(&mut args, "--slot", free.letter());
-        set_flag(&mut args, "--law", law.name());
-        set_flag(&mut args, "--gains", &gains);
-        set_flag(&mut args, "--follow-law", &old.law);
-        set_flag(&mut args, "--follow-gains", &old.gains);
-        if let Some(f) = test_fault(req.value) {
-            set_flag(&mut args, "--test-fault", f);
-        }
+        let (spec, args) = new_controller(old_proc, self.swaps + 1, &old, law, &gains, free, &req);
         let old_side = Side {
             proc: old.proc,
             pid: old_proc.pid().unwrap_or(0),
@@ -339,7 +446,6 @@ impl Run<'_, '_, '_> {
             while s.receive()?.is_some() {}
         }
         while self.ports.tension.receive()?.is_some() {}
-        let rate = self.s.rate_hz;
         let mut accepted = LauncherResponse::to(
             &req,
             ResponseStatus::Accepted,
@@ -352,29 +458,8 @@ impl Run<'_, '_, '_> {
             "\ntaut up: swap: `{name}` ({law}, gains {gains}) started in slot {free} (pid {}), shadowing slot {} ({})",
             new_side.pid, old_side.slot, old_side.law
         );
-        self.swap = Some(Job {
-            inc,
-            req,
-            t0: Instant::now(),
-            t0_ns: now_ns(),
-            request_tick: self.clock.newest(),
-            old: old_side,
-            new: new_side,
-            phase: Phase::Shadow,
-            cmds: [BTreeMap::new(), BTreeMap::new()],
-            evaluated: None,
-            streak: 0,
-            need: timing::ticks_for(HEALTHY_S, rate),
-            agree_n: AGREE_SHARE_OF_GRAVITY * self.s.swap.robot.gravity_load().norm(),
-            on_time_ns: timing::hold_stale_ns(rate, self.s.lockstep),
-            why_not: "no command from it yet".into(),
-            last_tension: None,
-            missed: 0,
-            switch_tick: None,
-            switch_ms: None,
-            jump: None,
-            new_id: 0,
-        });
+        let job = Job::new(inc, req, old_side, new_side, self.clock.newest(), self.s);
+        self.swap = Some(job);
         Ok(())
     }
 
@@ -416,56 +501,9 @@ impl Run<'_, '_, '_> {
             }
         }
         while let Some(t) = self.ports.tension.receive()? {
-            let k = t.header.tick;
-            if k < job.request_tick || job.last_tension.is_some_and(|l| k <= l) {
-                continue;
-            }
-            match job.last_tension {
-                Some(l) => job.missed += k - l - 1,
-                // Counted from the first setpoint read after the request.
-                None => job.request_tick = k,
-            }
-            job.last_tension = Some(k);
-            if t.status() == Ok(TensionStatus::Hold) {
-                job.missed += 1;
-            }
-            if let Phase::Switching { at_tick, .. } = job.phase {
-                if k >= at_tick && job.switch_ms.is_none() && t.controller_id != 0 {
-                    job.switch_ms = Some(t.header.t_pub_ns.saturating_sub(job.t0_ns) as f64 * 1e-6);
-                    job.new_id = t.controller_id;
-                }
-            }
+            job.count_tension(&t);
         }
-        let (o, n) = (job.old.slot.wire() as usize, job.new.slot.wire() as usize);
-        let verdict = match job.phase {
-            Phase::Shadow => shadow(job, o, n),
-            Phase::Switching { at_tick, sent } => {
-                if let (Some(a), Some(b)) = (job.cmds[o].get(&at_tick), job.cmds[n].get(&at_tick)) {
-                    if job.switch_ms.is_some() {
-                        job.jump = Some(norm3(&a.wrench_n, &b.wrench_n));
-                        job.phase = Phase::Overlap {
-                            until: Instant::now() + Duration::from_secs_f64(OVERLAP_S),
-                        };
-                    }
-                }
-                if job.jump.is_none() && sent.elapsed().as_secs_f64() > SWITCH_TIMEOUT_S {
-                    Verdict::Fail(format!(
-                        "tension did not follow slot {} within {SWITCH_TIMEOUT_S} s of the switch tick {at_tick}",
-                        job.new.slot
-                    ))
-                } else {
-                    Verdict::Wait
-                }
-            }
-            Phase::Overlap { until } if Instant::now() >= until => Verdict::Done,
-            Phase::Overlap { .. } => Verdict::Wait,
-        };
-        let prune = |m: &mut BTreeMap<u64, WrenchCommand>| {
-            if let Some(&last) = m.keys().next_back() {
-                m.retain(|k, _| *k + KEEP_TICKS > last);
-            }
-        };
-        job.cmds.iter_mut().for_each(prune);
+        let verdict = job.verdict();
         match verdict {
             Verdict::Wait => Ok(()),
             Verdict::Switch => {
@@ -483,7 +521,6 @@ impl Run<'_, '_, '_> {
                 Ok(())
             }
             Verdict::Refuse(why) => self.finish_swap(sup, Some(why)),
-            Verdict::Fail(why) => self.finish_swap(sup, Some(why)),
             Verdict::Done => self.finish_swap(sup, None),
         }
     }
@@ -554,7 +591,6 @@ enum Verdict {
     Wait,
     Switch,
     Refuse(String),
-    Fail(String),
     Done,
 }
 
