@@ -45,8 +45,10 @@ use crate::stage::{Context, Order, Stage, StageError};
 use crate::timing::MAX_GAP_TICKS;
 use crate::trajectory::RefPoint;
 
-/// What the controller stage takes.
+/// What the controller stage takes. Samples by value: no allocation on the control path
+/// (hence the variants' sizes differ).
 #[derive(Debug, Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
 pub enum ControllerIn {
     /// The reference of a tick.
     Reference(Reference),
