@@ -13,10 +13,12 @@ mod report;
 mod run;
 mod sim;
 mod state;
+mod status;
 mod stop;
 mod supervisor;
 mod track;
 mod track_stats;
+mod swap;
 mod up;
 
 /// taut: real-time control of a cable-driven parallel robot (CDPR).
@@ -27,6 +29,8 @@ mod up;
 /// `taut drives probe` checks the link to real drives without moving anything.
 /// `taut stop` stops a running `taut up` in order.
 /// `taut track SOURCE` checks a camera link before arming.
+/// `taut stop` stops a running `taut up` in order; `taut swap controller` replaces its
+/// controller while the robot moves; `taut status` shows every node of it.
 #[derive(Debug, Parser)]
 #[command(name = "taut", version, about, long_about = None)]
 struct Cli {
@@ -54,6 +58,10 @@ enum Cmd {
     BenchChain(bench::chain::ChainArgs),
     /// Check a camera link before arming: rate, jitter, dropouts, the body's pose.
     Track(track::TrackArgs),
+    /// Hot-swap the controller of a running `taut up` while the robot moves.
+    Swap(swap::SwapArgs),
+    /// Every node of a running `taut up`: pid, role, slot, state, rate, latency, faults.
+    Status(status::StatusArgs),
 }
 
 fn main() {
@@ -67,6 +75,8 @@ fn main() {
         Cmd::Bench(a) => bench::run_bench(a),
         Cmd::BenchChain(a) => bench::chain::run_chain(a),
         Cmd::Track(a) => track::run_track(a),
+        Cmd::Swap(a) => swap::run_swap(a),
+        Cmd::Status(a) => status::run_status(a),
     };
     if let Err(e) = res {
         eprintln!("taut: error: {e:#}");
