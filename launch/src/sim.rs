@@ -73,9 +73,12 @@ pub fn run_sim(a: SimArgs) -> Result<()> {
         world.plant.seed = s;
     }
     let rate = a.rate.or(world.rate_hz).unwrap_or(1000.0);
-    if !(rate.is_finite() && rate > 0.0) {
-        anyhow::bail!("--rate: must be a positive number of Hz, got {rate}");
-    }
+    let source = if a.rate.is_some() {
+        "--rate".to_string()
+    } else {
+        format!("world `{}`: rate_hz", world.name)
+    };
+    taut::service::check_rate(rate).map_err(|why| anyhow::anyhow!("{source}: {why}"))?;
     let trajectory = Trajectory::from_arg(&a.trajectory, &robot)?;
     check_feasible(&robot, &trajectory, 1.0 / rate.min(100.0)).context("refusing to run")?;
     let setups = fit_all(&a, &robot, &gains, &world, rate, &trajectory)?;

@@ -138,12 +138,15 @@ pub fn run(robot: &Robot, setup: &RunSetup) -> Result<RunReport, TensionError> {
         .with_velocity_source(setup.velocity)
         .with_measurement_delay(setup.measurement_delay_s);
     let mut solver = TensionSolver::new(n, TensionSettings::from_robot(robot))?;
-    let start = setup.trajectory.sample(0.0).position;
+    // The platform starts at home, as the process set's sim starts it; a path that
+    // starts elsewhere is approached first, as the planner does (FAULTS 23).
+    let start = robot.home_m;
+    let trajectory = setup.trajectory.clone().starting_at(start);
     let mut plant = Plant::new(robot, setup.plant, start);
     let mut drives = armed_drives(robot, setup.rate_hz, &start)?;
     let mut state = LawState::default();
     let mut j = Matrix3xX::zeros(n);
-    let ticks = (setup.trajectory.duration_s() / dt).round() as u64;
+    let ticks = (trajectory.duration_s() / dt).round() as u64;
     let mut acc = Accum::new();
     let mut sp = TensionSetpoint {
         n_cables: n as u32,
@@ -153,7 +156,7 @@ pub fn run(robot: &Robot, setup: &RunSetup) -> Result<RunReport, TensionError> {
         let t = k as f64 * dt;
         let y = plant.camera();
         let (x_true, v_true) = plant.truth();
-        let reference = setup.trajectory.sample(t);
+        let reference = trajectory.sample(t);
         let out = law.step(
             &mut state,
             &LawInput {

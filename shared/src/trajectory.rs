@@ -13,12 +13,20 @@
 //!   sinusoidal fall to 0 (2 s ramps).
 //! - `hold`: stay at home for 10 s.
 //! - a waypoint file (TOML, see [`WaypointFile`]) with the same leg profile.
+//!
+//! A trajectory never steps the reference (FAULTS 23): one whose first point is not
+//! where the platform starts (the robot's home, where the sim starts it and where the
+//! operator homes the real one) first approaches it along a straight leg with the same
+//! sinusoidal speed profile, at [`APPROACH_SPEED_MPS`] with [`APPROACH_RAMP_S`] ramps
+//! ([`Trajectory::starting_at`]); the feasibility check covers the approach too.
+//!
+//! Every number of a waypoint file is bounded ([`MAX_WAYPOINTS`], [`MIN_SPEED_MM_S`],
+//! the drives' cable speed, [`MIN_RAMP_S`]..=[`MAX_RAMP_S`], [`MAX_DURATION_S`]), so
+//! no input makes a run, a check or `taut sim` last for ever.
 
 use crate::config::{load_toml, Checker, ConfigError};
-use crate::kinematics::{model_wrench, structure_matrix};
-use crate::msg::TensionStatus;
 use crate::robot::Robot;
-use crate::tension::{TensionSettings, TensionSolver};
+use crate::service::human_number;
 use nalgebra::Vector3;
 use serde::Deserialize;
 use std::f64::consts::PI;
@@ -90,8 +98,33 @@ pub enum Path3 {
 pub struct Trajectory {
     name: String,
     home: Vector3<f64>,
+    /// The approach from where the platform starts to the path's first point, relative
+    /// to home (`None`: the path starts where the platform is).
+    approach: Option<Legs>,
     path: Path3,
 }
+
+/// Cruise speed of the approach to a path's first point, m/s: 20 mm/s, twice the
+/// paper's triangle and a fifteenth of the fastest paper path, so the law tracks it
+/// within its usual error.
+pub const APPROACH_SPEED_MPS: f64 = 0.020;
+/// Sinusoidal speed rise (and fall) of the approach, s: a peak acceleration of
+/// π·v/(2T) = 0.031 m/s², 0.3 % of gravity.
+pub const APPROACH_RAMP_S: f64 = 1.0;
+/// A path whose first point is closer than this to the platform starts there with no
+/// approach, m: 2 mm is ten times the lab camera's noise (σ = 0.2 mm).
+pub const APPROACH_TOLERANCE_M: f64 = 0.002;
+/// Most waypoints a file may hold (the feasibility check samples each leg).
+pub const MAX_WAYPOINTS: usize = 1000;
+/// Slowest cruise speed of a waypoint file, mm/s (slower legs would run for days).
+pub const MIN_SPEED_MM_S: f64 = 0.1;
+/// Shortest speed ramp, s: shorter ones are acceleration steps.
+pub const MIN_RAMP_S: f64 = 0.01;
+/// Longest speed ramp, s.
+pub const MAX_RAMP_S: f64 = 600.0;
+/// Longest trajectory, approach included, s: one hour (the longest paper path,
+/// `spiral-exp`, takes 200 s).
+pub const MAX_DURATION_S: f64 = 3600.0;
 
 /// A waypoint file (`--trajectory my-path.toml`).
 #[derive(Debug, Clone, Deserialize)]
@@ -165,6 +198,7 @@ impl Trajectory {
         Ok(Self {
             name: name.to_string(),
             home: robot.home_m,
+            approach: None,
             path,
         })
     }
@@ -181,19 +215,46 @@ impl Trajectory {
         Self::preset(arg, robot)
     }
 
-    /// Loads and validates a waypoint file.
+    /// Loads and validates a waypoint file: every number bounded (the limits and why in
+    /// the error), then the approach from home to its first point when it starts
+    /// elsewhere ([`Trajectory::starting_at`]).
     pub fn load(path: &Path, robot: &Robot) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
         let w: WaypointFile = load_toml(path)?;
         let c = Checker { file: &file };
-        if w.waypoints_mm.len() < 2 {
+        let n = w.waypoints_mm.len();
+        if n < 2 {
             return c.fail("waypoints_mm", "needs at least two waypoints");
         }
-        for (i, p) in w.waypoints_mm.iter().enumerate() {
-            c.finite_all(&format!("waypoints_mm[{i}]"), p)?;
+        if n > MAX_WAYPOINTS {
+            return c.fail(
+                "waypoints_mm",
+                format!("{n} waypoints; at most {MAX_WAYPOINTS} (each leg is checked before motion)"),
+            );
         }
-        c.positive("speed_mm_s", w.speed_mm_s)?;
-        c.positive("ramp_s", w.ramp_s)?;
+        // Loose on purpose: a point inside this box may still leave the frame, which the
+        // feasibility check reports with its time; beyond it a number is nonsense.
+        let extent_mm = (robot.frame_max_m - robot.frame_min_m) * 1e3;
+        for (i, p) in w.waypoints_mm.iter().enumerate() {
+            let key = format!("waypoints_mm[{i}]");
+            c.finite_all(&key, p)?;
+            if let Some(a) = (0..3).find(|&a| p[a].abs() > extent_mm[a]) {
+                return c.fail(
+                    &key,
+                    format!(
+                        "{} mm on axis {}: farther from home than the frame is wide ({} mm)",
+                        human_number(p[a]),
+                        ["x", "y", "z"][a],
+                        human_number(extent_mm[a])
+                    ),
+                );
+            }
+        }
+        let v_max = robot.drive.max_speed_mps * 1e3;
+        in_range(&c, "speed_mm_s", w.speed_mm_s, MIN_SPEED_MM_S, v_max, "mm/s",
+            "from the slowest taut runs to the drives' cable speed (drive.max_speed_mps)")?;
+        in_range(&c, "ramp_s", w.ramp_s, MIN_RAMP_S, MAX_RAMP_S, "s",
+            "a shorter ramp is an acceleration step, a longer one never reaches its speed")?;
         let pts = w
             .waypoints_mm
             .iter()
@@ -202,12 +263,50 @@ impl Trajectory {
         let name = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or(file);
-        Ok(Self {
+            .unwrap_or(file.clone());
+        let t = Self {
             name,
             home: robot.home_m,
+            approach: None,
             path: Path3::Legs(Legs::new(pts, w.speed_mm_s * 1e-3, w.ramp_s)),
-        })
+        }
+        .starting_at(robot.home_m);
+        let d = t.duration_s();
+        if !(d <= MAX_DURATION_S) {
+            return c.fail(
+                "waypoints_mm",
+                format!(
+                    "the path takes {} s (approach included) at speed_mm_s = {}; at most {} s",
+                    human_number(d),
+                    human_number(w.speed_mm_s),
+                    human_number(MAX_DURATION_S)
+                ),
+            );
+        }
+        Ok(t)
+    }
+
+    /// This trajectory run from a platform at `start_m` (frame coordinates): when its
+    /// first point is more than [`APPROACH_TOLERANCE_M`] away, it first approaches it
+    /// along a straight leg at [`APPROACH_SPEED_MPS`] (sinusoidal ramps of
+    /// [`APPROACH_RAMP_S`]), at rest at both ends; otherwise unchanged. Replaces any
+    /// earlier approach. The path itself keeps its own timing after the approach.
+    pub fn starting_at(mut self, start_m: Vector3<f64>) -> Self {
+        self.approach = None;
+        let first = self.sample(0.0).position;
+        self.approach = ((first - start_m).norm() > APPROACH_TOLERANCE_M).then(|| {
+            Legs::new(
+                vec![start_m - self.home, first - self.home],
+                APPROACH_SPEED_MPS,
+                APPROACH_RAMP_S,
+            )
+        });
+        self
+    }
+
+    /// How long the approach to the path's first point takes, s (0 without one).
+    pub fn approach_s(&self) -> f64 {
+        self.approach.as_ref().map_or(0.0, Legs::duration_s)
     }
 
     pub fn name(&self) -> &str {
@@ -218,23 +317,52 @@ impl Trajectory {
         &self.path
     }
 
-    /// Total duration, s.
+    /// Total duration, the approach included, s.
     pub fn duration_s(&self) -> f64 {
+        self.approach_s() + self.path_duration_s()
+    }
+
+    /// Duration of the path after the approach, s.
+    fn path_duration_s(&self) -> f64 {
         match &self.path {
             Path3::Spiral(s) => s.duration_s,
-            Path3::Legs(l) => l.legs.last().map(|g| g.t0 + g.duration).unwrap_or(0.0),
+            Path3::Legs(l) => l.duration_s(),
             Path3::Hold { duration_s } => *duration_s,
         }
+    }
+
+    /// The pieces of the trajectory in time, for the feasibility check: each leg of the
+    /// approach and of the path, or the whole spiral or hold, with the times where its
+    /// speed profile changes (ends of ramps, peaks of acceleration).
+    fn pieces(&self) -> Vec<Piece> {
+        let ta = self.approach_s();
+        let mut v: Vec<Piece> = self
+            .approach
+            .iter()
+            .flat_map(|l| l.pieces(0.0, true))
+            .collect();
+        match &self.path {
+            Path3::Legs(l) => v.extend(l.pieces(ta, false)),
+            _ => v.push(Piece {
+                t0: ta,
+                t1: ta + self.path_duration_s(),
+                marks: vec![],
+                approach: false,
+            }),
+        }
+        v
     }
 
     /// The reference at time `t_s` (clamped to [0, duration]: before the start it
     /// rests at the start point, after the end at the end point).
     pub fn sample(&self, t_s: f64) -> RefPoint {
         let t = t_s.clamp(0.0, self.duration_s());
-        let mut r = match &self.path {
-            Path3::Spiral(s) => s.sample(t),
-            Path3::Legs(l) => l.sample(t),
-            Path3::Hold { .. } => RefPoint::rest(Vector3::zeros()),
+        let ta = self.approach_s();
+        let mut r = match (&self.approach, &self.path) {
+            (Some(a), _) if t < ta => a.sample(t),
+            (_, Path3::Spiral(s)) => s.sample(t - ta),
+            (_, Path3::Legs(l)) => l.sample(t - ta),
+            (_, Path3::Hold { .. }) => RefPoint::rest(Vector3::zeros()),
         };
         if t_s > self.duration_s() || t_s < 0.0 {
             r.velocity = Vector3::zeros();
@@ -294,6 +422,27 @@ impl Legs {
         }
     }
 
+    /// Duration of all legs, s.
+    pub fn duration_s(&self) -> f64 {
+        self.legs.last().map(|g| g.t0 + g.duration).unwrap_or(0.0)
+    }
+
+    /// One piece per leg, offset by `t_off`, with the leg's profile changes as marks.
+    fn pieces(&self, t_off: f64, approach: bool) -> Vec<Piece> {
+        self.legs
+            .iter()
+            .map(|g| {
+                let (a, b, r) = (t_off + g.t0, t_off + g.t0 + g.duration, g.ramp);
+                Piece {
+                    t0: a,
+                    t1: b,
+                    marks: vec![a + r / 2.0, a + r, b - r, b - r / 2.0],
+                    approach,
+                }
+            })
+            .collect()
+    }
+
     fn sample(&self, t: f64) -> RefPoint {
         let i = self
             .legs
@@ -318,6 +467,41 @@ impl Legs {
             acceleration: dir * a,
         }
     }
+}
+
+/// A stretch of a trajectory in time that the feasibility check samples on its own.
+#[derive(Debug, Clone, PartialEq)]
+struct Piece {
+    t0: f64,
+    t1: f64,
+    /// Times inside it where the speed profile changes, checked exactly.
+    marks: Vec<f64>,
+    /// Part of the approach to the first point.
+    approach: bool,
+}
+
+/// `v` must be finite and within `lo..=hi` (`unit`); the error gives the range and why.
+fn in_range(
+    c: &Checker,
+    key: &str,
+    v: f64,
+    lo: f64,
+    hi: f64,
+    unit: &str,
+    why: &str,
+) -> Result<f64, ConfigError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        return Ok(v);
+    }
+    c.fail(
+        key,
+        format!(
+            "must be from {} to {} {unit} ({why}), got {}",
+            human_number(lo),
+            human_number(hi),
+            human_number(v)
+        ),
+    )
 }
 
 /// Distance, speed and acceleration along one leg at local time τ.
@@ -416,309 +600,8 @@ impl StopRamp {
     }
 }
 
-/// Why a trajectory was refused before motion (FAULTS row 13).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("trajectory `{name}` is infeasible at t = {t_s:.3} s, point ({x:.1}, {y:.1}, {z:.1}) mm: {reason}",
-        x = point_m[0] * 1e3, y = point_m[1] * 1e3, z = point_m[2] * 1e3)]
-pub struct Infeasible {
-    pub name: String,
-    /// Time of the first offending point, s.
-    pub t_s: f64,
-    /// The first offending point, frame coordinates, m.
-    pub point_m: [f64; 3],
-    pub reason: String,
-}
-
-/// Checks the whole path before any motion, including the controlled stop that
-/// follows its end ([`StopRamp`]): at every point (every `dt_s`, and the
-/// end) the platform stays inside the frame and the tensions needed for
-/// M ẍ_d + G exist inside [f_min, f_max] (the QP is feasible and its optimum
-/// needs no clamping).
-pub fn check_feasible(robot: &Robot, traj: &Trajectory, dt_s: f64) -> Result<(), Infeasible> {
-    let fail = |t: f64, p: &Vector3<f64>, reason: String| Infeasible {
-        name: traj.name().to_string(),
-        t_s: t,
-        point_m: [p.x, p.y, p.z],
-        reason,
-    };
-    let mut solver = TensionSolver::new(robot.n_cables(), TensionSettings::from_robot(robot))
-        .map_err(|e| fail(0.0, &robot.home_m, format!("tension settings: {e}")))?;
-    let dt = if dt_s.is_finite() && dt_s > 0.0 {
-        dt_s
-    } else {
-        1e-3
-    };
-    let dur = traj.duration_s();
-    let tail = StopRamp::from(&traj.sample(dur), STOP_DECEL_MPS2);
-    let end = dur + tail.duration_s();
-    let steps = (end / dt).ceil() as usize;
-    for k in 0..=steps {
-        let t = (k as f64 * dt).min(end);
-        let r = if t <= dur {
-            traj.sample(t)
-        } else {
-            tail.sample(t - dur)
-        };
-        let p = r.position;
-        if !(p.iter().all(|x| x.is_finite()) && r.acceleration.iter().all(|x| x.is_finite())) {
-            return Err(fail(t, &p, "non-finite reference".into()));
-        }
-        if !robot.inside_frame(&p) {
-            return Err(fail(t, &p, "outside the frame".into()));
-        }
-        let j = structure_matrix(robot, &p);
-        let w = model_wrench(robot, &r.acceleration);
-        let sol = solver.solve(&j, &w);
-        if sol.status != TensionStatus::Optimal {
-            let f = &sol.tension_n[..sol.n_cables];
-            return Err(fail(
-                t,
-                &p,
-                format!(
-                    "no cable tensions in [{}, {}] N give the wrench ({:.2}, {:.2}, {:.2}) N (solver: {:?}, tensions {:.1?} N)",
-                    robot.f_min_n, robot.f_max_n, w.x, w.y, w.z, sol.status, f
-                ),
-            ));
-        }
-    }
-    Ok(())
-}
+mod check;
+pub use check::{check_feasible, Infeasible, CHECK_SAMPLES_PER_PIECE};
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn robot() -> Robot {
-        Robot::lab_default().unwrap_or_else(|e| panic!("{e}"))
-    }
-
-    /// Central differences of position and velocity must match the analytic
-    /// velocity and acceleration.
-    fn assert_derivatives_consistent(tr: &Trajectory) {
-        let h = 1e-5;
-        let n = 400;
-        for k in 1..n {
-            let t = tr.duration_s() * k as f64 / n as f64;
-            let (a, b, c) = (tr.sample(t - h), tr.sample(t), tr.sample(t + h));
-            let v_fd = (c.position - a.position) / (2.0 * h);
-            let a_fd = (c.velocity - a.velocity) / (2.0 * h);
-            assert!(
-                (v_fd - b.velocity).norm() < 1e-6,
-                "{} t={t}: v {v_fd} vs {}",
-                tr.name(),
-                b.velocity
-            );
-            assert!(
-                (a_fd - b.acceleration).norm() < 1e-4,
-                "{} t={t}: a {a_fd} vs {}",
-                tr.name(),
-                b.acceleration
-            );
-        }
-    }
-
-    #[test]
-    fn spiral_sim_follows_eq_32() {
-        let r = robot();
-        let tr = Trajectory::preset("spiral-sim", &r).unwrap_or_else(|e| panic!("{e}"));
-        let p = tr.sample(2.5).position - r.home_m;
-        // x = 10·2.5·cos(2.5π) = 0, y = 25 mm, z = 50 mm.
-        assert!((p - Vector3::new(0.0, 0.025, 0.05)).norm() < 1e-12, "{p}");
-        assert_eq!(tr.duration_s(), 10.0);
-        assert_derivatives_consistent(&tr);
-    }
-
-    #[test]
-    fn spiral_exp_follows_eq_35() {
-        let r = robot();
-        let tr = Trajectory::preset("spiral-exp", &r).unwrap_or_else(|e| panic!("{e}"));
-        let p = tr.sample(40.0).position - r.home_m;
-        // x = 0.5·40·cos(2π) = 20 mm, y = 0, z = 40 mm.
-        assert!((p - Vector3::new(0.020, 0.0, 0.040)).norm() < 1e-12, "{p}");
-        assert_eq!(tr.duration_s(), 200.0);
-        assert_derivatives_consistent(&tr);
-    }
-
-    #[test]
-    fn triangle_visits_the_vertices_at_rest_with_peak_speed_10_mm_s() {
-        let r = robot();
-        let tr = Trajectory::preset("triangle", &r).unwrap_or_else(|e| panic!("{e}"));
-        assert_derivatives_consistent(&tr);
-        let Path3::Legs(legs) = tr.path() else {
-            panic!("triangle is legs")
-        };
-        let verts = [
-            [0.0, 0.0, 0.0],
-            [-0.140, -0.080, 0.300],
-            [0.100, 0.150, 0.100],
-            [0.0, 0.0, 0.0],
-        ];
-        for (i, g) in legs.legs.iter().enumerate() {
-            let end = tr.sample(g.t0 + g.duration);
-            assert!((end.position - r.home_m - Vector3::from(verts[i + 1])).norm() < 1e-9);
-            assert!(end.velocity.norm() < 1e-12);
-            let mid = tr.sample(g.t0 + g.duration / 2.0);
-            assert!((mid.velocity.norm() - 0.010).abs() < 1e-12);
-        }
-        let mut vmax: f64 = 0.0;
-        let mut t = 0.0;
-        while t < tr.duration_s() {
-            vmax = vmax.max(tr.sample(t).velocity.norm());
-            t += 0.01;
-        }
-        assert!(vmax <= 0.010 + 1e-12);
-    }
-
-    #[test]
-    fn hold_stays_at_home() {
-        let r = robot();
-        let tr = Trajectory::preset("hold", &r).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(tr.sample(3.0), RefPoint::rest(r.home_m));
-    }
-
-    #[test]
-    fn short_leg_lowers_peak_speed_and_keeps_profile_smooth() {
-        let l = Legs::new(
-            vec![Vector3::zeros(), Vector3::new(0.005, 0.0, 0.0)],
-            0.010,
-            2.0,
-        );
-        let g = l.legs[0];
-        assert!((g.v_peak - 0.0025).abs() < 1e-12 && (g.duration - 4.0).abs() < 1e-12);
-        let end = l.sample(4.0);
-        assert!((end.position.x - 0.005).abs() < 1e-12);
-    }
-
-    #[test]
-    fn unknown_preset_names_the_choices() {
-        let e = Trajectory::from_arg("spiral", &robot())
-            .err()
-            .map(|e| e.reason);
-        assert!(e.map(|r| r.contains("spiral-sim")).unwrap_or(false));
-    }
-
-    #[test]
-    fn waypoint_file_errors_name_the_field() {
-        let dir = std::env::temp_dir().join(format!("taut-wp-{}", std::process::id()));
-        let _ = std::fs::create_dir_all(&dir);
-        let f = dir.join("bad.toml");
-        let _ = std::fs::write(&f, "waypoints_mm = [[0,0,0],[10,0,nan]]\n");
-        let e = Trajectory::load(&f, &robot()).err().map(|e| e.key);
-        assert_eq!(e.as_deref(), Some("waypoints_mm[1]"));
-        let _ = std::fs::write(&f, "waypoints_mm = [[0,0,0],[10,0,0]]\nspeed_mm_s = -1\n");
-        let e = Trajectory::load(&f, &robot()).err().map(|e| e.key);
-        assert_eq!(e.as_deref(), Some("speed_mm_s"));
-        let _ = std::fs::write(&f, "waypoints_mm = [[0,0,0],[50,0,0]]\n");
-        let ok = Trajectory::load(&f, &robot());
-        assert!(ok
-            .map(|t| (t.duration_s() - 7.0).abs() < 1e-9)
-            .unwrap_or(false));
-        let _ = std::fs::remove_dir_all(&dir);
-    }
-
-    #[test]
-    fn stop_ramp_brings_the_spiral_end_to_rest_smoothly() {
-        let r = robot();
-        let tr = Trajectory::preset("spiral-sim", &r).unwrap_or_else(|e| panic!("{e}"));
-        let end = tr.sample(tr.duration_s());
-        let stop = StopRamp::from(&end, STOP_DECEL_MPS2);
-        // Continuous position and velocity at the hand-over.
-        let s0 = stop.sample(0.0);
-        assert!((s0.position - end.position).norm() < 1e-12);
-        assert!((s0.velocity - end.velocity).norm() < 1e-12);
-        // T = π v / (2 a); distance v T / 2; peak deceleration a.
-        let v = end.velocity.norm();
-        assert!((stop.duration_s() - PI * v / 4.0).abs() < 1e-12);
-        let fin = stop.sample(stop.duration_s() + 1.0);
-        assert!(fin.velocity.norm() == 0.0 && fin.acceleration.norm() == 0.0);
-        assert!(((fin.position - end.position).norm() - v * stop.duration_s() / 2.0).abs() < 1e-9);
-        let mut peak: f64 = 0.0;
-        let h = 1e-6;
-        for i in 1..200 {
-            let tau = stop.duration_s() * i as f64 / 200.0;
-            let (a, b, c) = (stop.sample(tau - h), stop.sample(tau), stop.sample(tau + h));
-            assert!(((c.position - a.position) / (2.0 * h) - b.velocity).norm() < 1e-6);
-            assert!(((c.velocity - a.velocity) / (2.0 * h) - b.acceleration).norm() < 1e-4);
-            peak = peak.max(b.acceleration.norm());
-        }
-        assert!(
-            (peak - STOP_DECEL_MPS2).abs() < 0.01,
-            "peak deceleration {peak}"
-        );
-    }
-
-    #[test]
-    fn feasibility_covers_the_stop_after_a_path_that_ends_in_motion() {
-        // A straight run along +x at a constant 0.5 m/s (a spiral with ω = 0) that ends
-        // 50 mm short of the first statically infeasible point: the path fits, its
-        // controlled stop (~98 mm) does not, and the refusal must come after the end.
-        let r = robot();
-        let mut solver = TensionSolver::new(r.n_cables(), TensionSettings::from_robot(&r))
-            .unwrap_or_else(|e| panic!("{e}"));
-        let limit_m = (0..700)
-            .map(|mm| f64::from(mm) * 1e-3)
-            .find(|x| {
-                let p = r.home_m + Vector3::new(*x, 0.0, 0.0);
-                let sol = solver.solve(&structure_matrix(&r, &p), &r.gravity_load());
-                !r.inside_frame(&p) || sol.status != TensionStatus::Optimal
-            })
-            .unwrap_or(0.7);
-        let speed = 0.5;
-        let duration_s = (limit_m - 0.05) / speed;
-        let tr = Trajectory {
-            name: "run-out".into(),
-            home: r.home_m,
-            path: Path3::Spiral(Spiral {
-                a_mps: speed,
-                omega_rps: 0.0,
-                c_mps: 0.0,
-                duration_s,
-            }),
-        };
-        assert!(
-            (tr.sample(duration_s).velocity.x - speed).abs() < 1e-12,
-            "ends moving"
-        );
-        let e = check_feasible(&r, &tr, 0.001).err();
-        let e = e.unwrap_or_else(|| panic!("the stop beyond the workspace must be refused"));
-        assert!(e.t_s > duration_s, "{e}");
-    }
-
-    #[test]
-    fn stop_ramp_from_rest_is_an_immediate_hold() {
-        let p = Vector3::new(0.1, 0.2, 0.3);
-        let s = StopRamp::from(&RefPoint::rest(p), STOP_DECEL_MPS2);
-        assert_eq!(s.duration_s(), 0.0);
-        assert_eq!(s.sample(0.5), RefPoint::rest(p));
-    }
-
-    #[test]
-    fn paper_paths_are_feasible() {
-        let r = robot();
-        for name in ["spiral-sim", "spiral-exp", "triangle", "hold"] {
-            let tr = Trajectory::preset(name, &r).unwrap_or_else(|e| panic!("{e}"));
-            let res = check_feasible(&r, &tr, 0.01);
-            assert!(res.is_ok(), "{name}: {res:?}");
-        }
-    }
-
-    #[test]
-    fn path_leaving_the_frame_is_refused_with_the_first_offending_point() {
-        let r = robot();
-        let tr = Trajectory {
-            name: "too-high".into(),
-            home: r.home_m,
-            path: Path3::Legs(Legs::new(
-                vec![Vector3::zeros(), Vector3::new(0.0, 0.0, 0.9)],
-                0.1,
-                1.0,
-            )),
-        };
-        let e = check_feasible(&r, &tr, 0.01).err();
-        let e = e.unwrap_or_else(|| panic!("must be refused"));
-        // The frame top is at 1200 mm, home at 450 mm: the first point out is near 750 mm up,
-        // or earlier if the tensions run out first.
-        assert!(e.point_m[2] <= 1.2 + 1e-9 && e.point_m[2] > 0.9, "{e}");
-        assert!(e.to_string().contains("too-high"));
-    }
-}
+mod tests;

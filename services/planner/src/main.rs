@@ -31,7 +31,7 @@ fn main() -> Result<()> {
     let traj = Trajectory::from_arg(&args.trajectory, &robot).context("loading the trajectory")?;
     let dt_s = args.common.dt_s();
     check_feasible(&robot, &traj, dt_s).context("refusing the trajectory before any motion")?;
-    let mut stage = PlannerStage::new(traj, dt_s);
+    let mut stage = PlannerStage::new(traj, robot, dt_s);
 
     let node = NodeBuilder::new("planner")
         .create()

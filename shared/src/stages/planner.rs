@@ -14,10 +14,23 @@
 //!   re-arm keeps it there: nothing moves again until a new trajectory is started.
 //! - A planner that starts while the set is already armed (a restart; the Arm is
 //!   history) holds where the platform is: it never starts the path again from t = 0.
+//! - The reference never steps (FAULTS 23). The trajectory already starts where the
+//!   platform starts (home; [`Trajectory::starting_at`]). Should the platform be
+//!   elsewhere at the Arm (more than [`REPLAN_TOLERANCE_M`] from the reference's
+//!   start, by the last pose), the approach is planned again from that pose, at the same
+//!   safe speed, and checked; an approach that is not feasible latches a fault and
+//!   holds where the platform is.
 
-use crate::msg::{Command, NodeState, PlanPhase, Pose, PoseStatus, Reference};
+use crate::msg::{Command, FaultKind, NodeState, PlanPhase, Pose, PoseStatus, Reference};
+use crate::robot::Robot;
 use crate::stage::{Context, Order, Stage, StageError};
-use crate::trajectory::{RefPoint, StopRamp, Trajectory, STOP_DECEL_MPS2};
+use crate::trajectory::{check_feasible, RefPoint, StopRamp, Trajectory, STOP_DECEL_MPS2};
+use nalgebra::Vector3;
+
+/// A platform farther than this from the reference's start at the Arm gets a fresh
+/// approach from where it is, m: 5 mm is 25 times the lab camera's noise, and more
+/// than the platform moves while the set waits for the Arm.
+pub const REPLAN_TOLERANCE_M: f64 = 0.005;
 
 /// Where the plan is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,7 +47,10 @@ enum Phase {
 #[derive(Debug)]
 pub struct PlannerStage {
     traj: Trajectory,
+    robot: Robot,
     dt_s: f64,
+    /// The last valid measured position, m.
+    last_pose: Option<Vector3<f64>>,
     end_ramp: StopRamp,
     phase: Phase,
     last_sent: Option<u64>,
@@ -43,12 +59,14 @@ pub struct PlannerStage {
 }
 
 impl PlannerStage {
-    /// A planner for `traj` (already checked feasible) at period `dt_s`.
-    pub fn new(traj: Trajectory, dt_s: f64) -> Self {
+    /// A planner for `traj` (already checked feasible on `robot`) at period `dt_s`.
+    pub fn new(traj: Trajectory, robot: Robot, dt_s: f64) -> Self {
         let end_ramp = StopRamp::from(&traj.sample(traj.duration_s()), STOP_DECEL_MPS2);
         Self {
             traj,
+            robot,
             dt_s,
+            last_pose: None,
             end_ramp,
             phase: Phase::Waiting,
             last_sent: None,
@@ -112,6 +130,34 @@ impl PlannerStage {
         }
     }
 
+    /// At the Arm: a platform away from the reference's start gets an approach from
+    /// where it is (checked), else a latched fault and a hold where it is.
+    fn approach_from_pose(&mut self, k: u64, cx: &mut Context<Reference>) {
+        let Some(p) = self.last_pose else { return };
+        if (p - self.traj.sample(0.0).position).norm() <= REPLAN_TOLERANCE_M {
+            return;
+        }
+        let t = self.traj.clone().starting_at(p);
+        match check_feasible(&self.robot, &t, self.dt_s) {
+            Ok(()) => {
+                eprintln!(
+                    "planner: the platform is {:.1} mm from the path's start at the Arm: \
+                     approaching it first ({:.1} s)",
+                    (p - self.traj.sample(0.0).position).norm() * 1e3,
+                    t.approach_s()
+                );
+                self.end_ramp = StopRamp::from(&t.sample(t.duration_s()), STOP_DECEL_MPS2);
+                self.traj = t;
+            }
+            Err(e) => {
+                eprintln!("planner: cannot approach the path's start from the platform: {e}");
+                let ramp = StopRamp::from(&RefPoint::rest(p), STOP_DECEL_MPS2);
+                self.phase = Phase::Stopped { k, ramp, t_s: 0.0 };
+                cx.latch_fault(FaultKind::StageError, 0.0);
+            }
+        }
+    }
+
     /// The first tick not yet published.
     fn next(&self) -> u64 {
         self.last_sent.map_or(0, |s| s + 1)
@@ -130,6 +176,11 @@ impl Stage for PlannerStage {
         }
         if p.status() == Ok(PoseStatus::Lost) {
             self.stop(k + 1); // lost tracking: controlled stop (FAULTS 8)
+        } else if p.status() == Ok(PoseStatus::Valid) {
+            let pos: Vector3<f64> = p.position_m.into();
+            if pos.iter().all(|x| x.is_finite()) {
+                self.last_pose = Some(pos);
+            }
         }
         let first = self.last_sent.map_or(k, |s| (s + 1).max(k));
         for tick in first..=k + 1 {
@@ -146,16 +197,16 @@ impl Stage for PlannerStage {
         Ok(())
     }
 
-    fn on_command(&mut self, o: &Order, _cx: &mut Context<Reference>) -> Result<(), StageError> {
+    fn on_command(&mut self, o: &Order, cx: &mut Context<Reference>) -> Result<(), StageError> {
         let next = self.next();
         match o.command {
             Command::Arm if o.history => self.adopt = true,
             // The start tick is the operator's (the sim moves from that tick on too); an
             // Arm that comes late starts at the next tick.
             Command::Arm if self.phase == Phase::Waiting => {
-                self.phase = Phase::Armed {
-                    k0: o.at_tick.max(next),
-                }
+                let k0 = o.at_tick.max(next);
+                self.phase = Phase::Armed { k0 };
+                self.approach_from_pose(k0, cx);
             }
             Command::Stop | Command::Fault => self.stop(o.at_tick.max(next)),
             _ => {}
@@ -179,12 +230,14 @@ mod tests {
         let robot = Robot::lab_default().map_err(|e| StageError::Failed(e.to_string()))?;
         let traj = Trajectory::preset("spiral-sim", &robot)
             .map_err(|e| StageError::Failed(e.to_string()))?;
-        Harness::new(PlannerStage::new(traj, 0.001))
+        Harness::new(PlannerStage::new(traj, robot, 0.001))
     }
 
+    /// A pose of tick `k` at the lab robot's home (where the trajectories start).
     fn pose(k: u64, status: PoseStatus) -> Pose {
         let mut p = Pose {
             status: status.wire(),
+            position_m: [0.0, 0.0, 0.45],
             ..Pose::default()
         };
         p.header.tick = k;
@@ -276,6 +329,53 @@ mod tests {
         h.command(Command::Fault, Slot::A, 0);
         let out = run(&mut h, 100..101)?;
         assert_eq!(out[0].phase(), Ok(PlanPhase::Stopped));
+        Ok(())
+    }
+
+    #[test]
+    fn a_platform_away_from_the_start_at_the_arm_is_approached_without_a_step(
+    ) -> Result<(), StageError> {
+        let mut h = planner()?;
+        let start: nalgebra::Vector3<f64> = h.stage.traj.sample(0.0).position;
+        let away = start + nalgebra::Vector3::new(0.05, 0.0, 0.0);
+        let mut p = pose(0, PoseStatus::Valid);
+        p.position_m = away.into();
+        h.step(p, 0, 0)?;
+        h.command(Command::Arm, Slot::A, 2);
+        let mut out = Vec::new();
+        for k in 1..4000 {
+            let mut p = pose(k, PoseStatus::Valid);
+            p.position_m = away.into();
+            out.extend(h.step(p, k, 0)?);
+        }
+        let ta = h.stage.traj.approach_s();
+        let running: Vec<&Reference> = out
+            .iter()
+            .filter(|r| r.phase() == Ok(PlanPhase::Running) && r.t_traj_s <= ta)
+            .collect();
+        let first = running.first().map(|r| nalgebra::Vector3::from(r.position_m));
+        assert!(first.is_some_and(|f| (f - away).norm() < 1e-9), "{first:?}");
+        for w in running.windows(2) {
+            let d = (nalgebra::Vector3::from(w[1].position_m)
+                - nalgebra::Vector3::from(w[0].position_m))
+            .norm();
+            assert!(d <= crate::trajectory::APPROACH_SPEED_MPS * 0.001 + 1e-12, "step {d}");
+        }
+        assert!(ta > 2.0 && running.len() > 2000, "approach of {ta} s");
+        Ok(())
+    }
+
+    #[test]
+    fn a_platform_at_the_start_keeps_the_planned_trajectory() -> Result<(), StageError> {
+        let mut h = planner()?;
+        let before = h.stage.traj.clone();
+        let mut p = pose(0, PoseStatus::Valid);
+        p.position_m = (before.sample(0.0).position + nalgebra::Vector3::new(0.001, 0.0, 0.0))
+            .into();
+        h.step(p, 0, 0)?;
+        h.command(Command::Arm, Slot::A, 2);
+        run(&mut h, 1..10)?;
+        assert_eq!(h.stage.traj, before);
         Ok(())
     }
 }
