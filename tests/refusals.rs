@@ -4,7 +4,6 @@
 //! published. None of these starts a process set, so none takes the heavy lock.
 
 use std::time::Duration;
-use taut::robot::Robot;
 use taut::topics;
 use taut_tests::{
     launch_file, repo_file, run_taut, unique_prefix, up_args, wait_prefix_gone, Observer, Scratch,
@@ -16,10 +15,6 @@ fn shipped_launch() -> String {
 
 fn fixture(name: &str) -> String {
     taut_tests::fixture(&format!("up/{name}"))
-}
-
-fn lab() -> Result<Robot, String> {
-    Robot::lab_default().map_err(|e| e.to_string())
 }
 
 /// Starts `taut up ARGS` with an observer subscribed to `camera` and `pose` first;
@@ -189,32 +184,24 @@ fn bad_launch_files_are_refused_with_a_clear_error_and_start_nothing() -> Result
 }
 
 /// Contract: bad run arguments are refused before any motion, naming the cause:
-/// an unknown law; a trajectory whose waypoints leave the frame (the message
-/// names the first offending point and its time); a gains file with a negative
+/// an unknown law; a trajectory whose waypoints leave the workspace (the message
+/// names the first offending point and its time, and whether it is on the approach); a gains file with a negative
 /// gain (file and key named). Nothing starts. A regression: a bad law falling
 /// back to a default, a path checked only once the robot moves, a negative gain
 /// accepted.
 #[test]
 fn bad_run_arguments_are_refused_before_any_motion() -> Result<(), String> {
     assert_refused("badlaw", &["--law", "smc-xt"], &["--law", "smc-xt"])?;
-    // First waypoint 900 mm above home: the very first point is out, at t = 0.
-    let robot = lab()?;
-    let h = robot.home_m * 1e3;
-    let point = format!(
-        "t = 0.000 s, point ({:.1}, {:.1}, {:.1}) mm",
-        h.x,
-        h.y,
-        h.z + 900.0
-    );
+    // First waypoint 900 mm above home: the approach to it from home (FAULTS 23) leaves
+    // the workspace on its way up, and the refusal says it is on the approach.
     let start = fixture("out_of_frame_start.toml");
     assert_refused(
         "trajstart",
         &["--trajectory", &start],
         &[
             "refusing to start",
-            "infeasible",
-            &point,
-            "outside the frame",
+            "infeasible at t = ",
+            "on the approach from where the platform starts to the first waypoint",
         ],
     )?;
     // Climbing out of the frame part-way along the leg: refused, at a later time.

@@ -134,6 +134,28 @@ impl Checker<'_> {
         Ok(())
     }
 
+    /// Finite and within `lo..=hi`; the error gives the range in `unit` and `why` it is
+    /// the range, numbers written for people.
+    pub fn within(
+        &self,
+        key: &str,
+        v: f64,
+        lo: f64,
+        hi: f64,
+        unit: &str,
+        why: &str,
+    ) -> Result<f64, ConfigError> {
+        self.finite(key, v)?;
+        if (lo..=hi).contains(&v) {
+            return Ok(v);
+        }
+        let n = crate::service::human_number;
+        Err(self.err(
+            key,
+            format!("must be from {} to {} {unit} ({why}), got {}", n(lo), n(hi), n(v)),
+        ))
+    }
+
     /// A free-form failure.
     pub fn fail<T>(&self, key: &str, reason: impl Into<String>) -> Result<T, ConfigError> {
         Err(self.err(key, reason.into()))

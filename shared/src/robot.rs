@@ -6,6 +6,7 @@
 
 use crate::config::{load_toml, parse_toml, Checker, ConfigError};
 use crate::msg::MAX_CABLES;
+use crate::service::human_number;
 use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::Path;
@@ -170,6 +171,60 @@ impl LoadCell {
     }
 }
 
+/// The platform's attachment points lie within this share of the frame's smallest
+/// side from its centre: a platform larger than that leaves no workspace.
+pub const MAX_PLATFORM_SHARE: f64 = 0.25;
+
+/// One cable: finite anchor inside the frame box (pulleys sit on the frame), a name that
+/// is not empty and not taken by an earlier cable, an attachment on the platform.
+fn check_cable(
+    c: &Checker,
+    i: usize,
+    cab: &CableFile,
+    f: &RobotFile,
+    platform_mm: f64,
+) -> Result<(), ConfigError> {
+    let key = |k: &str| format!("cable[{i}].{k}");
+    if cab.name.trim().is_empty() {
+        return c.fail(&key("name"), "must not be empty (plots and logs name cables)");
+    }
+    if let Some(j) = f.cable[..i].iter().position(|o| o.name == cab.name) {
+        return c.fail(
+            &key("name"),
+            format!("`{}` is already cable[{j}]'s name; names must be unique", cab.name),
+        );
+    }
+    c.finite_all(&key("anchor_mm"), &cab.anchor_mm)?;
+    c.finite_all(&key("attach_mm"), &cab.attach_mm)?;
+    let (lo, hi) = (f.frame.min_mm, f.frame.max_mm);
+    if let Some(a) = (0..3).find(|&a| cab.anchor_mm[a] < lo[a] || cab.anchor_mm[a] > hi[a]) {
+        return c.fail(
+            &key("anchor_mm"),
+            format!(
+                "{} mm on axis {} lies outside the frame ({} .. {} mm): pulleys sit on the frame",
+                human_number(cab.anchor_mm[a]),
+                ["x", "y", "z"][a],
+                human_number(lo[a]),
+                human_number(hi[a])
+            ),
+        );
+    }
+    let r = v3_mm(cab.attach_mm).norm() * 1e3;
+    if r > platform_mm {
+        return c.fail(
+            &key("attach_mm"),
+            format!(
+                "{} mm from the platform's centre; at most {} mm ({} of the frame's smallest \
+                 side): a larger platform leaves no workspace",
+                human_number((r * 10.0).round() / 10.0),
+                human_number(platform_mm),
+                MAX_PLATFORM_SHARE
+            ),
+        );
+    }
+    Ok(())
+}
+
 fn v3_mm(a: [f64; 3]) -> Vector3<f64> {
     Vector3::new(a[0], a[1], a[2]) * 1e-3
 }
@@ -195,17 +250,18 @@ impl Robot {
     /// Validates a parsed file.
     pub fn from_file(f: RobotFile, file: &str) -> Result<Self, ConfigError> {
         let c = Checker { file };
-        c.positive("mass_kg", f.mass_kg)?;
-        c.positive("gravity_mps2", f.gravity_mps2)?;
-        c.positive("f_min_n", f.f_min_n)?;
-        c.positive("f_max_n", f.f_max_n)?;
+        c.within("mass_kg", f.mass_kg, 1e-3, 1000.0, "kg", "a platform, from a gram to a tonne")?;
+        c.within("gravity_mps2", f.gravity_mps2, 0.1, 30.0, "m/s²", "Earth's is 9.81")?;
+        c.within("f_min_n", f.f_min_n, 1e-3, 1e5, "N", "> 0: a cable must never go slack")?;
+        c.within("f_max_n", f.f_max_n, 1e-3, 1e5, "N", "100 kN is a crane's cable")?;
         c.finite("f_ref_n", f.f_ref_n)?;
         if f.f_min_n >= f.f_max_n {
             return c.fail(
                 "f_min_n",
                 format!(
                     "must be below f_max_n ({} N), got {} N",
-                    f.f_max_n, f.f_min_n
+                    human_number(f.f_max_n),
+                    human_number(f.f_min_n)
                 ),
             );
         }
@@ -214,7 +270,9 @@ impl Robot {
                 "f_ref_n",
                 format!(
                     "must lie in [f_min_n, f_max_n] = [{}, {}] N, got {} N",
-                    f.f_min_n, f.f_max_n, f.f_ref_n
+                    human_number(f.f_min_n),
+                    human_number(f.f_max_n),
+                    human_number(f.f_ref_n)
                 ),
             );
         }
@@ -222,9 +280,18 @@ impl Robot {
         c.finite_all("frame.min_mm", &f.frame.min_mm)?;
         c.finite_all("frame.max_mm", &f.frame.max_mm)?;
         for i in 0..3 {
-            if f.frame.min_mm[i] >= f.frame.max_mm[i] {
+            let side = f.frame.max_mm[i] - f.frame.min_mm[i];
+            if !(side > 0.0) {
                 return c.fail("frame.max_mm", format!("axis {i}: max must exceed min"));
             }
+            c.within(
+                &format!("frame.max_mm[{i}]"),
+                side,
+                10.0,
+                1e5,
+                "mm from frame.min_mm",
+                "a frame side, from a centimetre to 100 m",
+            )?;
         }
         let (lo, hi, home) = (
             v3_mm(f.frame.min_mm),
@@ -254,9 +321,12 @@ impl Robot {
             );
         }
         let mut load_cells = Vec::with_capacity(n);
+        let platform_mm = (0..3)
+            .map(|i| f.frame.max_mm[i] - f.frame.min_mm[i])
+            .fold(f64::INFINITY, f64::min)
+            * MAX_PLATFORM_SHARE;
         for (i, cab) in f.cable.iter().enumerate() {
-            c.finite_all(&format!("cable[{i}].anchor_mm"), &cab.anchor_mm)?;
-            c.finite_all(&format!("cable[{i}].attach_mm"), &cab.attach_mm)?;
+            check_cable(&c, i, cab, &f, platform_mm)?;
             load_cells.push(match &cab.load_cell {
                 Some(l) => Some(LoadCell::from_file(
                     &c,
@@ -278,10 +348,14 @@ impl Robot {
             }
         }
         let d = &f.drive;
-        c.positive("drive.bandwidth_hz", d.bandwidth_hz)?;
-        c.positive("drive.cable_stiffness_n_per_m", d.cable_stiffness_n_per_m)?;
-        c.non_negative("drive.cable_damping_ns_per_m", d.cable_damping_ns_per_m)?;
-        c.positive("drive.max_speed_mps", d.max_speed_mps)?;
+        c.within("drive.bandwidth_hz", d.bandwidth_hz, 0.1, 1000.0, "Hz",
+            "a servo's tension loop; the simulated drive is integrated at 10 kHz")?;
+        c.within("drive.cable_stiffness_n_per_m", d.cable_stiffness_n_per_m, 1.0, 1e7, "N/m",
+            "from a bungee to a steel rod")?;
+        c.within("drive.cable_damping_ns_per_m", d.cable_damping_ns_per_m, 0.0, 1e4, "N·s/m",
+            "a cable's own damping")?;
+        c.within("drive.max_speed_mps", d.max_speed_mps, 1e-3, 10.0, "m/s",
+            "a winch's pay-out speed")?;
         Ok(Robot {
             name: f.name,
             mass_kg: f.mass_kg,
@@ -476,5 +550,32 @@ mod tests {
         assert!(e
             .map(|e| e.reason.contains("outside the frame"))
             .unwrap_or(false));
+    }
+
+    #[test]
+    fn every_number_has_a_physical_bound_named_in_the_error() {
+        let cases: [(&str, &str, &str, &str); 9] = [
+            ("anchor_mm = [562.9, 325.0, 0.0]", "anchor_mm = [900.0, 325.0, 0.0]",
+                "cable[0].anchor_mm", "outside the frame"),
+            ("anchor_mm = [0.0, -650.0, 0.0]", "anchor_mm = [0.0, -1e308, 0.0]",
+                "cable[2].anchor_mm", "-1e308 mm on axis y"),
+            ("attach_mm = [0.0, -60.0, -30.0]", "attach_mm = [0.0, -5000.0, -30.0]",
+                "cable[2].attach_mm", "a larger platform leaves no workspace"),
+            ("name = \"lower-2\"", "name = \"lower-1\"", "cable[1].name", "unique"),
+            ("f_max_n = 150.0 ", "f_max_n = 1e308 ", "f_max_n", "got 1e308"),
+            ("bandwidth_hz = 40.0 ", "bandwidth_hz = 1e9 ", "drive.bandwidth_hz", "from 0.1 to 1000 Hz"),
+            ("mass_kg = 1.0 ", "mass_kg = 1e308 ", "mass_kg", "a gram to a tonne"),
+            ("max_speed_mps = 0.5 ", "max_speed_mps = 1e9 ", "drive.max_speed_mps", "got 1e9"),
+            ("cable_stiffness_n_per_m = 20000.0", "cable_stiffness_n_per_m = 1e12", "drive.cable_stiffness_n_per_m", "steel rod"),
+        ];
+        for (old, new, key, words) in cases {
+            assert!(LAB_6C3D.contains(old), "{old}");
+            let e = with(|t| t.replacen(old, new, 1))
+                .err()
+                .unwrap_or_else(|| panic!("{new}: accepted"));
+            assert_eq!(e.key, key, "{e}");
+            assert!(e.reason.contains(words), "{new}: {e}");
+            assert!(e.to_string().len() < 300, "a number not written for people: {e}");
+        }
     }
 }

@@ -251,9 +251,9 @@ impl Trajectory {
             }
         }
         let v_max = robot.drive.max_speed_mps * 1e3;
-        in_range(&c, "speed_mm_s", w.speed_mm_s, MIN_SPEED_MM_S, v_max, "mm/s",
+        c.within("speed_mm_s", w.speed_mm_s, MIN_SPEED_MM_S, v_max, "mm/s",
             "from the slowest taut runs to the drives' cable speed (drive.max_speed_mps)")?;
-        in_range(&c, "ramp_s", w.ramp_s, MIN_RAMP_S, MAX_RAMP_S, "s",
+        c.within("ramp_s", w.ramp_s, MIN_RAMP_S, MAX_RAMP_S, "s",
             "a shorter ramp is an acceleration step, a longer one never reaches its speed")?;
         let pts = w
             .waypoints_mm
@@ -478,30 +478,6 @@ struct Piece {
     marks: Vec<f64>,
     /// Part of the approach to the first point.
     approach: bool,
-}
-
-/// `v` must be finite and within `lo..=hi` (`unit`); the error gives the range and why.
-fn in_range(
-    c: &Checker,
-    key: &str,
-    v: f64,
-    lo: f64,
-    hi: f64,
-    unit: &str,
-    why: &str,
-) -> Result<f64, ConfigError> {
-    if v.is_finite() && (lo..=hi).contains(&v) {
-        return Ok(v);
-    }
-    c.fail(
-        key,
-        format!(
-            "must be from {} to {} {unit} ({why}), got {}",
-            human_number(lo),
-            human_number(hi),
-            human_number(v)
-        ),
-    )
 }
 
 /// Distance, speed and acceleration along one leg at local time τ.
