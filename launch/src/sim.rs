@@ -105,11 +105,23 @@ pub fn run_sim(a: SimArgs) -> Result<()> {
         reports.push(run(&robot, setup)?);
     }
     if a.json {
-        print_json(&a, &robot, &world, &reports, &setups)
+        print_json(&a, &robot, &world, &reports, &setups)?;
     } else {
         print_table(&robot, &a, &world, rate, &trajectory, &reports);
-        Ok(())
     }
+    // A run the process set would have stopped on a latched fault ends non-zero here
+    // too (FAULTS 21), after its figures (which cover the part that ran).
+    let faulted: Vec<String> = reports
+        .iter()
+        .filter_map(|r| r.fault.as_ref().map(|f| format!("{}: {f}", r.law)))
+        .collect();
+    if !faulted.is_empty() {
+        anyhow::bail!(
+            "the run latched a fault and stopped: {}",
+            faulted.join("; ")
+        );
+    }
+    Ok(())
 }
 
 /// Every law's gains fitted to the loop and checked before anything runs.
@@ -201,6 +213,11 @@ fn print_table(
         a.gains,
         robot.name
     );
+    for r in reports {
+        if let Some(f) = &r.fault {
+            println!("FAULT          {}: {f}; the run stopped there", r.law);
+        }
+    }
     println!(
         "            RMSE vs measured (mm)   RMSE vs truth (mm)      setpoint (N)    measured (N)   \
          Δf rms  fallbacks"

@@ -17,7 +17,9 @@
 use crate::control::{Controller, Gains, LawInput, LawKind, VelocitySource};
 use crate::drive::{DriveLimiter, DriveSettings};
 use crate::kinematics::{fill_structure_matrix, structure_matrix};
-use crate::msg::{LawState, TensionSetpoint, TensionStatus, MAX_CABLES};
+use crate::msg::{FaultKind, LawState, TensionSetpoint, TensionStatus, MAX_CABLES};
+use crate::stages::driveio::LIMIT_TICKS;
+use crate::stages::tension::SaturationWatch;
 use crate::plant::{Plant, PlantParams, World};
 use crate::robot::Robot;
 use crate::tension::{TensionError, TensionSettings, TensionSolver};
@@ -128,6 +130,74 @@ pub struct RunReport {
     /// Tension solve time over the run, µs.
     pub solve_time_us_p50: f64,
     pub solve_time_us_p99: f64,
+    /// The fault that ended the run early, as the process set would latch it: too many
+    /// saturated or infeasible ticks (tension's rule), or a measured tension outside
+    /// [f_min, f_max] for several ticks (driveio's rule). `None`: a clean run.
+    pub fault: Option<SimFault>,
+}
+
+/// A fault the single-process loop latched (FAULTS 21): the run stops there, and the
+/// figures cover the part that ran.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimFault {
+    /// Which process of the set latches it: `tension` or `driveio`.
+    pub node: String,
+    /// The tick and simulated time of the latch.
+    pub tick: u64,
+    pub t_s: f64,
+    /// What latched, in a person's words.
+    pub reason: String,
+}
+
+impl std::fmt::Display for SimFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "`{}` would latch a fault at tick {} (t = {:.3} s): {}",
+            self.node, self.tick, self.t_s, self.reason
+        )
+    }
+}
+
+/// The process set's latching rules, applied per tick.
+struct FaultWatch {
+    saturation: SaturationWatch,
+    out_of_limits: u64,
+    limits: (f64, f64),
+}
+
+impl FaultWatch {
+    fn new(robot: &Robot, rate_hz: f64) -> Self {
+        Self {
+            saturation: SaturationWatch::new(rate_hz),
+            out_of_limits: 0,
+            limits: (robot.f_min_n, robot.f_max_n),
+        }
+    }
+
+    fn on(&mut self, k: u64, dt: f64, status: TensionStatus, measured: &[f64]) -> Option<SimFault> {
+        let fault = |node: &str, kind: FaultKind, value: f64| SimFault {
+            node: node.into(),
+            tick: k,
+            t_s: k as f64 * dt,
+            reason: kind.describe(value),
+        };
+        if self.saturation.on(k, status) {
+            return Some(fault("tension", FaultKind::Saturation, self.saturation.share_pct()));
+        }
+        let (lo, hi) = self.limits;
+        match measured.iter().copied().find(|t| !(lo..=hi).contains(t)) {
+            Some(t) => {
+                self.out_of_limits += 1;
+                (self.out_of_limits >= LIMIT_TICKS)
+                    .then(|| fault("driveio", FaultKind::TensionLimit, t))
+            }
+            None => {
+                self.out_of_limits = 0;
+                None
+            }
+        }
+    }
 }
 
 /// Runs the closed loop for the trajectory's duration.
@@ -148,6 +218,9 @@ pub fn run(robot: &Robot, setup: &RunSetup) -> Result<RunReport, TensionError> {
     let mut j = Matrix3xX::zeros(n);
     let ticks = (trajectory.duration_s() / dt).round() as u64;
     let mut acc = Accum::new();
+    let mut watch = FaultWatch::new(robot, setup.rate_hz);
+    let mut fault = None;
+    let mut ran = 0;
     let mut sp = TensionSetpoint {
         n_cables: n as u32,
         ..TensionSetpoint::default()
@@ -177,6 +250,11 @@ pub fn run(robot: &Robot, setup: &RunSetup) -> Result<RunReport, TensionError> {
             plant.measured_tensions_n(),
         );
         acc.status(sol.status, sol.residual_n, sol.solve_time_us);
+        ran = k + 1;
+        fault = watch.on(k, dt, sol.status, plant.measured_tensions_n());
+        if fault.is_some() {
+            break; // the set stops motion here: the figures cover what ran
+        }
         sp.header.tick = k;
         sp.tension_n[..n].copy_from_slice(f);
         // A finite setpoint of the robot's cable count is never refused; were it,
@@ -186,7 +264,9 @@ pub fn run(robot: &Robot, setup: &RunSetup) -> Result<RunReport, TensionError> {
         }
         plant.step(drives.output(), dt);
     }
-    Ok(acc.report(setup, ticks + 1, dt))
+    let mut report = acc.report(setup, ran, dt);
+    report.fault = fault;
+    Ok(report)
 }
 
 /// driveio's limiter as driveio builds it (holding gravity at `start` with the model's
@@ -324,6 +404,7 @@ impl Accum {
             setpoint_step_rms_n: (self.step_sq / self.step_count.max(1.0)).sqrt(),
             solve_time_us_p50: pct(0.5),
             solve_time_us_p99: pct(0.99),
+            fault: None,
         }
     }
 }

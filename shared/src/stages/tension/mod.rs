@@ -39,9 +39,10 @@ pub enum TensionIn {
     Pose(Pose),
 }
 
-/// Counts saturated or infeasible ticks over a sliding window of ticks.
+/// Counts saturated or infeasible ticks over a sliding window of ticks (the rule behind
+/// the `Saturation` fault; `taut sim` applies the same one).
 #[derive(Debug, Clone, Copy)]
-struct SaturationWatch {
+pub struct SaturationWatch {
     window: u64,
     limit: u64,
     start: u64,
@@ -49,7 +50,8 @@ struct SaturationWatch {
 }
 
 impl SaturationWatch {
-    fn new(rate_hz: f64) -> Self {
+    /// A watch at `rate_hz` ([`SATURATION_WINDOW_S`], [`saturation_latch_ticks`]).
+    pub fn new(rate_hz: f64) -> Self {
         Self {
             window: ticks_for(SATURATION_WINDOW_S, rate_hz),
             limit: saturation_latch_ticks(rate_hz),
@@ -59,7 +61,7 @@ impl SaturationWatch {
     }
 
     /// Takes the status of tick `k`; true when the window holds too many bad ticks.
-    fn on(&mut self, k: u64, status: TensionStatus) -> bool {
+    pub fn on(&mut self, k: u64, status: TensionStatus) -> bool {
         if k >= self.start + self.window {
             self.start = k;
             self.count = 0;
@@ -71,7 +73,7 @@ impl SaturationWatch {
     }
 
     /// The share of bad ticks in the window so far, %.
-    fn share_pct(&self) -> f64 {
+    pub fn share_pct(&self) -> f64 {
         100.0 * self.count as f64 / self.window.max(1) as f64
     }
 }
