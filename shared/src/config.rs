@@ -36,19 +36,28 @@ pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
     parse_toml(&file, &text)
 }
 
-/// Parses TOML text; `file` names the source in errors.
+/// Parses TOML text; `file` names the source in errors. The key of a type error is
+/// its full path (`cable[2].anchor_mm`), found by `serde_path_to_error`.
 pub fn parse_toml<T: DeserializeOwned>(file: &str, text: &str) -> Result<T, ConfigError> {
-    toml::from_str(text).map_err(|e| toml_error(file, text, &e))
+    let de = toml::Deserializer::parse(text).map_err(|e| toml_error(file, text, &e, None))?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        toml_error(file, text, e.inner(), Some(&path))
+    })
 }
 
-fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> ConfigError {
+/// `path` is where serde was when the error came (`.` at the top level; `None`: the
+/// text is not TOML).
+fn toml_error(file: &str, text: &str, e: &toml::de::Error, path: Option<&str>) -> ConfigError {
     let msg = e.message().trim().to_string();
-    // serde names the key in backticks: "unknown field `foo`", "missing field `bar`".
-    let key = msg
-        .split('`')
-        .nth(1)
-        .map(str::to_string)
-        .unwrap_or_else(|| "<syntax>".to_string());
+    // serde names a key or a value in backticks ("unknown field `foo`", "missing field
+    // `bar`", "unknown variant `volt`"): that word is the key, as it always was. Any
+    // other error (a wrong type) is about the value at `path`.
+    let key = match (path, msg.split('`').nth(1)) {
+        (None, _) => "<syntax>".to_string(),
+        (Some(_), Some(k)) => k.to_string(),
+        (Some(p), None) => p.to_string(),
+    };
     let line = e
         .span()
         .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
@@ -189,6 +198,37 @@ mod tests {
             .err()
             .map(|e| e.key);
         assert_eq!(e.as_deref(), Some("name"));
+    }
+
+    #[derive(Debug, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Nested {
+        demo: Demo,
+        items: Vec<Demo>,
+    }
+
+    #[test]
+    fn a_type_error_names_the_key_path_not_syntax() {
+        let e = parse_toml::<Demo>("demo.toml", "rate_hz = \"fast\"\nname = \"x\"\n").err();
+        let e = e.map(|e| (e.file, e.key, e.reason));
+        assert_eq!(
+            e.as_ref().map(|e| (e.0.as_str(), e.1.as_str())),
+            Some(("demo.toml:1", "rate_hz")),
+            "{e:?}"
+        );
+        let text = "[demo]\nrate_hz = 1.0\nname = \"x\"\n[[items]]\nrate_hz = 1.0\nname = \"a\"\n\
+                    [[items]]\nrate_hz = [1]\nname = \"b\"\n";
+        let e = parse_toml::<Nested>("n.toml", text).err().map(|e| e.key);
+        assert_eq!(e.as_deref(), Some("items[1].rate_hz"));
+        let text = "items = []\n[demo]\nrate_hz = 1.0\nname = \"x\"\nnmae = 2\n";
+        let e = parse_toml::<Nested>("n.toml", text).err().map(|e| e.key);
+        assert_eq!(e.as_deref(), Some("nmae"));
+        let text = "items = []\n[demo]\nrate_hz = 1.0\n";
+        let e = parse_toml::<Nested>("n.toml", text).err().map(|e| e.key);
+        assert_eq!(e.as_deref(), Some("name"));
+        let e = parse_toml::<Demo>("s.toml", "rate_hz = = 1\n").err().map(|e| e.key);
+        assert_eq!(e.as_deref(), Some("<syntax>"));
     }
 
     #[test]

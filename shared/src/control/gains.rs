@@ -157,7 +157,20 @@ impl Gains {
         match arg {
             "sim" => Self::from_toml(&Self::file_for_arg(arg), GAINS_SIM),
             "exp" => Self::from_toml(&Self::file_for_arg(arg), GAINS_EXP),
-            path => Self::load(Path::new(path)),
+            path => {
+                let p = Path::new(path);
+                if !p.exists() && !path.ends_with(".toml") {
+                    return Err(ConfigError::new(
+                        "command line",
+                        "--gains",
+                        format!(
+                            "`{path}` is no preset and no file: the presets are `sim` (paper \
+                             section 4) and `exp` (section 5.1), or give a gains .toml file"
+                        ),
+                    ));
+                }
+                Self::load(p)
+            }
         }
     }
 
@@ -192,7 +205,14 @@ impl Gains {
         c.non_negative_all("pid.ki_n_per_ms", &p.ki_n_per_ms)?;
         c.non_negative_all("pid.kd_ns_per_m", &p.kd_ns_per_m)?;
         c.non_negative("pid.integral_limit_n", p.integral_limit_n)?;
-        c.positive("velocity_filter.cutoff_hz", self.velocity_filter.cutoff_hz)?;
+        c.within(
+            "velocity_filter.cutoff_hz",
+            self.velocity_filter.cutoff_hz,
+            0.01,
+            observer::max_cutoff_hz(crate::timing::MAX_RATE_HZ),
+            "Hz",
+            "no rate taut runs at carries a faster observer",
+        )?;
         let d = &self.smc_ht_dob;
         for (key, v) in [
             ("smc_ht_dob.eta_n", d.eta_n),
