@@ -401,34 +401,254 @@ fn no_control_tick_after_the_arm_fails_the_run_with_the_reason() -> Result<(), S
     Ok(())
 }
 
-/// Contract (issue 7 §2): a trajectory whose feasibility walk would never end (a 1e6 s
-/// ramp) does not make `taut up` spin: it is refused (by the trajectory's own bounds,
-/// or by the start-up check's time limit), naming why, and nothing starts.
+/// Contract (issue 7 §2): a waypoint file with a silly number (a 1e6 s ramp, a crawling
+/// or a supersonic speed, too many points) is refused at once by its bounds, by `taut
+/// up` and `taut sim` alike, naming the key and the limit; nothing starts. `taut sim`
+/// bounds the rate as `taut up` does. Bounded by the hang guard. A regression: `taut up
+/// --duration 2` spinning at 100 % CPU for ever in the feasibility walk, `taut sim`
+/// hanging on the same file or on `--rate 1e9`.
 #[test]
-fn a_trajectory_too_costly_to_check_is_refused_not_spun_on() -> Result<(), String> {
-    let _g = heavy();
+fn a_trajectory_with_silly_numbers_is_refused_at_once_by_up_and_sim() -> Result<(), String> {
     let dir = Scratch::new("hard-ramp")?;
-    let f = dir.path("slow.toml");
+    let cases = [
+        (
+            "slow.toml",
+            "speed_mm_s = 20.0\nramp_s = 1e6\n",
+            "ramp_s",
+            "from 0.01 to 600 s",
+        ),
+        (
+            "crawl.toml",
+            "speed_mm_s = 1e-9\n",
+            "speed_mm_s",
+            "from 0.1 to 500 mm/s",
+        ),
+        (
+            "zoom.toml",
+            "speed_mm_s = 1e308\n",
+            "speed_mm_s",
+            "got 1e308",
+        ),
+    ];
+    let mut keep: Vec<&str> = Vec::new();
+    for (name, extra, key, limit) in cases {
+        let f = dir.path(name);
+        std::fs::write(
+            &f,
+            format!("waypoints_mm = [[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]\n{extra}"),
+        )
+        .map_err(|e| e.to_string())?;
+        let fs = f.display().to_string();
+        keep.push(name);
+        refused(
+            &dir,
+            "ramp",
+            &["--duration", "2", "--trajectory", &fs],
+            &[name, key, limit],
+            &keep,
+        )?;
+        let r = run_taut(&["sim".into(), "--trajectory".into(), fs.clone()], &dir.dir)?;
+        assert!(!r.status.success(), "taut sim ran {name}:\n{r}");
+        assert!(r.stderr.contains(key) && r.stderr.contains(limit), "{r}");
+    }
+    for rate in ["1e9", "1", "nan"] {
+        let r = run_taut(&["sim".into(), "--rate".into(), rate.into()], &dir.dir)?;
+        assert!(!r.status.success(), "taut sim --rate {rate} ran:\n{r}");
+        assert!(
+            r.stderr.contains("--rate") && r.stderr.contains("from 10 to 10000"),
+            "{r}"
+        );
+    }
+    Ok(())
+}
+
+/// The lab robot file with `old` replaced by `new`, written into the scratch folder.
+fn robot_edit(dir: &Scratch, name: &str, old: &str, new: &str) -> Result<String, String> {
+    let text = taut::robot::LAB_6C3D;
+    if !text.contains(old) {
+        return Err(format!("`{old}` is not in the lab robot file"));
+    }
+    let p = dir.path(name);
+    std::fs::write(&p, text.replacen(old, new, 1)).map_err(|e| e.to_string())?;
+    Ok(p.display().to_string())
+}
+
+/// Contract (issue 7 §4, §5): a robot file whose geometry or numbers are nonsense is
+/// refused by `taut up` (before anything starts) and `taut sim`, naming the file, the
+/// key and the physical reason, every number written for people (no 310-digit 1e308):
+/// an anchor outside the frame or at -1e308 mm, an attachment 5 m from the platform's
+/// centre, a duplicate cable name, f_max = 1e308 N, a drive bandwidth of 1e9 Hz, a mass
+/// of 1e308 kg, and a value of the wrong type (its key, not `<syntax>`). A regression:
+/// any of them accepted (they ran into faults or passed silently).
+#[test]
+fn a_robot_file_with_nonsense_numbers_is_refused_naming_key_and_reason() -> Result<(), String> {
+    let dir = Scratch::new("hard-robot")?;
+    let cases = [
+        (
+            "anchor_mm = [562.9, 325.0, 0.0]",
+            "anchor_mm = [900.0, 325.0, 0.0]",
+            "cable[0].anchor_mm",
+            "outside the frame",
+        ),
+        (
+            "anchor_mm = [0.0, -650.0, 0.0]",
+            "anchor_mm = [0.0, -1e308, 0.0]",
+            "cable[2].anchor_mm",
+            "-1e308 mm",
+        ),
+        (
+            "attach_mm = [0.0, -60.0, -30.0]",
+            "attach_mm = [0.0, -5000.0, -30.0]",
+            "cable[2].attach_mm",
+            "leaves no workspace",
+        ),
+        (
+            "name = \"lower-2\"",
+            "name = \"lower-1\"",
+            "cable[1].name",
+            "unique",
+        ),
+        (
+            "f_max_n = 150.0 ",
+            "f_max_n = 1e308 ",
+            "f_max_n",
+            "got 1e308",
+        ),
+        (
+            "bandwidth_hz = 40.0 ",
+            "bandwidth_hz = 1e9 ",
+            "drive.bandwidth_hz",
+            "from 0.1 to 1000 Hz",
+        ),
+        (
+            "mass_kg = 1.0 ",
+            "mass_kg = 1e308 ",
+            "mass_kg",
+            "from a gram to a tonne",
+        ),
+        (
+            "mass_kg = 1.0 ",
+            "mass_kg = \"heavy\" ",
+            "`mass_kg`",
+            "invalid type",
+        ),
+    ];
+    let mut keep: Vec<String> = Vec::new();
+    for (i, (old, new, key, why)) in cases.iter().enumerate() {
+        let name = format!("robot-{i}.toml");
+        let f = robot_edit(&dir, &name, old, new)?;
+        keep.push(name.clone());
+        let k: Vec<&str> = keep.iter().map(String::as_str).collect();
+        let r = refused(&dir, "robot", &["--robot", &f], &[&name, key, why], &k)?;
+        assert!(
+            !r.stderr.contains("<syntax>") && r.stderr.len() < 400,
+            "{r}"
+        );
+        let s = run_taut(&["sim".into(), "--robot".into(), f.clone()], &dir.dir)?;
+        assert!(!s.status.success(), "taut sim ran {new}:\n{s}");
+        assert!(s.stderr.contains(key) && s.stderr.contains(why), "{s}");
+    }
+    Ok(())
+}
+
+/// Contract (issue 7 §5): `--gains` with neither a preset nor a file says what the
+/// presets are (`taut up` and `taut sim`). A regression: "cannot read file" alone.
+#[test]
+fn an_unknown_gains_name_hints_the_presets() -> Result<(), String> {
+    let dir = Scratch::new("hard-gains")?;
+    refused(
+        &dir,
+        "simm",
+        &["--gains", "simm"],
+        &["--gains", "`simm`", "`sim`", "`exp`"],
+        &[],
+    )?;
+    let r = run_taut(&["sim".into(), "--gains".into(), "simm".into()], &dir.dir)?;
+    assert!(!r.status.success(), "{r}");
+    assert!(
+        r.stderr.contains("`sim`") && r.stderr.contains("`exp`"),
+        "{r}"
+    );
+    Ok(())
+}
+
+/// Contract (issue 7 §4): gains that saturate the tensions every tick (allowed past the
+/// stability check on purpose) make `taut sim` latch what the process set latches
+/// (tension's saturation rule), stop there, flag it at the top of its table and exit
+/// non-zero. A regression: 10 001 saturated ticks, 158 N measured, exit 0, no word.
+#[test]
+fn gains_that_saturate_every_tick_fault_taut_sim_and_exit_non_zero() -> Result<(), String> {
+    let dir = Scratch::new("hard-sat")?;
+    let text = taut::control::GAINS_SIM.replacen(
+        "k_ns_per_m = [30.0, 30.0, 30.0]",
+        "k_ns_per_m = [1e9, 1e9, 1e9]",
+        1,
+    );
+    let f = dir.path("huge.toml");
+    std::fs::write(&f, format!("allow_unstable = true\n{text}")).map_err(|e| e.to_string())?;
+    let fs = f.display().to_string();
+    let r = run_taut(&["sim".into(), "--gains".into(), fs.clone()], &dir.dir)?;
+    assert!(!r.status.success(), "{r}");
+    for w in ["FAULT", "`tension` would latch a fault", "saturation"] {
+        assert!(r.stdout.contains(w), "`{w}` not in the table:\n{r}");
+    }
+    assert!(r.stderr.contains("the run latched a fault"), "{r}");
+    let j = run_taut(
+        &["sim".into(), "--gains".into(), fs, "--json".into()],
+        &dir.dir,
+    )?;
+    assert!(!j.status.success(), "{j}");
+    let v = j.json()?;
+    assert_eq!(v["fault"]["node"], "tension", "{j}");
+    // The shipped gains: a clean run, no fault.
+    let ok = run_taut(&["sim".into(), "--json".into()], &dir.dir)?;
+    assert!(ok.status.success(), "{ok}");
+    assert!(ok.json()?["fault"].is_null(), "{ok}");
+    Ok(())
+}
+
+/// Contract (issue 7 §4, FAULTS 23): a waypoint path whose first point is 100 mm from
+/// home is approached, not stepped to, and `taut up` (lockstep) and `taut sim` treat it
+/// the same way: both run to the end and exit 0, with the same RMSE (well under a
+/// millimetre; a stepped reference gave 100 mm errors) and setpoints far from f_max.
+/// A regression: the reference stepping at t = 0 (109 N setpoints, a slack cable),
+/// `taut sim` hiding it by starting the plant at the first waypoint.
+#[test]
+fn a_path_away_from_home_is_approached_the_same_way_by_up_and_sim() -> Result<(), String> {
+    let _g = heavy();
+    let dir = Scratch::new("hard-away")?;
+    let f = dir.path("away.toml");
     std::fs::write(
         &f,
-        "waypoints_mm = [[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]]\nspeed_mm_s = 20.0\nramp_s = 1e6\n",
+        "waypoints_mm = [[100.0, 0.0, 0.0], [100.0, 0.0, 50.0]]\n",
     )
     .map_err(|e| e.to_string())?;
     let fs = f.display().to_string();
-    let mut args = up_args(
-        &unique_prefix("ramp"),
+    let args = up_args(
+        &unique_prefix("away"),
         &dir.path("run.mcap"),
-        &["--duration", "2"],
+        &["--lockstep", "--trajectory", &fs],
     );
-    args.extend(["--trajectory".to_string(), fs]);
-    let r = run_taut(&args, &dir.dir)?;
-    assert!(!r.status.success(), "{r}");
-    let named = r.stderr.contains("did not finish within") || r.stderr.contains("ramp_s");
-    assert!(named, "{r}");
-    assert_eq!(
-        files(&dir),
-        vec!["slow.toml".to_string()],
-        "something started"
-    );
+    let up = run_taut(&args, &dir.dir)?;
+    assert!(up.status.success(), "{up}");
+    let u = up.json()?;
+    assert_eq!(u["ended_by"], "trajectory-end", "{up}");
+    let sim = run_taut(
+        &["sim".into(), "--trajectory".into(), fs, "--json".into()],
+        &dir.dir,
+    )?;
+    assert!(sim.status.success(), "{sim}");
+    let s = sim.json()?;
+    for ax in ["x", "y", "z"] {
+        let (a, b) = (
+            u["rmse_mm"][ax].as_f64().unwrap_or(f64::NAN),
+            s["rmse_mm"][ax].as_f64().unwrap_or(f64::NAN),
+        );
+        eprintln!("{ax}: up {a:.4} mm, sim {b:.4} mm");
+        assert!(a < 3.0 && b < 3.0, "{ax}: up {a} sim {b}");
+        assert!((a - b).abs() < 0.05, "{ax}: up {a} vs sim {b}");
+    }
+    let top = u["tension_n"]["max"].as_f64().unwrap_or(f64::NAN);
+    assert!(top < 40.0, "setpoints up to {top} N");
     Ok(())
 }

@@ -18,10 +18,10 @@ use crate::control::{Controller, Gains, LawInput, LawKind, VelocitySource};
 use crate::drive::{DriveLimiter, DriveSettings};
 use crate::kinematics::{fill_structure_matrix, structure_matrix};
 use crate::msg::{FaultKind, LawState, TensionSetpoint, TensionStatus, MAX_CABLES};
-use crate::stages::driveio::LIMIT_TICKS;
-use crate::stages::tension::SaturationWatch;
 use crate::plant::{Plant, PlantParams, World};
 use crate::robot::Robot;
+use crate::stages::driveio::LIMIT_TICKS;
+use crate::stages::tension::SaturationWatch;
 use crate::tension::{TensionError, TensionSettings, TensionSolver};
 use crate::trajectory::Trajectory;
 use nalgebra::{Matrix3xX, Vector3};
@@ -183,7 +183,11 @@ impl FaultWatch {
             reason: kind.describe(value),
         };
         if self.saturation.on(k, status) {
-            return Some(fault("tension", FaultKind::Saturation, self.saturation.share_pct()));
+            return Some(fault(
+                "tension",
+                FaultKind::Saturation,
+                self.saturation.share_pct(),
+            ));
         }
         let (lo, hi) = self.limits;
         match measured.iter().copied().find(|t| !(lo..=hi).contains(t)) {

@@ -161,7 +161,12 @@ impl Checker<'_> {
         let n = crate::service::human_number;
         Err(self.err(
             key,
-            format!("must be from {} to {} {unit} ({why}), got {}", n(lo), n(hi), n(v)),
+            format!(
+                "must be from {} to {} {unit} ({why}), got {}",
+                n(lo),
+                n(hi),
+                n(v)
+            ),
         ))
     }
 
@@ -227,7 +232,9 @@ mod tests {
         let text = "items = []\n[demo]\nrate_hz = 1.0\n";
         let e = parse_toml::<Nested>("n.toml", text).err().map(|e| e.key);
         assert_eq!(e.as_deref(), Some("name"));
-        let e = parse_toml::<Demo>("s.toml", "rate_hz = = 1\n").err().map(|e| e.key);
+        let e = parse_toml::<Demo>("s.toml", "rate_hz = = 1\n")
+            .err()
+            .map(|e| e.key);
         assert_eq!(e.as_deref(), Some("<syntax>"));
     }
 

@@ -186,12 +186,18 @@ fn check_cable(
 ) -> Result<(), ConfigError> {
     let key = |k: &str| format!("cable[{i}].{k}");
     if cab.name.trim().is_empty() {
-        return c.fail(&key("name"), "must not be empty (plots and logs name cables)");
+        return c.fail(
+            &key("name"),
+            "must not be empty (plots and logs name cables)",
+        );
     }
     if let Some(j) = f.cable[..i].iter().position(|o| o.name == cab.name) {
         return c.fail(
             &key("name"),
-            format!("`{}` is already cable[{j}]'s name; names must be unique", cab.name),
+            format!(
+                "`{}` is already cable[{j}]'s name; names must be unique",
+                cab.name
+            ),
         );
     }
     c.finite_all(&key("anchor_mm"), &cab.anchor_mm)?;
@@ -250,10 +256,38 @@ impl Robot {
     /// Validates a parsed file.
     pub fn from_file(f: RobotFile, file: &str) -> Result<Self, ConfigError> {
         let c = Checker { file };
-        c.within("mass_kg", f.mass_kg, 1e-3, 1000.0, "kg", "a platform, from a gram to a tonne")?;
-        c.within("gravity_mps2", f.gravity_mps2, 0.1, 30.0, "m/s²", "Earth's is 9.81")?;
-        c.within("f_min_n", f.f_min_n, 1e-3, 1e5, "N", "> 0: a cable must never go slack")?;
-        c.within("f_max_n", f.f_max_n, 1e-3, 1e5, "N", "100 kN is a crane's cable")?;
+        c.within(
+            "mass_kg",
+            f.mass_kg,
+            1e-3,
+            1000.0,
+            "kg",
+            "a platform, from a gram to a tonne",
+        )?;
+        c.within(
+            "gravity_mps2",
+            f.gravity_mps2,
+            0.1,
+            30.0,
+            "m/s²",
+            "Earth's is 9.81",
+        )?;
+        c.within(
+            "f_min_n",
+            f.f_min_n,
+            1e-3,
+            1e5,
+            "N",
+            "> 0: a cable must never go slack",
+        )?;
+        c.within(
+            "f_max_n",
+            f.f_max_n,
+            1e-3,
+            1e5,
+            "N",
+            "100 kN is a crane's cable",
+        )?;
         c.finite("f_ref_n", f.f_ref_n)?;
         if f.f_min_n >= f.f_max_n {
             return c.fail(
@@ -348,14 +382,38 @@ impl Robot {
             }
         }
         let d = &f.drive;
-        c.within("drive.bandwidth_hz", d.bandwidth_hz, 0.1, 1000.0, "Hz",
-            "a servo's tension loop; the simulated drive is integrated at 10 kHz")?;
-        c.within("drive.cable_stiffness_n_per_m", d.cable_stiffness_n_per_m, 1.0, 1e7, "N/m",
-            "from a bungee to a steel rod")?;
-        c.within("drive.cable_damping_ns_per_m", d.cable_damping_ns_per_m, 0.0, 1e4, "N·s/m",
-            "a cable's own damping")?;
-        c.within("drive.max_speed_mps", d.max_speed_mps, 1e-3, 10.0, "m/s",
-            "a winch's pay-out speed")?;
+        c.within(
+            "drive.bandwidth_hz",
+            d.bandwidth_hz,
+            0.1,
+            1000.0,
+            "Hz",
+            "a servo's tension loop; the simulated drive is integrated at 10 kHz",
+        )?;
+        c.within(
+            "drive.cable_stiffness_n_per_m",
+            d.cable_stiffness_n_per_m,
+            1.0,
+            1e7,
+            "N/m",
+            "from a bungee to a steel rod",
+        )?;
+        c.within(
+            "drive.cable_damping_ns_per_m",
+            d.cable_damping_ns_per_m,
+            0.0,
+            1e4,
+            "N·s/m",
+            "a cable's own damping",
+        )?;
+        c.within(
+            "drive.max_speed_mps",
+            d.max_speed_mps,
+            1e-3,
+            10.0,
+            "m/s",
+            "a winch's pay-out speed",
+        )?;
         Ok(Robot {
             name: f.name,
             mass_kg: f.mass_kg,
@@ -555,18 +613,60 @@ mod tests {
     #[test]
     fn every_number_has_a_physical_bound_named_in_the_error() {
         let cases: [(&str, &str, &str, &str); 9] = [
-            ("anchor_mm = [562.9, 325.0, 0.0]", "anchor_mm = [900.0, 325.0, 0.0]",
-                "cable[0].anchor_mm", "outside the frame"),
-            ("anchor_mm = [0.0, -650.0, 0.0]", "anchor_mm = [0.0, -1e308, 0.0]",
-                "cable[2].anchor_mm", "-1e308 mm on axis y"),
-            ("attach_mm = [0.0, -60.0, -30.0]", "attach_mm = [0.0, -5000.0, -30.0]",
-                "cable[2].attach_mm", "a larger platform leaves no workspace"),
-            ("name = \"lower-2\"", "name = \"lower-1\"", "cable[1].name", "unique"),
-            ("f_max_n = 150.0 ", "f_max_n = 1e308 ", "f_max_n", "got 1e308"),
-            ("bandwidth_hz = 40.0 ", "bandwidth_hz = 1e9 ", "drive.bandwidth_hz", "from 0.1 to 1000 Hz"),
-            ("mass_kg = 1.0 ", "mass_kg = 1e308 ", "mass_kg", "a gram to a tonne"),
-            ("max_speed_mps = 0.5 ", "max_speed_mps = 1e9 ", "drive.max_speed_mps", "got 1e9"),
-            ("cable_stiffness_n_per_m = 20000.0", "cable_stiffness_n_per_m = 1e12", "drive.cable_stiffness_n_per_m", "steel rod"),
+            (
+                "anchor_mm = [562.9, 325.0, 0.0]",
+                "anchor_mm = [900.0, 325.0, 0.0]",
+                "cable[0].anchor_mm",
+                "outside the frame",
+            ),
+            (
+                "anchor_mm = [0.0, -650.0, 0.0]",
+                "anchor_mm = [0.0, -1e308, 0.0]",
+                "cable[2].anchor_mm",
+                "-1e308 mm on axis y",
+            ),
+            (
+                "attach_mm = [0.0, -60.0, -30.0]",
+                "attach_mm = [0.0, -5000.0, -30.0]",
+                "cable[2].attach_mm",
+                "a larger platform leaves no workspace",
+            ),
+            (
+                "name = \"lower-2\"",
+                "name = \"lower-1\"",
+                "cable[1].name",
+                "unique",
+            ),
+            (
+                "f_max_n = 150.0 ",
+                "f_max_n = 1e308 ",
+                "f_max_n",
+                "got 1e308",
+            ),
+            (
+                "bandwidth_hz = 40.0 ",
+                "bandwidth_hz = 1e9 ",
+                "drive.bandwidth_hz",
+                "from 0.1 to 1000 Hz",
+            ),
+            (
+                "mass_kg = 1.0 ",
+                "mass_kg = 1e308 ",
+                "mass_kg",
+                "a gram to a tonne",
+            ),
+            (
+                "max_speed_mps = 0.5 ",
+                "max_speed_mps = 1e9 ",
+                "drive.max_speed_mps",
+                "got 1e9",
+            ),
+            (
+                "cable_stiffness_n_per_m = 20000.0",
+                "cable_stiffness_n_per_m = 1e12",
+                "drive.cable_stiffness_n_per_m",
+                "steel rod",
+            ),
         ];
         for (old, new, key, words) in cases {
             assert!(LAB_6C3D.contains(old), "{old}");
@@ -575,7 +675,10 @@ mod tests {
                 .unwrap_or_else(|| panic!("{new}: accepted"));
             assert_eq!(e.key, key, "{e}");
             assert!(e.reason.contains(words), "{new}: {e}");
-            assert!(e.to_string().len() < 300, "a number not written for people: {e}");
+            assert!(
+                e.to_string().len() < 300,
+                "a number not written for people: {e}"
+            );
         }
     }
 }

@@ -229,7 +229,9 @@ impl Trajectory {
         if n > MAX_WAYPOINTS {
             return c.fail(
                 "waypoints_mm",
-                format!("{n} waypoints; at most {MAX_WAYPOINTS} (each leg is checked before motion)"),
+                format!(
+                    "{n} waypoints; at most {MAX_WAYPOINTS} (each leg is checked before motion)"
+                ),
             );
         }
         // Loose on purpose: a point inside this box may still leave the frame, which the
@@ -251,10 +253,22 @@ impl Trajectory {
             }
         }
         let v_max = robot.drive.max_speed_mps * 1e3;
-        c.within("speed_mm_s", w.speed_mm_s, MIN_SPEED_MM_S, v_max, "mm/s",
-            "from the slowest taut runs to the drives' cable speed (drive.max_speed_mps)")?;
-        c.within("ramp_s", w.ramp_s, MIN_RAMP_S, MAX_RAMP_S, "s",
-            "a shorter ramp is an acceleration step, a longer one never reaches its speed")?;
+        c.within(
+            "speed_mm_s",
+            w.speed_mm_s,
+            MIN_SPEED_MM_S,
+            v_max,
+            "mm/s",
+            "from the slowest taut runs to the drives' cable speed (drive.max_speed_mps)",
+        )?;
+        c.within(
+            "ramp_s",
+            w.ramp_s,
+            MIN_RAMP_S,
+            MAX_RAMP_S,
+            "s",
+            "a shorter ramp is an acceleration step, a longer one never reaches its speed",
+        )?;
         let pts = w
             .waypoints_mm
             .iter()

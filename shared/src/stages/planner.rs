@@ -353,13 +353,18 @@ mod tests {
             .iter()
             .filter(|r| r.phase() == Ok(PlanPhase::Running) && r.t_traj_s <= ta)
             .collect();
-        let first = running.first().map(|r| nalgebra::Vector3::from(r.position_m));
+        let first = running
+            .first()
+            .map(|r| nalgebra::Vector3::from(r.position_m));
         assert!(first.is_some_and(|f| (f - away).norm() < 1e-9), "{first:?}");
         for w in running.windows(2) {
             let d = (nalgebra::Vector3::from(w[1].position_m)
                 - nalgebra::Vector3::from(w[0].position_m))
             .norm();
-            assert!(d <= crate::trajectory::APPROACH_SPEED_MPS * 0.001 + 1e-12, "step {d}");
+            assert!(
+                d <= crate::trajectory::APPROACH_SPEED_MPS * 0.001 + 1e-12,
+                "step {d}"
+            );
         }
         assert!(ta > 2.0 && running.len() > 2000, "approach of {ta} s");
         Ok(())
@@ -370,8 +375,8 @@ mod tests {
         let mut h = planner()?;
         let before = h.stage.traj.clone();
         let mut p = pose(0, PoseStatus::Valid);
-        p.position_m = (before.sample(0.0).position + nalgebra::Vector3::new(0.001, 0.0, 0.0))
-            .into();
+        p.position_m =
+            (before.sample(0.0).position + nalgebra::Vector3::new(0.001, 0.0, 0.0)).into();
         h.step(p, 0, 0)?;
         h.command(Command::Arm, Slot::A, 2);
         run(&mut h, 1..10)?;

@@ -67,7 +67,12 @@ pub fn check_feasible(robot: &Robot, traj: &Trajectory, dt_s: f64) -> Result<(),
     };
     let dur = traj.duration_s();
     if !dur.is_finite() {
-        return Err(fail(0.0, &robot.home_m, false, "non-finite duration".into()));
+        return Err(fail(
+            0.0,
+            &robot.home_m,
+            false,
+            "non-finite duration".into(),
+        ));
     }
     let tail = StopRamp::from(&traj.sample(dur), STOP_DECEL_MPS2);
     let mut pieces = traj.pieces();
@@ -86,8 +91,7 @@ pub fn check_feasible(robot: &Robot, traj: &Trajectory, dt_s: f64) -> Result<(),
             };
             let p = r.position;
             let fail = |reason: String| fail(t, &p, piece.approach, reason);
-            if !(p.iter().all(|x| x.is_finite()) && r.acceleration.iter().all(|x| x.is_finite()))
-            {
+            if !(p.iter().all(|x| x.is_finite()) && r.acceleration.iter().all(|x| x.is_finite())) {
                 return Err(fail("non-finite reference".into()));
             }
             if !robot.inside_frame(&p) {

@@ -254,10 +254,25 @@ fn every_waypoint_number_is_bounded_and_the_error_gives_the_limit() {
     let cases = [
         ("ramp", "ramp_s = 1e6\n", "ramp_s", "from 0.01 to 600 s"),
         ("ramp0", "ramp_s = 1e-9\n", "ramp_s", "acceleration step"),
-        ("slow", "speed_mm_s = 1e-6\n", "speed_mm_s", "from 0.1 to 500 mm/s"),
+        (
+            "slow",
+            "speed_mm_s = 1e-6\n",
+            "speed_mm_s",
+            "from 0.1 to 500 mm/s",
+        ),
         ("fast", "speed_mm_s = 1e308\n", "speed_mm_s", "got 1e308"),
-        ("far", "", "waypoints_mm[2]", "farther from home than the frame is wide"),
-        ("long", "speed_mm_s = 0.1\n", "waypoints_mm", "at most 3600 s"),
+        (
+            "far",
+            "",
+            "waypoints_mm[2]",
+            "farther from home than the frame is wide",
+        ),
+        (
+            "long",
+            "speed_mm_s = 0.1\n",
+            "waypoints_mm",
+            "at most 3600 s",
+        ),
     ];
     for (tag, extra, key, words) in cases {
         let pts = match tag {
@@ -271,9 +286,14 @@ fn every_waypoint_number_is_bounded_and_the_error_gives_the_limit() {
             .unwrap_or_else(|| panic!("{tag}: accepted"));
         assert_eq!(e.key, key, "{tag}: {e}");
         assert!(e.reason.contains(words), "{tag}: {e}");
-        assert!(e.to_string().len() < 300, "{tag}: a number not for people: {e}");
+        assert!(
+            e.to_string().len() < 300,
+            "{tag}: a number not for people: {e}"
+        );
     }
-    let many: Vec<String> = (0..=MAX_WAYPOINTS).map(|i| format!("[{},0,0]", i % 2)).collect();
+    let many: Vec<String> = (0..=MAX_WAYPOINTS)
+        .map(|i| format!("[{},0,0]", i % 2))
+        .collect();
     let f = waypoint_file("many", &format!("waypoints_mm = [{}]\n", many.join(",")));
     let e = Trajectory::load(&f, &r).err().map(|e| e.reason);
     assert!(e.is_some_and(|e| e.contains("at most 1000")));
@@ -288,7 +308,10 @@ fn a_path_that_starts_away_from_home_is_approached_smoothly_at_the_safe_speed() 
     assert_eq!(tr.sample(0.0), RefPoint::rest(r.home_m));
     // 300 mm at 20 mm/s with 1 s ramps: 1 + 15 s, then the path's own 7 s.
     let ta = tr.approach_s();
-    assert!((ta - (APPROACH_RAMP_S + 0.3 / APPROACH_SPEED_MPS)).abs() < 1e-9, "{ta}");
+    assert!(
+        (ta - (APPROACH_RAMP_S + 0.3 / APPROACH_SPEED_MPS)).abs() < 1e-9,
+        "{ta}"
+    );
     assert!((tr.duration_s() - ta - 7.0).abs() < 1e-9);
     let at_first = tr.sample(ta);
     assert!((at_first.position - r.home_m - Vector3::new(0.3, 0.0, 0.0)).norm() < 1e-12);
@@ -314,7 +337,7 @@ fn a_path_that_starts_away_from_home_is_approached_smoothly_at_the_safe_speed() 
 #[test]
 fn the_check_refuses_an_approach_that_leaves_the_workspace_and_says_so() {
     let r = robot();
-    // The first point is reachable only through the floor (home is 450 mm up): 
+    // The first point is reachable only through the floor (home is 450 mm up):
     // a waypoint under the frame is refused on the way there.
     let f = waypoint_file("under", "waypoints_mm = [[0,0,-500],[0,0,-400]]\n");
     let tr = Trajectory::load(&f, &r).unwrap_or_else(|e| panic!("{e}"));
