@@ -99,8 +99,8 @@ fn sim_json_names_the_world_it_ran_in() -> Result<(), String> {
 
 /// Contract: gains the sampled loop cannot stand at the rate are refused before
 /// anything runs, naming the file, the key and the reason (and the override);
-/// `--allow-unstable-gains` runs them, saying so. A regression: absurd gains running
-/// silently to a 479 mm error.
+/// `--allow-unstable-gains` runs them, saying so, and the saturation they cause latches a
+/// fault (non-zero exit). A regression: absurd gains running silently to a 479 mm error.
 #[test]
 fn unstable_gains_are_refused_naming_file_key_and_reason_unless_overridden() -> Result<(), String> {
     let dir = Scratch::new("sim-unstable")?;
@@ -123,9 +123,12 @@ fn unstable_gains_are_refused_naming_file_key_and_reason_unless_overridden() -> 
         assert!(run.stderr.contains(word), "`{word}` missing:\n{run}");
     }
     assert!(run.stdout.trim().is_empty(), "printed a result:\n{run}");
+    // Run anyway, they saturate every tick: the run says so, latches what the process
+    // set latches and exits non-zero (issue 7 §4).
     let run = sim(&["--gains", &f, "--json", "--allow-unstable-gains"], &dir)?;
-    assert!(run.status.success(), "{run}");
+    assert!(!run.status.success(), "{run}");
     let v = run.json()?;
+    assert_eq!(v["fault"]["node"], "tension", "{v}");
     let notes = v["notices"].as_array().cloned().unwrap_or_default();
     assert!(
         notes
