@@ -315,7 +315,7 @@ impl Robot {
         c.finite_all("frame.max_mm", &f.frame.max_mm)?;
         for i in 0..3 {
             let side = f.frame.max_mm[i] - f.frame.min_mm[i];
-            if !(side > 0.0) {
+            if side <= 0.0 {
                 return c.fail("frame.max_mm", format!("axis {i}: max must exceed min"));
             }
             c.within(

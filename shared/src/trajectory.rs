@@ -286,7 +286,7 @@ impl Trajectory {
         }
         .starting_at(robot.home_m);
         let d = t.duration_s();
-        if !(d <= MAX_DURATION_S) {
+        if d.is_nan() || d > MAX_DURATION_S {
             return c.fail(
                 "waypoints_mm",
                 format!(
