@@ -73,9 +73,12 @@ pub fn run_sim(a: SimArgs) -> Result<()> {
         world.plant.seed = s;
     }
     let rate = a.rate.or(world.rate_hz).unwrap_or(1000.0);
-    if !(rate.is_finite() && rate > 0.0) {
-        anyhow::bail!("--rate: must be a positive number of Hz, got {rate}");
-    }
+    let source = if a.rate.is_some() {
+        "--rate".to_string()
+    } else {
+        format!("world `{}`: rate_hz", world.name)
+    };
+    taut::service::check_rate(rate).map_err(|why| anyhow::anyhow!("{source}: {why}"))?;
     let trajectory = Trajectory::from_arg(&a.trajectory, &robot)?;
     check_feasible(&robot, &trajectory, 1.0 / rate.min(100.0)).context("refusing to run")?;
     let setups = fit_all(&a, &robot, &gains, &world, rate, &trajectory)?;
@@ -102,11 +105,23 @@ pub fn run_sim(a: SimArgs) -> Result<()> {
         reports.push(run(&robot, setup)?);
     }
     if a.json {
-        print_json(&a, &robot, &world, &reports, &setups)
+        print_json(&a, &robot, &world, &reports, &setups)?;
     } else {
         print_table(&robot, &a, &world, rate, &trajectory, &reports);
-        Ok(())
     }
+    // A run the process set would have stopped on a latched fault ends non-zero here
+    // too (FAULTS 21), after its figures (which cover the part that ran).
+    let faulted: Vec<String> = reports
+        .iter()
+        .filter_map(|r| r.fault.as_ref().map(|f| format!("{}: {f}", r.law)))
+        .collect();
+    if !faulted.is_empty() {
+        anyhow::bail!(
+            "the run latched a fault and stopped: {}",
+            faulted.join("; ")
+        );
+    }
+    Ok(())
 }
 
 /// Every law's gains fitted to the loop and checked before anything runs.
@@ -198,6 +213,11 @@ fn print_table(
         a.gains,
         robot.name
     );
+    for r in reports {
+        if let Some(f) = &r.fault {
+            println!("FAULT          {}: {f}; the run stopped there", r.law);
+        }
+    }
     println!(
         "            RMSE vs measured (mm)   RMSE vs truth (mm)      setpoint (N)    measured (N)   \
          Δf rms  fallbacks"
