@@ -128,7 +128,7 @@ fn bench_json_has_every_key_for_both_modes_with_counts_above_zero() -> Result<()
 /// runs in real time, keeps the drives fed (never a watchdog's worth of Running ticks
 /// in a row without a setpoint, unless a fault latched), and every control-path stage
 /// really woke by prediction (its log reports a lock and on-time wakes on its trigger
-/// input). Ticks a loaded machine skips are printed, not asserted (as in event mode:
+/// input; mocap, whose camera is a VRPN socket it owns, wakes on the socket). Ticks a loaded machine skips are printed, not asserted (as in event mode:
 /// the controller takes the newest pose). A regression: a predictor that never locks,
 /// a poll that starves the chain, a driver that stops feeding the drives.
 #[test]
@@ -186,7 +186,9 @@ fn low_latency_set_runs_in_real_time_and_every_stage_wakes_by_prediction() -> Re
         .iter()
         .map(|f| std::fs::read_to_string(dir.path(f)).unwrap_or_default())
         .collect();
-    for stage in ["mocap", "controller", "tension", "driveio"] {
+    // mocap reads the camera from the VRPN socket it owns: the socket's readiness wakes
+    // it, there is no iceoryx2 input to predict, so it has no low-latency report.
+    for stage in ["controller", "tension", "driveio"] {
         let line = logs
             .iter()
             .flat_map(|l| l.lines())

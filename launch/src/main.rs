@@ -16,9 +16,9 @@ mod state;
 mod status;
 mod stop;
 mod supervisor;
+mod swap;
 mod track;
 mod track_stats;
-mod swap;
 mod up;
 
 /// taut: real-time control of a cable-driven parallel robot (CDPR).

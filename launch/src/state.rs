@@ -77,11 +77,14 @@ impl Latched {
         format!("`{}` latched a fault{when}: {}", self.node, self.why())
     }
 
+    /// What makes two reports the same fault. A Fault state without a kind has no tick
+    /// of its own (it is stamped with the newest tick when seen), so it is one fault per
+    /// node, said once, not once per beat.
     pub fn key(&self) -> (String, u32, u64) {
         (
             self.node.clone(),
             self.kind.map_or(u32::MAX, FaultKind::wire),
-            self.tick,
+            if self.seen { u64::MAX } else { self.tick },
         )
     }
 }
