@@ -394,6 +394,9 @@ mod tests {
         (ControllerIn::Reference(r), ControllerIn::Pose(p))
     }
 
+    /// (slot A's, slot B's) wrench of one tick.
+    type WrenchPair = ([f64; 3], [f64; 3]);
+
     /// Runs the active controller `a` (slot A) and the follower `b` (slot B) for ticks
     /// 1..=n with the switch to B at `switch`; `b` gets `a`'s command of tick k − 1
     /// before its pose of tick k, as in real time. Returns (a's, b's) wrench per tick.
@@ -402,7 +405,7 @@ mod tests {
         b: ControllerStage,
         switch: u64,
         n: u64,
-    ) -> Result<Vec<([f64; 3], [f64; 3])>, StageError> {
+    ) -> Result<Vec<WrenchPair>, StageError> {
         let (mut ha, mut hb) = (harness(a, false)?, harness(b, false)?);
         for h in [&mut ha, &mut hb] {
             h.command(Command::Arm, Slot::A, 1);
