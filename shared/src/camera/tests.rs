@@ -134,7 +134,7 @@ fn every_validation_rule_holds_through_the_vrpn_decoder() {
         assert!(i.silence(last.t_recv_ns + 50 * MS).is_none());
         assert!(i
             .silence(last.t_recv_ns + 101 * MS)
-            .is_some_and(|p| p.status == PoseStatus::Stale as u32));
+            .is_some_and(|p| p.status() == Ok(PoseStatus::Stale)));
         assert_eq!(l.src.link(last.t_recv_ns + 101 * MS), LinkState::Stale);
         let c = i.counts();
         assert_eq!(
