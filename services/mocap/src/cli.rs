@@ -5,8 +5,10 @@ use clap::Parser;
 use std::time::{Duration, Instant};
 use taut::camera::source::{OpenOptions, SourceSpec};
 use taut::camera::transform::{FrameConfig, FrameTransform, Units};
+use taut::mocap::ValidatorSettings;
 use taut::node::TautNode;
 use taut::service::CommonArgs;
+use taut::stages::mocap::{MocapSettings, Watch};
 use taut::timing::{CAMERA_SERVER_WAIT_S, CAMERA_STALE_NS, LOCKSTEP_STALE_NS};
 use taut::topics;
 #[derive(Parser, Debug)]
@@ -121,4 +123,37 @@ pub(crate) fn open_options(a: &Args) -> OpenOptions {
             CAMERA_STALE_NS
         },
     }
+}
+
+/// The stage's settings from the flags, the source (`None`: the `camera` topic), and
+/// whether the camera comes on the topic.
+pub(crate) fn settings(args: &Args) -> Result<(MocapSettings, Option<SourceSpec>, bool)> {
+    let _robot = args.common.robot()?;
+    let validator = ValidatorSettings {
+        v_max_mps: args.v_max,
+        noise_margin_m: args.noise_margin,
+    };
+    validator
+        .validate("mocap command line")
+        .context("mocap settings")?;
+    let spec = args.source.trim();
+    let topic_camera = spec == "sim:topic";
+    let parsed = if topic_camera {
+        None
+    } else {
+        Some(SourceSpec::parse(spec).context("--source")?)
+    };
+    let transform = transform(args)?;
+    let settings = MocapSettings {
+        validator,
+        transform,
+        rate_hz: args.common.rate,
+        lockstep: args.common.lockstep,
+        watch: if args.watch_always {
+            Watch::Always
+        } else {
+            Watch::Armed
+        },
+    };
+    Ok((settings, parsed, topic_camera))
 }

@@ -15,40 +15,13 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use cli::*;
 use taut::camera::source::{open, CameraSource, SourceSpec};
-use taut::mocap::ValidatorSettings;
 use taut::node::{FdHandle, NodeBuilder, Ports};
-use taut::stages::mocap::{MocapIn, MocapOut, MocapSettings, MocapStage, Watch};
+use taut::stages::mocap::{MocapIn, MocapOut, MocapStage};
 use taut::topics;
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    let _robot = args.common.robot()?;
-    let validator = ValidatorSettings {
-        v_max_mps: args.v_max,
-        noise_margin_m: args.noise_margin,
-    };
-    validator
-        .validate("mocap command line")
-        .context("mocap settings")?;
-    let spec = args.source.trim();
-    let topic_camera = spec == "sim:topic";
-    let parsed = if topic_camera {
-        None
-    } else {
-        Some(SourceSpec::parse(spec).context("--source")?)
-    };
-    let transform = transform(&args)?;
-    let settings = MocapSettings {
-        validator,
-        transform,
-        rate_hz: args.common.rate,
-        lockstep: args.common.lockstep,
-        watch: if args.watch_always {
-            Watch::Always
-        } else {
-            Watch::Armed
-        },
-    };
+    let (settings, parsed, topic_camera) = settings(&args)?;
 
     let node = NodeBuilder::new("mocap")
         .create()

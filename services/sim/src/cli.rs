@@ -1,10 +1,18 @@
 //! The flags of taut-sim and what is built from them before the driver runs.
 
+use anyhow::{Context, Result};
 use clap::Parser;
 use std::net::SocketAddrV4;
+use std::os::fd::RawFd;
 use std::path::PathBuf;
+use taut::control::VelocitySource;
 use taut::drive::sim_plc::AdsFault;
+use taut::plant::World;
 use taut::service::CommonArgs;
+use taut::stages::sim::camera::{CameraMode, SimCamera};
+use taut::stages::sim::{SimOptions, SimStage};
+
+use crate::ads;
 #[derive(Parser, Debug)]
 #[command(about = "The simulated robot: plant, drives, force sensors, encoders and camera.")]
 pub(crate) struct Args {
@@ -51,4 +59,39 @@ pub(crate) struct Args {
     /// Where the VRPN camera server listens (TCP and UDP). Port 0: a free port.
     #[arg(long, default_value = "127.0.0.1:0")]
     pub(crate) camera_bind: SocketAddrV4,
+}
+
+/// The stage the flags describe: robot, world and plant, the camera (served over VRPN
+/// or on the topic; the fd to wake on when served), the drives over ADS if asked.
+pub(crate) fn stage(a: &Args) -> Result<(SimStage, Option<RawFd>)> {
+    let dt = a.common.dt_s();
+    let opts = SimOptions::from_flags(a.duration, a.lose_tracking_at, a.lose_tracking_for, dt)?;
+    let robot = a.common.robot()?;
+    let mut world = World::from_arg(&a.world).context("--world")?;
+    if let Some(p) = &a.plant {
+        world = world.with_plant_file(p).context("loading the plant")?;
+    }
+    let mode = if a.mocap.trim() == "sim:topic" {
+        CameraMode::Topic
+    } else {
+        CameraMode::Vrpn {
+            bind: a.camera_bind,
+        }
+    };
+    let measured = world.velocity == VelocitySource::Measured;
+    let camera = SimCamera::new(mode, a.common.rate, measured)
+        .with_context(|| format!("serving the camera over VRPN on {}", a.camera_bind))?;
+    let fd = camera.fd();
+    let n = robot.n_cables();
+    let mut stage = SimStage::new(robot, world.plant, opts).with_camera(camera);
+    if let Some(plc) = ads::serve(
+        &a.drives,
+        a.drives_map.as_deref(),
+        a.ads_mistype.as_deref(),
+        n,
+    )? {
+        let ticks = (a.ads_fault_at / dt).round().max(1.0) as u64;
+        stage = stage.with_ads(plc, a.ads_fault.map(|f| (ticks, f)));
+    }
+    Ok((stage, fd))
 }

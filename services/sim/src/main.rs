@@ -20,44 +20,13 @@ mod cli;
 use anyhow::{Context, Result};
 use clap::Parser;
 use cli::*;
-use taut::control::VelocitySource;
 use taut::node::{FdHandle, NodeBuilder, Ports};
-use taut::plant::World;
-use taut::stages::sim::camera::{CameraMode, SimCamera};
-use taut::stages::sim::{SimOptions, SimOut, SimStage};
+use taut::stages::sim::SimOut;
 use taut::topics;
 
 fn main() -> Result<()> {
     let a = Args::parse();
-    let dt = a.common.dt_s();
-    let opts = SimOptions::from_flags(a.duration, a.lose_tracking_at, a.lose_tracking_for, dt)?;
-    let robot = a.common.robot()?;
-    let mut world = World::from_arg(&a.world).context("--world")?;
-    if let Some(p) = &a.plant {
-        world = world.with_plant_file(p).context("loading the plant")?;
-    }
-    let mode = if a.mocap.trim() == "sim:topic" {
-        CameraMode::Topic
-    } else {
-        CameraMode::Vrpn {
-            bind: a.camera_bind,
-        }
-    };
-    let measured = world.velocity == VelocitySource::Measured;
-    let camera = SimCamera::new(mode, a.common.rate, measured)
-        .with_context(|| format!("serving the camera over VRPN on {}", a.camera_bind))?;
-    let fd = camera.fd();
-    let n = robot.n_cables();
-    let mut stage = SimStage::new(robot, world.plant, opts).with_camera(camera);
-    if let Some(plc) = ads::serve(
-        &a.drives,
-        a.drives_map.as_deref(),
-        a.ads_mistype.as_deref(),
-        n,
-    )? {
-        let ticks = (a.ads_fault_at / dt).round().max(1.0) as u64;
-        stage = stage.with_ads(plc, a.ads_fault.map(|f| (ticks, f)));
-    }
+    let (mut stage, fd) = stage(&a)?;
 
     let node = NodeBuilder::new("sim")
         .create()
