@@ -5,10 +5,7 @@
 use crate::preflight::resolve_prefix;
 use anyhow::{bail, Result};
 use clap::Args;
-use std::time::Duration;
 use taut::msg::{LauncherRequest, LauncherResponse, RequestKind, ResponseStatus};
-use taut::request::Client;
-use taut::timing;
 
 /// Stop the `taut up` running on a prefix, in order (as Ctrl-C does).
 #[derive(Debug, Args)]
@@ -48,21 +45,16 @@ fn print(a: &StopArgs, prefix: &str, r: &LauncherResponse) -> Result<()> {
 
 pub fn run_stop(a: StopArgs) -> Result<()> {
     let prefix = resolve_prefix(a.prefix.as_deref())?;
-    let client = Client::open(&prefix)?;
-    let pending = client.send(LauncherRequest::new(RequestKind::Stop, 1))?;
-    let answer = Duration::from_secs_f64(timing::REQUEST_ANSWER_S);
-    let first = client.wait(&pending, answer)?;
-    let last = match first.status() {
-        Ok(ResponseStatus::Accepted) => {
+    let last = taut::request::ask_until_done(
+        &prefix,
+        LauncherRequest::new(RequestKind::Stop, 1),
+        MAX_STOP_WAIT_S,
+        |first| {
             if !a.json {
                 eprintln!("taut stop: prefix `{prefix}`: {}", first.text());
             }
-            let bound = first.value.clamp(0.0, MAX_STOP_WAIT_S) + timing::REQUEST_ANSWER_S;
-            client.wait(&pending, Duration::from_secs_f64(bound))?
-        }
-        _ => first,
-    };
-    client.done(pending);
+        },
+    )?;
     print(&a, &prefix, &last)?;
     match last.status() {
         Ok(ResponseStatus::Done) => Ok(()),

@@ -6,11 +6,8 @@ use crate::preflight::resolve_prefix;
 use crate::run::swap::test_fault_code;
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, Subcommand};
-use std::time::Duration;
 use taut::control::{Gains, LawKind};
 use taut::msg::{LauncherRequest, LauncherResponse, RequestKind, ResponseStatus};
-use taut::request::Client;
-use taut::timing;
 
 /// Hot-swap a running set's parts.
 #[derive(Debug, Args)]
@@ -114,20 +111,11 @@ pub fn run_swap(a: SwapArgs) -> Result<()> {
     if let Some(f) = &a.test_fault {
         req.value = test_fault_code(f).ok_or_else(|| anyhow!("--test-fault: unknown `{f}`"))?;
     }
-    let client = Client::open(&prefix)?;
-    let pending = client.send(req)?;
-    let first = client.wait(&pending, Duration::from_secs_f64(timing::REQUEST_ANSWER_S))?;
-    let last = match first.status() {
-        Ok(ResponseStatus::Accepted) => {
-            if !a.json {
-                eprintln!("taut swap: prefix `{prefix}`: {}", first.text());
-            }
-            let bound = first.value.clamp(0.0, MAX_SWAP_WAIT_S) + timing::REQUEST_ANSWER_S;
-            client.wait(&pending, Duration::from_secs_f64(bound))?
+    let last = taut::request::ask_until_done(&prefix, req, MAX_SWAP_WAIT_S, |first| {
+        if !a.json {
+            eprintln!("taut swap: prefix `{prefix}`: {}", first.text());
         }
-        _ => first,
-    };
-    client.done(pending);
+    })?;
     print(&a, &prefix, &last)?;
     match last.status() {
         Ok(ResponseStatus::Done) => Ok(()),

@@ -402,6 +402,33 @@ pub fn ask(prefix: &str, request: Req, timeout: Duration) -> Result<Resp, Reques
     answer
 }
 
+/// Sends `request` to the `taut up` on `prefix` and returns its last answer: the
+/// first comes within [`crate::timing::REQUEST_ANSWER_S`]; when it is `Accepted`
+/// (the launcher acts and answers again once done), `on_accepted` sees it and the
+/// final answer is awaited for as long as the first one said (its `value`, s, at most
+/// `max_wait_s`) plus the answer bound.
+pub fn ask_until_done(
+    prefix: &str,
+    request: Req,
+    max_wait_s: f64,
+    on_accepted: impl FnOnce(&Resp),
+) -> Result<Resp, RequestError> {
+    let answer_s = crate::timing::REQUEST_ANSWER_S;
+    let client = Client::open(prefix)?;
+    let pending = client.send(request)?;
+    let first = client.wait(&pending, Duration::from_secs_f64(answer_s));
+    let last = match first {
+        Ok(r) if r.status() == Ok(crate::msg::ResponseStatus::Accepted) => {
+            on_accepted(&r);
+            let bound = r.value.clamp(0.0, max_wait_s) + answer_s;
+            client.wait(&pending, Duration::from_secs_f64(bound))
+        }
+        other => other,
+    };
+    client.done(pending);
+    last
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
