@@ -586,6 +586,47 @@ mod tests {
         Ok(())
     }
 
+    /// A platform moving at a constant 0.1 m/s along x, measured at tick `k` (1 kHz).
+    fn cruising(k: u64) -> (ControllerIn, ControllerIn) {
+        let x = 0.1 * k as f64 * 1e-3;
+        let mut r = Reference {
+            phase: PlanPhase::Running.wire(),
+            position_m: [x, 0.0, 0.0],
+            velocity_mps: [0.1, 0.0, 0.0],
+            ..Reference::default()
+        };
+        r.header.tick = k;
+        let mut p = Pose {
+            position_m: [x, 0.0, 0.0],
+            status: PoseStatus::Valid.wire(),
+            ..Pose::default()
+        };
+        p.header.tick = k;
+        (ControllerIn::Reference(r), ControllerIn::Pose(p))
+    }
+
+    #[test]
+    fn after_a_short_freeze_the_observer_steps_over_the_real_gap_so_the_velocity_does_not_spike(
+    ) -> Result<(), StageError> {
+        // A SIGSTOP of 40 ms: the platform moved 4 mm meanwhile. Stepped with one
+        // period, the observer would read that as 4 m/s; over the real 40 ms it is the
+        // 0.1 m/s the platform really moves at.
+        let mut h = controller(Slot::A, false)?;
+        let mut last = None;
+        for k in (1..=300).chain(std::iter::once(340)) {
+            let (r, p) = cruising(k);
+            h.step(r, k, 0)?;
+            last = h.step(p, k, 0)?.first().copied();
+        }
+        let Some(c) = last else {
+            return Err(StageError::Failed("no command after the freeze".into()));
+        };
+        assert_eq!(c.header.tick, 340);
+        let v = c.velocity_est_mps[0];
+        assert!((v - 0.1).abs() < 0.02, "velocity after the freeze {v} m/s");
+        Ok(())
+    }
+
     #[test]
     fn after_a_long_freeze_the_observer_starts_afresh_instead_of_one_huge_step(
     ) -> Result<(), StageError> {
