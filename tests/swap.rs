@@ -323,3 +323,80 @@ fn a_new_controller_that_exits_publishes_nan_or_starts_too_slowly_is_refused_and
     assert!(rmse.iter().all(|e| *e < 3.0), "RMSE {rmse:?} mm");
     Ok(())
 }
+
+/// Per tick of the path (its Running ticks and the first Finished one, as `taut sim`
+/// counts them): (tension setpoint per cable, true position).
+type Trace = Vec<([f64; taut::msg::MAX_CABLES], [f64; 3])>;
+
+fn path_trace(log: &RunLog) -> Result<(u64, Trace), String> {
+    let running = ticks_in_phase(log, PlanPhase::Running);
+    let (Some(&k0), Some(&k1)) = (running.first(), running.last()) else {
+        return Err("no Running tick".into());
+    };
+    let tension = log.first_per_tick(&topics::TENSION);
+    let truth = log.first_per_tick(&topics::SIM_TRUTH);
+    let trace = (k0..=k1 + 1)
+        .map(|k| match (tension.get(&k), truth.get(&k)) {
+            (Some(t), Some(x)) => Ok((t.tension_n, x.position_m)),
+            _ => Err(format!("tick {k} lacks a tension setpoint or the truth")),
+        })
+        .collect::<Result<_, _>>()?;
+    Ok((k0, trace))
+}
+
+/// FAULTS 25, the deterministic half. Guarantee: in lockstep, swapping the SMC-HT
+/// controller for another SMC-HT instance mid-path changes nothing at all: every
+/// tension setpoint and every true platform position of the run equals, bit for bit,
+/// those of the same run without a swap, and tension follows the new instance from the
+/// switch tick. A regression: a seeded state that misses a field, a blend that is not
+/// exactly the identity between equal laws, a handover tick computed twice or skipped.
+#[test]
+fn a_swap_between_two_instances_of_the_same_law_is_bit_for_bit_continuous_in_lockstep(
+) -> Result<(), String> {
+    let args = ["--lockstep", "--trajectory", "spiral-sim"];
+    let plain = run_to_end("swap-same-plain", &args, |_| Ok(()))?;
+    plain.succeeded()?;
+    let mut answer = Value::Null;
+    let swapped = run_to_end("swap-same", &args, |live| {
+        live.obs.armed_pid("sim")?;
+        let r = swap(live, "smc-ht", &[])?;
+        if !r.status.success() {
+            return Err(format!("the swap failed:\n{r}"));
+        }
+        answer = r.json()?;
+        Ok(())
+    })?;
+    swapped.succeeded()?;
+    assert_eq!(answer["refused"], Value::Null, "{answer}");
+    assert_eq!(answer["wrench_jump_n"].as_f64(), Some(0.0), "{answer}");
+    assert_eq!(answer["missed_ticks"], 0, "{answer}");
+    let (_, a) = path_trace(plain.log()?)?;
+    let log = swapped.log()?;
+    let (k_swap, b) = path_trace(log)?;
+    let s = answer["switch_tick"].as_u64().ok_or("no switch tick")?;
+    // The switch happened on the path, early enough that most of the path follows it.
+    assert!(s > k_swap && s - k_swap < b.len() as u64 / 2, "{answer}");
+    assert!(
+        a.len() > 1000 && a.len() == b.len(),
+        "{} vs {} ticks",
+        a.len(),
+        b.len()
+    );
+    if let Some(i) = (0..a.len()).find(|&i| a[i] != b[i]) {
+        panic!(
+            "tick {} after the start (switch at {}): plain {:?} vs swapped {:?}",
+            i,
+            s - k_swap,
+            a[i],
+            b[i]
+        );
+    }
+    let new = log
+        .first_per_tick(&topics::WRENCH_B)
+        .get(&s)
+        .map(|c| c.controller_id);
+    assert!(new.is_some(), "no slot b command at the switch tick {s}");
+    assert_eq!(followed(log, s), new, "tick {s}");
+    assert_ne!(followed(log, s - 1), new, "tick {}", s - 1);
+    Ok(())
+}
