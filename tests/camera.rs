@@ -4,7 +4,7 @@
 //! through a server restart, the silence counted as lost.
 
 use std::net::{Ipv4Addr, SocketAddrV4, TcpListener, UdpSocket};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -36,6 +36,8 @@ fn free_port() -> Result<u16, String> {
 /// x = 0.1·(i+1) m, camera time 10 ms per frame from `t0_s`) until stopped.
 struct Streamer {
     stop: Arc<AtomicBool>,
+    /// Reports queued to linked clients so far (the server's count).
+    reports: Arc<AtomicU64>,
     thread: Option<JoinHandle<Result<(), String>>>,
 }
 
@@ -45,6 +47,8 @@ impl Streamer {
             .map_err(|e| format!("server on {port}: {e}"))?;
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
+        let reports = Arc::new(AtomicU64::new(0));
+        let queued = reports.clone();
         let thread = std::thread::spawn(move || {
             let mut k: u64 = 0;
             let mut next = Instant::now();
@@ -62,6 +66,7 @@ impl Streamer {
                         srv.report(b, &r, t);
                     }
                     srv.flush();
+                    queued.store(srv.counters().reports, Ordering::Relaxed);
                     k += 1;
                     next += Duration::from_millis(10);
                 }
@@ -71,8 +76,22 @@ impl Streamer {
         });
         Ok(Self {
             stop,
+            reports,
             thread: Some(thread),
         })
+    }
+
+    /// Waits until the server has queued `n` reports to a linked client, or `gone`
+    /// says the client is gone; `what` names the wait in the error.
+    fn serving(&self, n: u64, what: &str, gone: impl Fn() -> bool) -> Result<(), String> {
+        let t0 = Instant::now();
+        while self.reports.load(Ordering::Relaxed) < n {
+            if gone() || t0.elapsed() > Duration::from_secs(30) {
+                return Err(format!("{what}: no client was served {n} reports"));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Ok(())
     }
 
     /// Stops streaming and closes every socket (the server is dropped).
@@ -302,7 +321,7 @@ fn a_vrpn_server_restart_mid_track_reconnects_and_the_gap_counts_as_lost() -> Re
             "track",
             &spec,
             "--seconds",
-            "4",
+            "6",
             "--json",
             "--log",
             &log.display().to_string(),
@@ -312,11 +331,14 @@ fn a_vrpn_server_restart_mid_track_reconnects_and_the_gap_counts_as_lost() -> Re
         .collect();
         run_taut(&args, &dir_path)
     });
-    std::thread::sleep(Duration::from_millis(1500));
+    // The waits follow the link, not the clock: on a loaded machine `taut track` may
+    // take a second to start, and its reconnect backoff stretches likewise.
+    srv.serving(50, "the first server", || tracker.is_finished())?;
     srv.stop()?;
     std::thread::sleep(Duration::from_millis(500));
     // The restarted server's clock starts again (camera time from 0).
     let srv = Streamer::start(port, &["Rig"], 0)?;
+    srv.serving(20, "the restarted server", || tracker.is_finished())?;
     let r = tracker.join().map_err(|_| "track thread panicked")??;
     srv.stop()?;
     assert!(r.status.success(), "{r}");

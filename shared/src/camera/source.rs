@@ -344,65 +344,45 @@ struct Named<T> {
     inner: T,
 }
 
-impl CameraSource for Named<VrpnClient> {
-    fn poll(&mut self, now_ns: u64, out: &mut Vec<SourceFrame>) -> Result<(), SourceError> {
-        self.inner.poll(now_ns, out).map_err(|e| SourceError {
-            spec: self.spec.clone(),
-            reason: format!("epoll: {e}"),
-        })
-    }
-    fn fd(&self) -> Option<RawFd> {
-        Some(self.inner.fd())
-    }
-    fn next_deadline_ns(&self) -> Option<u64> {
-        self.inner.next_deadline_ns()
-    }
-    fn counters(&self) -> SourceCounters {
-        self.inner.counters()
-    }
-    fn link(&self, now_ns: u64) -> LinkState {
-        self.inner.link(now_ns)
-    }
-    fn problem(&self, now_ns: u64) -> Option<LinkProblem> {
-        self.inner.problem(now_ns)
-    }
-    fn take_log(&mut self) -> Vec<String> {
-        self.inner.take_log()
-    }
-    fn describe(&self) -> String {
-        self.spec.clone()
-    }
+/// A network client as a [`CameraSource`]: the VRPN and NatNet clients have the same
+/// non-blocking shape (one socket fd, poll with time passed in); `$what` names the
+/// call that failed when poll cannot go on.
+macro_rules! network_source {
+    ($client:ty, $what:literal) => {
+        impl CameraSource for Named<$client> {
+            fn poll(&mut self, now_ns: u64, out: &mut Vec<SourceFrame>) -> Result<(), SourceError> {
+                self.inner.poll(now_ns, out).map_err(|e| SourceError {
+                    spec: self.spec.clone(),
+                    reason: format!("{}: {e}", $what),
+                })
+            }
+            fn fd(&self) -> Option<RawFd> {
+                Some(self.inner.fd())
+            }
+            fn next_deadline_ns(&self) -> Option<u64> {
+                self.inner.next_deadline_ns()
+            }
+            fn counters(&self) -> SourceCounters {
+                self.inner.counters()
+            }
+            fn link(&self, now_ns: u64) -> LinkState {
+                self.inner.link(now_ns)
+            }
+            fn problem(&self, now_ns: u64) -> Option<LinkProblem> {
+                self.inner.problem(now_ns)
+            }
+            fn take_log(&mut self) -> Vec<String> {
+                self.inner.take_log()
+            }
+            fn describe(&self) -> String {
+                self.spec.clone()
+            }
+        }
+    };
 }
 
-impl CameraSource for Named<NatNetClient> {
-    fn poll(&mut self, now_ns: u64, out: &mut Vec<SourceFrame>) -> Result<(), SourceError> {
-        self.inner.poll(now_ns, out).map_err(|e| SourceError {
-            spec: self.spec.clone(),
-            reason: format!("socket: {e}"),
-        })
-    }
-    fn fd(&self) -> Option<RawFd> {
-        Some(self.inner.fd())
-    }
-    fn next_deadline_ns(&self) -> Option<u64> {
-        self.inner.next_deadline_ns()
-    }
-    fn counters(&self) -> SourceCounters {
-        self.inner.counters()
-    }
-    fn link(&self, now_ns: u64) -> LinkState {
-        self.inner.link(now_ns)
-    }
-    fn problem(&self, now_ns: u64) -> Option<LinkProblem> {
-        self.inner.problem(now_ns)
-    }
-    fn take_log(&mut self) -> Vec<String> {
-        self.inner.take_log()
-    }
-    fn describe(&self) -> String {
-        self.spec.clone()
-    }
-}
+network_source!(VrpnClient, "epoll");
+network_source!(NatNetClient, "socket");
 
 impl CameraSource for Named<ReplaySource> {
     fn poll(&mut self, now_ns: u64, out: &mut Vec<SourceFrame>) -> Result<(), SourceError> {
