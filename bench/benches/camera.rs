@@ -20,7 +20,7 @@
 //! `TAUT_BENCH_SECONDS` sets each run's duration (default 10 s).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use taut::runlog::RunLog;
 use taut::topics;
@@ -86,27 +86,18 @@ fn run(bin: &Path, name: &'static str, mocap: &str, secs: &str, dir: &Path) -> R
 }
 
 fn row(what: &str, f: &Figures) {
-    let p = &f.p;
-    println!(
-        "  {:<30} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>8}",
-        what, p.p50, p.p90, p.p99, p.p999, p.max, p.n
-    );
+    taut_bench::print_row(what, 30, f);
 }
 
 fn main() {
-    let secs = std::env::var("TAUT_BENCH_SECONDS")
-        .ok()
-        .and_then(|s| s.parse::<f64>().ok())
-        .unwrap_or(10.0);
-    let bin = match taut_tests::ensure_built() {
-        Ok(b) => b,
-        Err(e) => {
-            eprintln!("camera bench: {e}");
-            return;
-        }
+    let Some(taut_bench::ProcessBench {
+        bin,
+        dir,
+        seconds: secs,
+    }) = taut_bench::ProcessBench::setup("camera")
+    else {
+        return;
     };
-    let dir: PathBuf = std::env::temp_dir().join(format!("taut-camera-{}", std::process::id()));
-    let _ = std::fs::create_dir_all(&dir);
     println!(
         "taut camera hop: simulated robot, spiral-sim, smc-ht, real time 1 kHz, {secs} s each"
     );

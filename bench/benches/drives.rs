@@ -13,7 +13,7 @@
 //!
 //! `TAUT_BENCH_SECONDS` sets each run's duration (default 10 s).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use taut::msg::DriveLinkKind;
 use taut::runlog::RunLog;
@@ -82,24 +82,19 @@ fn row(name: &str, f: &Figures) {
 }
 
 fn main() {
-    let secs = std::env::var("TAUT_BENCH_SECONDS")
-        .ok()
-        .and_then(|s| s.parse::<f64>().ok())
-        .unwrap_or(10.0);
-    let bin = match taut_tests::ensure_built() {
-        Ok(b) => b,
-        Err(e) => {
-            eprintln!("drives bench: {e}");
-            return;
-        }
+    let Some(taut_bench::ProcessBench {
+        bin,
+        dir,
+        seconds: secs,
+    }) = taut_bench::ProcessBench::setup("drives")
+    else {
+        return;
     };
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .map(|a| a.port())
         .unwrap_or(48898);
     let spec = format!("ads:127.0.0.1:{port}/5.80.201.232.1.1:851");
-    let dir: PathBuf = std::env::temp_dir().join(format!("taut-drives-{}", std::process::id()));
-    let _ = std::fs::create_dir_all(&dir);
     let dur = format!("{secs}");
     println!("taut drive backends, real time 1 kHz, spiral-sim, smc-ht, {secs} s each");
     let results = [

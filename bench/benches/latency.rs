@@ -14,7 +14,7 @@
 //!
 //! `TAUT_BENCH_SECONDS` sets the real-time duration (default 10 s).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use taut::runlog::RunLog;
 use taut_bench::{figures, Figures};
@@ -75,28 +75,19 @@ fn print(r: &Run) {
         "µs", "p50", "p90", "p99", "p99.9", "max", "n"
     );
     for (name, f) in &r.rows {
-        let p = &f.p;
-        println!(
-            "  {:<38} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>8}",
-            name, p.p50, p.p90, p.p99, p.p999, p.max, p.n
-        );
+        taut_bench::print_row(name, 38, f);
     }
 }
 
 fn main() {
-    let secs = std::env::var("TAUT_BENCH_SECONDS")
-        .ok()
-        .and_then(|s| s.parse::<f64>().ok())
-        .unwrap_or(10.0);
-    let bin = match taut_tests::ensure_built() {
-        Ok(b) => b,
-        Err(e) => {
-            eprintln!("latency bench: {e}");
-            return;
-        }
+    let Some(taut_bench::ProcessBench {
+        bin,
+        dir,
+        seconds: secs,
+    }) = taut_bench::ProcessBench::setup("latency")
+    else {
+        return;
     };
-    let dir: PathBuf = std::env::temp_dir().join(format!("taut-latency-{}", std::process::id()));
-    let _ = std::fs::create_dir_all(&dir);
     println!("taut control-path latency: simulated robot, spiral-sim, smc-ht, event wake-up");
     let dur = format!("{secs}");
     let results = [

@@ -2,6 +2,48 @@
 //! reference inputs. Benchmarks print figures; they never fail on a time.
 
 use nalgebra::Vector3;
+use std::path::PathBuf;
+
+/// What a process-set benchmark needs: the `taut` binary, a scratch directory and how
+/// long each run lasts.
+#[derive(Debug, Clone)]
+pub struct ProcessBench {
+    /// The release `taut` binary (built if missing).
+    pub bin: PathBuf,
+    /// A fresh scratch directory for this benchmark's logs.
+    pub dir: PathBuf,
+    /// Seconds per run: `TAUT_BENCH_SECONDS`, default 10.
+    pub seconds: f64,
+}
+
+impl ProcessBench {
+    /// Sets up benchmark `name`; `None` (said on stderr) when `taut` cannot be built.
+    pub fn setup(name: &str) -> Option<Self> {
+        let seconds = std::env::var("TAUT_BENCH_SECONDS")
+            .ok()
+            .and_then(|s| s.parse::<f64>().ok())
+            .unwrap_or(10.0);
+        let bin = match taut_tests::ensure_built() {
+            Ok(b) => b,
+            Err(e) => {
+                eprintln!("{name} bench: {e}");
+                return None;
+            }
+        };
+        let dir = std::env::temp_dir().join(format!("taut-{name}-{}", std::process::id()));
+        let _ = std::fs::create_dir_all(&dir);
+        Some(Self { bin, dir, seconds })
+    }
+}
+
+/// One table row: the series' name in `width` columns, then min-to-max figures, µs.
+pub fn print_row(name: &str, width: usize, f: &Figures) {
+    let p = &f.p;
+    println!(
+        "  {name:<width$} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>8}",
+        p.p50, p.p90, p.p99, p.p999, p.max, p.n
+    );
+}
 
 /// Figures of one series, µs: its percentiles from taut's one percentile implementation
 /// ([`taut::stats`], an HDR histogram: within 0.1 % of the exact values), and its mean.
