@@ -340,7 +340,8 @@ mod tests {
         ))
     }
 
-    fn setpoint(k: u64) -> DriveIn {
+    /// A 2-cable setpoint of 11 N for tick `k`, measured at k ms.
+    pub(super) fn setpoint(k: u64) -> DriveIn {
         let mut sp = TensionSetpoint {
             n_cables: 2,
             ..TensionSetpoint::default()
@@ -351,7 +352,8 @@ mod tests {
         DriveIn::Setpoint(sp)
     }
 
-    fn states(out: &[DriveOut]) -> Vec<DriveState> {
+    /// The states of the drive commands in `out`.
+    pub(super) fn states(out: &[DriveOut]) -> Vec<DriveState> {
         out.iter()
             .filter_map(|o| match o {
                 DriveOut::Command(c) => c.state().ok(),

@@ -3,6 +3,7 @@
 //! path. The backend here is a recording fake (the ADS backend itself is tested against
 //! the fake PLC in `drive/ads/tests.rs`).
 
+use super::tests::{setpoint, states as commands};
 use super::*;
 use crate::drive::{DriveSettings, LinkStats};
 use crate::msg::Slot;
@@ -108,26 +109,6 @@ fn stage() -> Result<(Harness<DriveioStage>, Rc<RefCell<Log>>), StageError> {
         100.0,
     ))?;
     Ok((h, log))
-}
-
-fn setpoint(k: u64) -> DriveIn {
-    let mut sp = TensionSetpoint {
-        n_cables: 2,
-        ..TensionSetpoint::default()
-    };
-    sp.tension_n[..2].copy_from_slice(&[11.0, 11.0]);
-    sp.header.tick = k;
-    sp.header.t_meas_ns = k * MS;
-    DriveIn::Setpoint(sp)
-}
-
-fn commands(out: &[DriveOut]) -> Vec<DriveState> {
-    out.iter()
-        .filter_map(|o| match o {
-            DriveOut::Command(c) => c.state().ok(),
-            DriveOut::Feedback(_) => None,
-        })
-        .collect()
 }
 
 fn feedback(out: &[DriveOut]) -> Vec<DriveFeedback> {
