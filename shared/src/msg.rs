@@ -1015,8 +1015,8 @@ macro_rules! u32_enum {
                 None
             }
             /// Decodes the wire value, or says which value is unknown.
-            pub fn decode(v: u32) -> Result<Self, Unknown> {
-                Self::from_u32(v).ok_or(Unknown { what: stringify!($t), value: v })
+            pub fn decode(v: u32) -> Result<Self, $crate::msg::Unknown> {
+                Self::from_u32(v).ok_or($crate::msg::Unknown { what: stringify!($t), value: v })
             }
             /// The wire value.
             pub fn wire(self) -> u32 {
@@ -1025,6 +1025,8 @@ macro_rules! u32_enum {
         }
     };
 }
+/// Wire-enum decoding for sample types declared beside their module (camera).
+pub(crate) use u32_enum;
 u32_enum!(PoseStatus { Valid, Stale, Lost });
 u32_enum!(PlanPhase {
     Waiting,

@@ -106,32 +106,16 @@ pub enum LinkState {
     Finished,
 }
 
+crate::msg::u32_enum!(LinkState {
+    Connecting,
+    Handshaking,
+    Streaming,
+    Stale,
+    Backoff,
+    Finished
+});
+
 impl LinkState {
-    const ALL: [LinkState; 6] = [
-        LinkState::Connecting,
-        LinkState::Handshaking,
-        LinkState::Streaming,
-        LinkState::Stale,
-        LinkState::Backoff,
-        LinkState::Finished,
-    ];
-
-    /// The wire value (`mocap/stats`).
-    pub fn wire(self) -> u32 {
-        self as u32
-    }
-
-    /// Decodes a wire value.
-    pub fn decode(v: u32) -> Result<Self, crate::msg::Unknown> {
-        Self::ALL
-            .into_iter()
-            .find(|s| s.wire() == v)
-            .ok_or(crate::msg::Unknown {
-                what: "LinkState",
-                value: v,
-            })
-    }
-
     /// Its name, as in JSON.
     pub fn name(self) -> &'static str {
         match self {
@@ -161,34 +145,18 @@ pub enum ProblemKind {
     Io = 7,
 }
 
+crate::msg::u32_enum!(ProblemKind {
+    None,
+    Refused,
+    VersionMismatch,
+    Handshake,
+    NoSuchBody,
+    NoData,
+    Timeout,
+    Io
+});
+
 impl ProblemKind {
-    const ALL: [ProblemKind; 8] = [
-        ProblemKind::None,
-        ProblemKind::Refused,
-        ProblemKind::VersionMismatch,
-        ProblemKind::Handshake,
-        ProblemKind::NoSuchBody,
-        ProblemKind::NoData,
-        ProblemKind::Timeout,
-        ProblemKind::Io,
-    ];
-
-    /// The wire value.
-    pub fn wire(self) -> u32 {
-        self as u32
-    }
-
-    /// Decodes a wire value.
-    pub fn decode(v: u32) -> Result<Self, crate::msg::Unknown> {
-        Self::ALL
-            .into_iter()
-            .find(|s| s.wire() == v)
-            .ok_or(crate::msg::Unknown {
-                what: "ProblemKind",
-                value: v,
-            })
-    }
-
     /// The kind of `p`.
     pub fn of(p: &LinkProblem) -> Self {
         match p {
