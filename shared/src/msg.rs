@@ -990,6 +990,92 @@ impl LauncherResponse {
     }
 }
 
+/// What the launcher asks of the planner on `planner/goal` ([`PlannerGoal`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum GoalKind {
+    /// Start the trajectory named in the goal's text at its tick (`taut go`): from
+    /// where the reference rests, with an approach to its first point if needed.
+    Go = 1,
+    /// A controlled stop of the current trajectory; the set stays armed (`taut hold`).
+    Hold = 2,
+}
+
+/// Length of [`PlannerGoal::trajectory`], bytes (the same as a request's text).
+pub const GOAL_TEXT_LEN: usize = PROBLEM_TEXT_LEN;
+
+/// `planner/goal`: the operator's next goal for the planner, published by the launcher
+/// only (`taut go`, `taut hold`). It takes effect for the first reference of tick ≥
+/// `at_tick`, as a `system/command` does.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
+#[type_name("taut.PlannerGoal.v1")]
+#[repr(C)]
+pub struct PlannerGoal {
+    /// `tick`: 0 (a goal belongs to no tick of the chain: `at_tick` says when it takes
+    /// effect, so it never moves a stage's command schedule ahead).
+    pub header: Header,
+    /// +1 at every goal the launcher sends, so a re-sent one is recognised.
+    pub epoch: u64,
+    /// The tick the goal takes effect at.
+    pub at_tick: u64,
+    /// [`GoalKind`] as u32.
+    pub kind: u32,
+    pub _pad: u32,
+    /// `Go`: the trajectory, a preset name or a waypoint file's absolute path
+    /// (NUL-padded UTF-8); empty for `Hold`.
+    #[serde(with = "text_field")]
+    #[schemars(with = "String")]
+    pub trajectory: [u8; GOAL_TEXT_LEN],
+}
+
+impl Default for PlannerGoal {
+    fn default() -> Self {
+        Self {
+            header: Header::default(),
+            epoch: 0,
+            at_tick: 0,
+            kind: 0,
+            _pad: 0,
+            trajectory: [0; GOAL_TEXT_LEN],
+        }
+    }
+}
+
+impl PlannerGoal {
+    /// A goal of `kind` at `at_tick`; `trajectory` must fit [`GOAL_TEXT_LEN`] and hold no
+    /// NUL (the same rule as a request's text).
+    pub fn new(
+        kind: GoalKind,
+        epoch: u64,
+        at_tick: u64,
+        trajectory: &str,
+    ) -> Result<Self, TextError> {
+        if trajectory.len() > GOAL_TEXT_LEN {
+            return Err(TextError::TooLong {
+                index: 0,
+                len: trajectory.len(),
+                max: GOAL_TEXT_LEN,
+            });
+        }
+        if trajectory.bytes().any(|b| b == 0) {
+            return Err(TextError::Nul { index: 0 });
+        }
+        let mut g = Self {
+            epoch,
+            at_tick,
+            kind: kind.wire(),
+            ..Self::default()
+        };
+        g.trajectory[..trajectory.len()].copy_from_slice(trajectory.as_bytes());
+        Ok(g)
+    }
+
+    /// The trajectory text (empty for a hold; invalid UTF-8 replaced).
+    pub fn trajectory_text(&self) -> String {
+        read_text(&self.trajectory)
+    }
+}
+
 /// A NUL-padded text field as a string.
 fn read_text(field: &[u8]) -> String {
     let end = field.iter().position(|&b| b == 0).unwrap_or(field.len());
@@ -1086,6 +1172,7 @@ u32_enum!(RequestKind {
     Go,
     Hold
 });
+u32_enum!(GoalKind { Go, Hold });
 u32_enum!(ResponseStatus {
     Accepted,
     Done,
@@ -1120,6 +1207,7 @@ getter!(LauncherRequest, kind, RequestKind);
 getter!(LauncherResponse, kind, RequestKind);
 getter!(LauncherResponse, status, ResponseStatus);
 getter!(LauncherResponse, fault, FaultKind);
+getter!(PlannerGoal, kind, GoalKind);
 
 impl Health {
     /// The controller slot, `None` for a node without one.
@@ -1191,6 +1279,7 @@ impl_sample!(
     Truth,
     Health,
     SystemCommand,
+    PlannerGoal,
 );
 
 /// True when every float in the slice is finite.
@@ -1285,6 +1374,31 @@ mod tests {
     }
 
     #[test]
+    fn a_goal_carries_its_trajectory_and_refuses_what_does_not_fit() {
+        let g = PlannerGoal::new(GoalKind::Go, 3, 900, "triangle");
+        assert_eq!(
+            g.map(|g| (g.kind(), g.trajectory_text(), g.at_tick)),
+            Ok((Ok(GoalKind::Go), "triangle".into(), 900))
+        );
+        let long = "x".repeat(GOAL_TEXT_LEN + 1);
+        assert!(matches!(
+            PlannerGoal::new(GoalKind::Go, 1, 1, &long),
+            Err(TextError::TooLong { .. })
+        ));
+        assert_eq!(
+            PlannerGoal::new(GoalKind::Go, 1, 1, "a\0b"),
+            Err(TextError::Nul { index: 0 })
+        );
+        assert_eq!(
+            PlannerGoal::default().kind(),
+            Err(Unknown {
+                what: "GoalKind",
+                value: 0
+            })
+        );
+    }
+
+    #[test]
     fn response_text_is_cut_at_a_character_boundary() {
         let req = LauncherRequest::new(RequestKind::Stop, 3);
         let long = "é".repeat(RESPONSE_TEXT_LEN);
@@ -1312,5 +1426,6 @@ mod tests {
         assert_eq!(core::mem::size_of::<DriveFeedback>() % 8, 0);
         assert_eq!(core::mem::size_of::<LauncherRequest>() % 8, 0);
         assert_eq!(core::mem::size_of::<LauncherResponse>() % 8, 0);
+        assert_eq!(core::mem::size_of::<PlannerGoal>() % 8, 0);
     }
 }

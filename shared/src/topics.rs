@@ -18,8 +18,8 @@
 
 use crate::msg::{
     CameraFrame, CameraServer, DriveCommand, DriveFeedback, Health, LauncherRequest,
-    LauncherResponse, MocapStats, Pose, Reference, Sample, SensorFrame, Slot, SystemCommand,
-    TensionSetpoint, Truth, WrenchCommand,
+    LauncherResponse, MocapStats, PlannerGoal, Pose, Reference, Sample, SensorFrame, Slot,
+    SystemCommand, TensionSetpoint, Truth, WrenchCommand,
 };
 use core::marker::PhantomData;
 
@@ -141,6 +141,17 @@ pub const SYSTEM_COMMAND: Topic<SystemCommand> = Topic::new(
     },
 );
 
+/// `planner/goal`: the operator's goals for the planner (`taut go`, `taut hold`), each
+/// at a tick. A command topic: only the launcher writes it; no history, so a restarted
+/// planner never acts on a goal meant for its predecessor.
+pub const PLANNER_GOAL: Topic<PlannerGoal> = Topic::new(
+    "planner/goal",
+    Qos {
+        subscriber_buffer: 4,
+        ..COMMAND
+    },
+);
+
 /// A request-response service: its name below the prefix, its request and response
 /// types, and who may use it. Clients wake the server through the event service of the
 /// same name; the server wakes its clients through the event service `response_event`.
@@ -213,6 +224,7 @@ pub fn for_each_topic(v: &mut impl TopicVisitor) {
     v.visit(&SYSTEM_COMMAND);
     v.visit(&CAMERA_SERVER);
     v.visit(&MOCAP_STATS);
+    v.visit(&PLANNER_GOAL);
 }
 
 /// Names of every topic, in the order of [`for_each_topic`].
@@ -245,7 +257,7 @@ mod tests {
         }
         let mut c = Check(Vec::new());
         for_each_topic(&mut c);
-        assert_eq!(c.0.len(), 14);
+        assert_eq!(c.0.len(), 15);
     }
 
     #[test]
@@ -264,6 +276,7 @@ mod tests {
         assert_eq!(WRENCH_A.qos.max_publishers, 1);
         assert_eq!(WRENCH_B.qos.max_publishers, 1);
         assert_eq!(REFERENCE.qos.max_publishers, 1);
+        assert_eq!(PLANNER_GOAL.qos.max_publishers, 1);
         assert_eq!(SYSTEM_COMMAND.qos.max_publishers, 1);
         const { assert!(HEALTH.qos.max_publishers > 8) };
     }

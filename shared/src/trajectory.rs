@@ -318,6 +318,23 @@ impl Trajectory {
         self
     }
 
+    /// This trajectory run from a platform at rest at `at_m`: a `hold` holds there (in
+    /// `taut go` and `taut up --idle` it means "hold where you are"); any other path
+    /// gets the approach of [`Trajectory::starting_at`].
+    pub fn from_rest_at(mut self, at_m: Vector3<f64>) -> Self {
+        if self.is_hold() {
+            self.home = at_m;
+            self.approach = None;
+            return self;
+        }
+        self.starting_at(at_m)
+    }
+
+    /// True for a hold (the `hold` preset): no motion.
+    pub fn is_hold(&self) -> bool {
+        matches!(self.path, Path3::Hold { .. })
+    }
+
     /// How long the approach to the path's first point takes, s (0 without one).
     pub fn approach_s(&self) -> f64 {
         self.approach.as_ref().map_or(0.0, Legs::duration_s)

@@ -2,14 +2,15 @@
 //!
 //! Before any motion the whole path is checked with `trajectory::check_feasible`; an
 //! infeasible path is refused (exit non-zero, naming the first offending point and why:
-//! FAULTS 13). Its logic is [`taut::stages::planner`].
+//! FAULTS 13). It takes the operator's goals (`taut go`, `taut hold`) on `planner/goal`.
+//! Its logic is [`taut::stages::planner`].
 
 use anyhow::{Context, Result};
 use clap::Parser;
 use taut::msg::Reference;
 use taut::node::{NodeBuilder, Ports};
 use taut::service::CommonArgs;
-use taut::stages::planner::PlannerStage;
+use taut::stages::planner::{PlannerIn, PlannerStage};
 use taut::topics;
 use taut::trajectory::{check_feasible, Trajectory};
 
@@ -36,11 +37,11 @@ fn main() -> Result<()> {
     let node = NodeBuilder::new("planner")
         .create()
         .context("starting the node")?;
-    let ports = Ports::new().input(&node, &topics::POSE, |p| p)?.output(
-        &node,
-        &topics::REFERENCE,
-        |r: &Reference| Some(*r),
-    )?;
+    // Pose first: a goal of the same tick reaches the stage after the pose.
+    let ports = Ports::new()
+        .input(&node, &topics::POSE, PlannerIn::Pose)?
+        .input(&node, &topics::PLANNER_GOAL, PlannerIn::Goal)?
+        .output(&node, &topics::REFERENCE, |r: &Reference| Some(*r))?;
     taut::node::run(&node, args.common.clock(), &mut stage, ports)?;
     Ok(())
 }

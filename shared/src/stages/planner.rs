@@ -20,8 +20,19 @@
 //!   start, by the last pose), the approach is planned again from that pose, at the same
 //!   safe speed, and checked; an approach that is not feasible latches a fault and
 //!   holds where the platform is.
+//! - **Goals** (`planner/goal`, from the launcher: `taut go`, `taut hold`) take effect
+//!   for the first reference of tick ≥ their `at_tick`. A Go on an armed planner whose
+//!   reference is at rest loads the trajectory (a preset or a waypoint file), plans it
+//!   from where the reference rests (or from the last pose when the platform is more
+//!   than [`REPLAN_TOLERANCE_M`] away: an approach at the safe speed,
+//!   [`Trajectory::from_rest_at`]), checks it and runs it from that tick; one that does
+//!   not load or is not feasible latches a fault and holds. A Hold is the controlled
+//!   stop of Stop, with the set still armed. A goal before the Arm, or a Go while the
+//!   reference moves, is ignored (the launcher refuses both first).
 
-use crate::msg::{Command, FaultKind, NodeState, PlanPhase, Pose, PoseStatus, Reference};
+use crate::msg::{
+    Command, FaultKind, GoalKind, NodeState, PlanPhase, PlannerGoal, Pose, PoseStatus, Reference,
+};
 use crate::robot::Robot;
 use crate::stage::{Context, Order, Stage, StageError};
 use crate::trajectory::{check_feasible, RefPoint, StopRamp, Trajectory, STOP_DECEL_MPS2};
@@ -31,6 +42,16 @@ use nalgebra::Vector3;
 /// approach from where it is, m: 5 mm is 25 times the lab camera's noise, and more
 /// than the platform moves while the set waits for the Arm.
 pub const REPLAN_TOLERANCE_M: f64 = 0.005;
+
+/// Goals kept until their tick (the launcher sends one at a time; a few is plenty).
+const MAX_PENDING_GOALS: usize = 8;
+
+/// What the planner takes: the pose (every tick) and the operator's goals.
+#[derive(Debug, Clone, Copy)]
+pub enum PlannerIn {
+    Pose(Pose),
+    Goal(PlannerGoal),
+}
 
 /// Where the plan is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,6 +77,10 @@ pub struct PlannerStage {
     last_sent: Option<u64>,
     /// Started into an armed run: hold at the first measured pose.
     adopt: bool,
+    /// Goals waiting for their tick, oldest tick first.
+    goals: Vec<PlannerGoal>,
+    /// The newest goal epoch taken.
+    goal_epoch: u64,
 }
 
 impl PlannerStage {
@@ -71,7 +96,19 @@ impl PlannerStage {
             phase: Phase::Waiting,
             last_sent: None,
             adopt: false,
+            goals: Vec::new(),
+            goal_epoch: 0,
         }
+    }
+
+    /// The trajectory now planned.
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.traj
+    }
+
+    fn set_trajectory(&mut self, t: Trajectory) {
+        self.end_ramp = StopRamp::from(&t.sample(t.duration_s()), STOP_DECEL_MPS2);
+        self.traj = t;
     }
 
     /// The reference for tick `k` in the current phase.
@@ -137,7 +174,7 @@ impl PlannerStage {
         if (p - self.traj.sample(0.0).position).norm() <= REPLAN_TOLERANCE_M {
             return;
         }
-        let t = self.traj.clone().starting_at(p);
+        let t = self.traj.clone().from_rest_at(p);
         match check_feasible(&self.robot, &t, self.dt_s) {
             Ok(()) => {
                 eprintln!(
@@ -146,8 +183,7 @@ impl PlannerStage {
                     (p - self.traj.sample(0.0).position).norm() * 1e3,
                     t.approach_s()
                 );
-                self.end_ramp = StopRamp::from(&t.sample(t.duration_s()), STOP_DECEL_MPS2);
-                self.traj = t;
+                self.set_trajectory(t);
             }
             Err(e) => {
                 eprintln!("planner: cannot approach the path's start from the platform: {e}");
@@ -158,17 +194,75 @@ impl PlannerStage {
         }
     }
 
-    /// The first tick not yet published.
-    fn next(&self) -> u64 {
-        self.last_sent.map_or(0, |s| s + 1)
+    /// Takes a goal off `planner/goal` (a re-sent epoch is ignored).
+    fn take_goal(&mut self, g: PlannerGoal) {
+        if g.epoch <= self.goal_epoch {
+            return;
+        }
+        self.goal_epoch = g.epoch;
+        if self.goals.len() == MAX_PENDING_GOALS {
+            eprintln!("planner: {MAX_PENDING_GOALS} goals wait already; the oldest is dropped");
+            self.goals.remove(0);
+        }
+        let at = self.goals.partition_point(|q| q.at_tick <= g.at_tick);
+        self.goals.insert(at, g);
     }
-}
 
-impl Stage for PlannerStage {
-    type In = Pose;
-    type Out = Reference;
+    /// Applies the goals due for the reference of tick `k`.
+    fn apply_goals(&mut self, k: u64, cx: &mut Context<Reference>) {
+        while self.goals.first().is_some_and(|g| g.at_tick <= k) {
+            let g = self.goals.remove(0);
+            match g.kind() {
+                _ if self.phase == Phase::Waiting => {
+                    eprintln!("planner: goal at tick {k} ignored: the set is not armed");
+                }
+                Ok(GoalKind::Hold) => self.stop(k),
+                Ok(GoalKind::Go) => self.go(&g.trajectory_text(), k, cx),
+                Err(e) => eprintln!("planner: goal at tick {k} ignored: {e}"),
+            }
+        }
+    }
 
-    fn step(&mut self, p: Pose, cx: &mut Context<Reference>) -> Result<(), StageError> {
+    /// `taut go`: the trajectory `arg` from where the reference rests, from tick `k`.
+    fn go(&mut self, arg: &str, k: u64, cx: &mut Context<Reference>) {
+        let here = self.reference(k);
+        if here.velocity_mps.iter().any(|v| *v != 0.0) {
+            eprintln!("planner: `go {arg}` at tick {k} ignored: the reference is moving");
+            return;
+        }
+        let rest: Vector3<f64> = here.position_m.into();
+        let from = match self.last_pose {
+            Some(p) if (p - rest).norm() > REPLAN_TOLERANCE_M => p,
+            _ => rest,
+        };
+        let planned = Trajectory::from_arg(arg, &self.robot)
+            .map_err(|e| e.to_string())
+            .map(|t| t.from_rest_at(from))
+            .and_then(|t| {
+                check_feasible(&self.robot, &t, self.dt_s)
+                    .map(|()| t)
+                    .map_err(|e| e.to_string())
+            });
+        match planned {
+            Ok(t) => {
+                eprintln!(
+                    "planner: go `{arg}` from tick {k}: {:.1} s ({:.1} s of approach)",
+                    t.duration_s(),
+                    t.approach_s()
+                );
+                self.set_trajectory(t);
+                self.phase = Phase::Armed { k0: k };
+            }
+            Err(e) => {
+                eprintln!("planner: go `{arg}` refused at tick {k}: {e}; holding");
+                let ramp = StopRamp::from(&RefPoint::rest(rest), STOP_DECEL_MPS2);
+                self.phase = Phase::Stopped { k, ramp, t_s: 0.0 };
+                cx.latch_fault(FaultKind::StageError, 0.0);
+            }
+        }
+    }
+
+    fn on_pose(&mut self, p: Pose, cx: &mut Context<Reference>) {
         let k = p.header.tick;
         if self.adopt && self.last_sent.is_none() {
             let ramp = StopRamp::from(&RefPoint::rest(p.position_m.into()), STOP_DECEL_MPS2);
@@ -184,6 +278,7 @@ impl Stage for PlannerStage {
         }
         let first = self.last_sent.map_or(k, |s| (s + 1).max(k));
         for tick in first..=k + 1 {
+            self.apply_goals(tick, cx);
             let mut r = self.reference(tick);
             r.header.t_meas_ns = p.header.t_meas_ns;
             cx.publish(r);
@@ -194,6 +289,23 @@ impl Stage for PlannerStage {
             Ok(PlanPhase::Running) => NodeState::Running,
             _ => NodeState::Holding,
         });
+    }
+
+    /// The first tick not yet published.
+    fn next(&self) -> u64 {
+        self.last_sent.map_or(0, |s| s + 1)
+    }
+}
+
+impl Stage for PlannerStage {
+    type In = PlannerIn;
+    type Out = Reference;
+
+    fn step(&mut self, input: PlannerIn, cx: &mut Context<Reference>) -> Result<(), StageError> {
+        match input {
+            PlannerIn::Pose(p) => self.on_pose(p, cx),
+            PlannerIn::Goal(g) => self.take_goal(g),
+        }
         Ok(())
     }
 
@@ -208,6 +320,9 @@ impl Stage for PlannerStage {
                 self.phase = Phase::Armed { k0 };
                 self.approach_from_pose(k0, cx);
             }
+            // The operator's re-arm clears what latched here; the plan stays stopped
+            // until a new trajectory is started (`taut go`).
+            Command::Arm => cx.clear_fault(),
             Command::Stop | Command::Fault => self.stop(o.at_tick.max(next)),
             _ => {}
         }
@@ -250,7 +365,7 @@ mod tests {
     ) -> Result<Vec<Reference>, StageError> {
         let mut out = Vec::new();
         for k in ticks {
-            out.extend(h.step(pose(k, PoseStatus::Valid), k, 0)?);
+            out.extend(h.step(PlannerIn::Pose(pose(k, PoseStatus::Valid)), k, 0)?);
         }
         Ok(out)
     }
@@ -299,7 +414,7 @@ mod tests {
         let mut h = planner()?;
         h.command(Command::Arm, Slot::A, 1);
         run(&mut h, 0..1000)?;
-        let out = h.step(pose(1000, PoseStatus::Lost), 1000, 0)?;
+        let out = h.step(PlannerIn::Pose(pose(1000, PoseStatus::Lost)), 1000, 0)?;
         assert_eq!(out[0].phase(), Ok(PlanPhase::Stopped));
         h.command(Command::Arm, Slot::A, 1500);
         let out = run(&mut h, 1001..2000)?;
@@ -314,7 +429,7 @@ mod tests {
         h.history(Command::Arm, Slot::A);
         let mut p = pose(500, PoseStatus::Valid);
         p.position_m = [0.01, 0.02, 0.03];
-        let out = h.step(p, 500, 0)?;
+        let out = h.step(PlannerIn::Pose(p), 500, 0)?;
         assert!(out.iter().all(|r| r.position_m == [0.01, 0.02, 0.03]
             && r.velocity_mps == [0.0; 3]
             && r.phase() == Ok(PlanPhase::Stopped)));
@@ -340,13 +455,13 @@ mod tests {
         let away = start + nalgebra::Vector3::new(0.05, 0.0, 0.0);
         let mut p = pose(0, PoseStatus::Valid);
         p.position_m = away.into();
-        h.step(p, 0, 0)?;
+        h.step(PlannerIn::Pose(p), 0, 0)?;
         h.command(Command::Arm, Slot::A, 2);
         let mut out = Vec::new();
         for k in 1..4000 {
             let mut p = pose(k, PoseStatus::Valid);
             p.position_m = away.into();
-            out.extend(h.step(p, k, 0)?);
+            out.extend(h.step(PlannerIn::Pose(p), k, 0)?);
         }
         let ta = h.stage.traj.approach_s();
         let running: Vec<&Reference> = out
@@ -377,10 +492,152 @@ mod tests {
         let mut p = pose(0, PoseStatus::Valid);
         p.position_m =
             (before.sample(0.0).position + nalgebra::Vector3::new(0.001, 0.0, 0.0)).into();
-        h.step(p, 0, 0)?;
+        h.step(PlannerIn::Pose(p), 0, 0)?;
         h.command(Command::Arm, Slot::A, 2);
         run(&mut h, 1..10)?;
         assert_eq!(h.stage.traj, before);
+        Ok(())
+    }
+
+    fn goal(
+        h: &mut Harness<PlannerStage>,
+        kind: GoalKind,
+        epoch: u64,
+        at: u64,
+        t: &str,
+    ) -> Result<(), StageError> {
+        let g =
+            PlannerGoal::new(kind, epoch, at, t).map_err(|e| StageError::Failed(e.to_string()))?;
+        let out = h.step(PlannerIn::Goal(g), 0, 0)?;
+        assert!(out.is_empty(), "a goal publishes nothing by itself");
+        Ok(())
+    }
+
+    fn hold_planner() -> Result<Harness<PlannerStage>, StageError> {
+        let robot = Robot::lab_default().map_err(|e| StageError::Failed(e.to_string()))?;
+        let traj =
+            Trajectory::preset("hold", &robot).map_err(|e| StageError::Failed(e.to_string()))?;
+        Harness::new(PlannerStage::new(traj, robot, 0.001))
+    }
+
+    fn speed(r: &Reference) -> f64 {
+        nalgebra::Vector3::from(r.velocity_mps).norm()
+    }
+
+    #[test]
+    fn a_go_starts_its_trajectory_at_its_tick_without_a_step() -> Result<(), StageError> {
+        let mut h = hold_planner()?;
+        h.command(Command::Arm, Slot::A, 1);
+        let before = run(&mut h, 0..100)?;
+        assert!(before.iter().all(|r| speed(r) == 0.0), "the hold moved");
+        goal(&mut h, GoalKind::Go, 1, 200, "triangle")?;
+        let out = run(&mut h, 100..3000)?;
+        let at = |k: u64| out.iter().find(|r| r.header.tick == k);
+        assert_eq!(at(199).map(speed), Some(0.0));
+        let first = at(200).ok_or_else(|| StageError::Failed("no tick 200".into()))?;
+        assert_eq!(
+            (first.phase(), first.t_traj_s),
+            (Ok(PlanPhase::Running), 0.0)
+        );
+        assert_eq!(h.stage.trajectory().name(), "triangle");
+        assert!(
+            out.iter().any(|r| speed(r) > 0.005),
+            "the triangle never moved"
+        );
+        for w in out.windows(2) {
+            let d = (nalgebra::Vector3::from(w[1].position_m)
+                - nalgebra::Vector3::from(w[0].position_m))
+            .norm();
+            assert!(d < 1e-4, "step of {d} m at tick {}", w[1].header.tick);
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_hold_goal_stops_in_a_controlled_way_and_a_go_while_moving_is_ignored(
+    ) -> Result<(), StageError> {
+        let mut h = planner()?;
+        h.command(Command::Arm, Slot::A, 1);
+        run(&mut h, 0..2000)?;
+        goal(&mut h, GoalKind::Go, 1, 2100, "triangle")?;
+        goal(&mut h, GoalKind::Hold, 2, 2500, "")?;
+        goal(&mut h, GoalKind::Hold, 2, 2600, "")?; // re-sent epoch: ignored
+        let out = run(&mut h, 2000..3500)?;
+        assert_eq!(
+            h.stage.trajectory().name(),
+            "spiral-sim",
+            "a go while moving took effect"
+        );
+        let stopped: Vec<&Reference> = out.iter().filter(|r| r.header.tick >= 2500).collect();
+        assert!(stopped.iter().all(|r| r.phase() == Ok(PlanPhase::Stopped)));
+        assert!(speed(stopped[0]) > 0.01 && stopped.last().map(|r| speed(r)) == Some(0.0));
+        for w in out.windows(2) {
+            assert!(
+                (speed(&w[1]) - speed(&w[0])).abs() < 0.01,
+                "velocity step at {}",
+                w[1].header.tick
+            );
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn after_lost_tracking_and_a_rearm_only_a_go_moves_and_go_hold_holds_where_it_rests(
+    ) -> Result<(), StageError> {
+        let mut h = planner()?;
+        h.command(Command::Arm, Slot::A, 1);
+        run(&mut h, 0..1000)?;
+        h.step(PlannerIn::Pose(pose(1000, PoseStatus::Lost)), 1000, 0)?;
+        run(&mut h, 1001..1500)?;
+        h.command(Command::Arm, Slot::A, 1600);
+        let rearmed = run(&mut h, 1500..2000)?;
+        let rest = rearmed.last().map(|r| r.position_m);
+        assert!(rearmed
+            .iter()
+            .skip(400)
+            .all(|r| speed(r) == 0.0 && Some(r.position_m) == rest));
+        // The platform rests where the reference does.
+        let at = rest.ok_or(StageError::Failed("no reference".into()))?;
+        goal(&mut h, GoalKind::Go, 1, 2100, "hold")?;
+        let mut held = Vec::new();
+        for k in 2000..2500 {
+            let mut p = pose(k, PoseStatus::Valid);
+            p.position_m = at;
+            held.extend(h.step(PlannerIn::Pose(p), k, 0)?);
+        }
+        assert!(held
+            .iter()
+            .all(|r| speed(r) == 0.0 && Some(r.position_m) == rest));
+        assert_eq!(
+            held.last().and_then(|r| r.phase().ok()),
+            Some(PlanPhase::Running)
+        );
+        Ok(())
+    }
+
+    #[test]
+    fn a_goal_before_the_arm_is_ignored_and_a_bad_trajectory_latches_and_holds(
+    ) -> Result<(), StageError> {
+        let mut h = hold_planner()?;
+        goal(&mut h, GoalKind::Go, 1, 10, "triangle")?;
+        let out = run(&mut h, 0..50)?;
+        assert!(out.iter().all(|r| r.phase() == Ok(PlanPhase::Waiting)));
+        h.command(Command::Arm, Slot::A, 60);
+        goal(&mut h, GoalKind::Go, 2, 100, "no-such-trajectory")?;
+        let out = run(&mut h, 50..300)?;
+        assert!(out.iter().all(|r| speed(r) == 0.0));
+        assert_eq!(
+            out.last().and_then(|r| r.phase().ok()),
+            Some(PlanPhase::Stopped)
+        );
+        assert_eq!(h.cx.fault().map(|f| f.kind), Some(FaultKind::StageError));
+        h.command(Command::Arm, Slot::A, 400);
+        run(&mut h, 300..500)?;
+        assert_eq!(
+            h.cx.fault(),
+            None,
+            "the re-arm did not clear the planner's fault"
+        );
         Ok(())
     }
 }
