@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod drives;
 mod launchfile;
+mod operate;
 mod plot;
 mod preflight;
 mod reactor;
@@ -27,10 +28,11 @@ mod up;
 /// `taut sim` runs the closed loop in one process, faster than real time;
 /// `taut report` recomputes a run's summary from its MCAP log;
 /// `taut drives probe` checks the link to real drives without moving anything.
-/// `taut stop` stops a running `taut up` in order.
 /// `taut track SOURCE` checks a camera link before arming.
 /// `taut stop` stops a running `taut up` in order; `taut swap controller` replaces its
-/// controller while the robot moves; `taut status` shows every node of it.
+/// controller while the robot moves; `taut status` shows every node of it;
+/// `taut go`, `taut hold` and `taut arm` operate it (with `taut up --idle`: the lab's
+/// working day, docs/operate.md).
 #[derive(Debug, Parser)]
 #[command(name = "taut", version, about, long_about = None)]
 struct Cli {
@@ -62,6 +64,14 @@ enum Cmd {
     Swap(swap::SwapArgs),
     /// Every node of a running `taut up`: pid, role, slot, state, rate, latency, faults.
     Status(status::StatusArgs),
+    /// Clear a latched fault of a running `taut up` and re-arm it at a tick (refused,
+    /// with the reason, while the cause is still there). Nothing moves until `taut go`.
+    Arm(operate::ArmArgs),
+    /// Start a trajectory on a running, armed `taut up` (from where the platform is,
+    /// with an approach at the safe speed if needed); `--wait` until it has finished.
+    Go(operate::GoArgs),
+    /// Controlled stop of the current trajectory of a running `taut up`; it stays armed.
+    Hold(operate::HoldArgs),
 }
 
 fn main() {
@@ -77,6 +87,9 @@ fn main() {
         Cmd::Track(a) => track::run_track(a),
         Cmd::Swap(a) => swap::run_swap(a),
         Cmd::Status(a) => status::run_status(a),
+        Cmd::Arm(a) => operate::run_arm(a),
+        Cmd::Go(a) => operate::run_go(a),
+        Cmd::Hold(a) => operate::run_hold(a),
     };
     if let Err(e) = res {
         eprintln!("taut: error: {e:#}");

@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 pub use swap::SwapSettings;
 use swap::{Ctl, Job};
 use taut::msg::{
-    CameraFrame, Command, FaultKind, Health, NodeState, PlanPhase, Reference, Slot, SystemCommand,
-    TensionSetpoint, WrenchCommand, NO_SLOT,
+    CameraFrame, Command, FaultKind, Health, NodeState, PlanPhase, PlannerGoal, Pose, Reference,
+    Slot, SystemCommand, TensionSetpoint, WrenchCommand, NO_SLOT,
 };
 use taut::node::{now_ns, NodeBuilder, NodeError, Publisher, Subscriber, TautNode};
 use taut::request::{self, Incoming};
@@ -40,6 +40,10 @@ pub struct Ports {
     /// comparison, the switch, the ticks without an active command).
     wrench: [Subscriber<WrenchCommand>; 2],
     tension: Subscriber<TensionSetpoint>,
+    /// The operator's goals for the planner (`taut go`, `taut hold`).
+    goal: Publisher<PlannerGoal>,
+    /// The pose, for `taut arm`'s check that tracking is back.
+    pose: Subscriber<Pose>,
     pub requests: request::Server,
 }
 
@@ -67,6 +71,8 @@ impl Ports {
                 node.subscriber_with_buffer(&topics::WRENCH_B, SWAP_BUFFER)?,
             ],
             tension: node.subscriber_with_buffer(&topics::TENSION, SWAP_BUFFER)?,
+            goal: node.publisher(&topics::PLANNER_GOAL)?,
+            pose: node.subscriber(&topics::POSE)?,
             own_health: node.publisher(&topics::HEALTH)?,
             command,
             requests,
@@ -92,6 +98,11 @@ pub struct RunSettings {
     pub progress: bool,
     /// What a hot-swap needs of the run.
     pub swap: SwapSettings,
+    /// `taut up --idle`: arms and holds; the run ends only on `taut stop`, Ctrl-C or
+    /// `--duration`, and a latched fault waits for `taut arm` instead of ending it.
+    pub idle: bool,
+    /// The trajectory the planner starts with.
+    pub trajectory: String,
 }
 
 /// The Arm as sent.
@@ -152,6 +163,8 @@ pub struct Run<'a, 'w, 's> {
     swap: Option<Job>,
     /// Swaps started so far (names the new controllers).
     swaps: u32,
+    /// `taut arm`, `taut go`, `taut hold`.
+    pub op: operate::Operate,
 }
 
 impl<'a, 'w, 's> Run<'a, 'w, 's> {
@@ -187,6 +200,7 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             ctl: [None, None],
             swap: None,
             swaps: 0,
+            op: operate::Operate::new(&s.trajectory, s.traj_duration_s),
         }
     }
 
@@ -208,20 +222,11 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
     /// the reference of tick k + 1 from the pose of tick k, so it must have the command
     /// before that in-flight tick reaches it. Returns the tick.
     pub fn send(&mut self, c: Command) -> Result<u64> {
-        self.read_camera()?;
-        self.epoch += 1;
         let at_tick = match c {
             Command::Fault | Command::Shutdown => 0,
-            _ => {
-                let rate = lead_rate(
-                    self.armed.is_some(),
-                    self.s.lockstep,
-                    self.s.rate_hz,
-                    self.clock.rate_hz(),
-                );
-                self.clock.newest() + 1 + timing::command_lead_ticks(rate)
-            }
+            _ => self.command_tick()?,
         };
+        self.epoch += 1;
         self.ports.command.publish(SystemCommand {
             command: c.wire(),
             active_slot: self.active_slot.wire(),
@@ -230,6 +235,18 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             ..Default::default()
         })?;
         Ok(at_tick)
+    }
+
+    /// The tick a command sent now is scheduled at (see [`Run::send`]).
+    fn command_tick(&mut self) -> Result<u64> {
+        self.read_camera()?;
+        let rate = lead_rate(
+            self.armed.is_some(),
+            self.s.lockstep,
+            self.s.rate_hz,
+            self.clock.rate_hz(),
+        );
+        Ok(self.clock.newest() + 1 + timing::command_lead_ticks(rate))
     }
 
     fn read_camera(&mut self) -> Result<()> {
@@ -287,7 +304,14 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             self.t_traj_s = r.t_traj_s;
             self.at_rest = r.velocity_mps.iter().all(|v| *v == 0.0);
             self.seen_running |= self.phase == Some(PlanPhase::Running);
+            self.op.ref_tick = r.header.tick;
+            self.op.ref_position = Some(r.position_m);
+            self.op.duration_s = r.duration_s;
         }
+        if let Some(p) = self.ports.pose.latest()? {
+            self.op.pose_status = p.status().ok();
+        }
+        self.advance_goal()?;
         if let Some(a) = self.armed.as_mut() {
             let drive_ticks = self.beats.get(&self.s.driveio).map_or(0, |h| h.ticks);
             match a.reached {
@@ -312,7 +336,9 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
         if self.tty && self.s.progress {
             eprintln!();
         }
-        let tail = if first {
+        let tail = if first && self.s.idle {
+            "; stopping motion; `taut arm` re-arms once the cause is gone"
+        } else if first {
             "; stopping motion, then the run ends"
         } else if self.stopping {
             " (during the ordered stop)"
@@ -490,8 +516,10 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
                 }
                 return Ok(End::Duration);
             }
-            let finished =
-                self.seen_running && self.at_rest && self.phase == Some(PlanPhase::Finished);
+            let finished = !self.s.idle
+                && self.seen_running
+                && self.at_rest
+                && self.phase == Some(PlanPhase::Finished);
             if finished {
                 return Ok(End::Finished);
             }
@@ -506,6 +534,7 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
                 deadlines.push(t.saturating_duration_since(Instant::now()));
             }
             deadlines.extend(self.swap_poll());
+            deadlines.extend(self.goal_poll());
             let timeout = deadlines.into_iter().min().unwrap_or_default();
             let notes = self.step(sup, timeout)?;
             for n in notes {
@@ -515,15 +544,18 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
                         return Ok(End::Interrupted);
                     }
                     Note::StopRequest => return Ok(End::StopRequested),
+                    // Idle: the set holds and waits for `taut arm`.
                     Note::Fault => {
                         self.relay_fault()?;
-                        return Ok(End::Fault);
-                    }
-                    Note::Child(ev) => {
-                        if let Some(end) = self.on_child(sup, ev)? {
-                            return Ok(end);
+                        if !self.s.idle {
+                            return Ok(End::Fault);
                         }
                     }
+                    Note::Child(ev) => match self.on_child(sup, ev)? {
+                        Some(End::Fault) if self.s.idle => {}
+                        Some(end) => return Ok(end),
+                        None => {}
+                    },
                 }
             }
         }
@@ -660,6 +692,9 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
 
 #[path = "run_io.rs"]
 mod io;
+
+#[path = "run_operate.rs"]
+pub mod operate;
 
 #[path = "run_status.rs"]
 mod status;

@@ -37,16 +37,9 @@ impl Run<'_, '_, '_> {
                 }
                 Ok(RequestKind::Swap) => self.start_swap(sup, inc)?,
                 Ok(RequestKind::Status) => self.answer_status(sup, &inc)?,
-                Ok(k) => {
-                    let text = format!(
-                        "this `taut up` does not serve `{}` requests yet",
-                        format!("{k:?}").to_lowercase()
-                    );
-                    self.ports.requests.respond(
-                        &inc,
-                        LauncherResponse::to(&req, ResponseStatus::Unsupported, &text),
-                    )?;
-                }
+                Ok(RequestKind::Arm) => self.serve_arm(sup, &inc)?,
+                Ok(RequestKind::Go) => self.serve_go(inc)?,
+                Ok(RequestKind::Hold) => self.serve_hold(inc)?,
                 Err(e) => {
                     self.ports.requests.respond(
                         &inc,
@@ -92,14 +85,20 @@ impl Run<'_, '_, '_> {
             .get(&self.s.driveio)
             .map_or(0, |h| h.deadline_misses);
         let fault = match &self.fault {
+            Some(f) if self.s.idle => format!("  FAULT {}: {} (`taut arm`)", f.node, f.why()),
             Some(f) => format!("  FAULT {}: {}", f.node, f.why()),
             None => String::new(),
         };
+        let phase = match self.phase {
+            Some(p) => format!("{p:?}").to_lowercase(),
+            None => "-".into(),
+        };
         let line = format!(
-            "[{:6.1} s] trajectory {:6.1}/{:.1} s  ticks {ticks:>8}  {rate:7.0} Hz  deadline misses {misses}{fault}",
+            "[{:6.1} s] {} {phase} {:6.1}/{:.1} s  ticks {ticks:>8}  {rate:7.0} Hz  deadline misses {misses}{fault}",
             a.sent.elapsed().as_secs_f64(),
+            self.op.trajectory,
             self.t_traj_s,
-            self.s.traj_duration_s
+            self.op.duration_s
         );
         if self.tty {
             eprint!("\r{line}");

@@ -38,13 +38,68 @@ struct Proc {
     state: String,
 }
 
-/// The launcher's answer parsed (see `run_status.rs`): the active slot, armed, processes.
-fn parse(text: &str) -> Result<(String, bool, Vec<Proc>)> {
-    let mut lines = text.lines();
+/// The planner as the launcher reported it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// `waiting`, `running`, `finished`, `stopped`, or `-` before any reference.
+    pub phase: String,
+    pub t_traj_s: f64,
+    pub duration_s: f64,
+    pub at_rest: bool,
+    /// A fault is latched (the set waits for `taut arm`).
+    pub faulted: bool,
+    pub trajectory: String,
+}
+
+impl Plan {
+    fn parse(l: &str) -> Option<Plan> {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        let ["plan", phase, t, d, rest, fault, name] = f.as_slice() else {
+            return None;
+        };
+        Some(Plan {
+            phase: phase.to_string(),
+            t_traj_s: t.parse().ok()?,
+            duration_s: d.parse().ok()?,
+            at_rest: *rest == "1",
+            faulted: *fault == "1",
+            trajectory: name.to_string(),
+        })
+    }
+
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "phase": self.phase, "t_traj_s": self.t_traj_s, "duration_s": self.duration_s,
+            "at_rest": self.at_rest, "fault_latched": self.faulted, "trajectory": self.trajectory,
+        })
+    }
+}
+
+/// The launcher's answer parsed (see `run_status.rs`).
+struct Answer {
+    active: String,
+    armed: bool,
+    plan: Option<Plan>,
+    procs: Vec<Proc>,
+}
+
+/// The launcher's answer parsed (see `run_status.rs`): the active slot, armed, the plan
+/// (when the launcher sends one), processes.
+fn parse(text: &str) -> Result<Answer> {
+    let mut lines = text.lines().peekable();
     let head: Vec<&str> = lines.next().unwrap_or("").split_whitespace().collect();
     let (active, armed) = match head.as_slice() {
         ["active", s, "armed", a] => (s.to_string(), *a == "1"),
         _ => bail!("the launcher's status answer is malformed: {text:?}"),
+    };
+    let plan = match lines.peek() {
+        Some(l) if l.starts_with("plan ") => {
+            let p = Plan::parse(l)
+                .ok_or_else(|| anyhow!("the launcher's plan line is malformed: {l:?}"))?;
+            lines.next();
+            Some(p)
+        }
+        _ => None,
     };
     let mut procs = Vec::new();
     for l in lines.filter(|l| !l.trim().is_empty()) {
@@ -61,7 +116,31 @@ fn parse(text: &str) -> Result<(String, bool, Vec<Proc>)> {
             state: state.to_string(),
         });
     }
-    Ok((active, armed, procs))
+    Ok(Answer {
+        active,
+        armed,
+        plan,
+        procs,
+    })
+}
+
+/// The launcher's status answer for `prefix`: (the answer's text parsed, swap running).
+fn ask_status(prefix: &str) -> Result<(Answer, bool)> {
+    let r = taut::request::ask(
+        prefix,
+        LauncherRequest::new(RequestKind::Status, 1),
+        Duration::from_secs_f64(timing::REQUEST_ANSWER_S),
+    )?;
+    if r.status() != Ok(ResponseStatus::Done) {
+        bail!("`taut up` on prefix `{prefix}` answered: {}", r.text());
+    }
+    Ok((parse(&r.text())?, r.value != 0.0))
+}
+
+/// The planner of the `taut up` on `prefix` and whether the set is armed.
+pub fn plan_of(prefix: &str) -> Result<(Option<Plan>, bool)> {
+    let (a, _) = ask_status(prefix)?;
+    Ok((a.plan, a.armed))
 }
 
 /// A node's state in the operator's words.
@@ -146,15 +225,13 @@ impl Watcher {
 /// One snapshot of the set as JSON.
 fn snapshot(prefix: &str, w: &mut Watcher) -> Result<serde_json::Value> {
     w.pump(Duration::from_nanos(timing::HEARTBEAT_PERIOD_NS * 3 / 2))?;
-    let r = taut::request::ask(
-        prefix,
-        LauncherRequest::new(RequestKind::Status, 1),
-        Duration::from_secs_f64(timing::REQUEST_ANSWER_S),
-    )?;
-    if r.status() != Ok(ResponseStatus::Done) {
-        bail!("`taut up` on prefix `{prefix}` answered: {}", r.text());
-    }
-    let (active, armed, procs) = parse(&r.text())?;
+    let (a, swap) = ask_status(prefix)?;
+    let Answer {
+        active,
+        armed,
+        plan,
+        procs,
+    } = a;
     // A beat counts only if it is of this very process (a dead one's may linger).
     let nodes: Vec<serde_json::Value> = procs
         .iter()
@@ -167,7 +244,8 @@ fn snapshot(prefix: &str, w: &mut Watcher) -> Result<serde_json::Value> {
         "prefix": prefix,
         "active_slot": active,
         "armed": armed,
-        "swap_in_progress": r.value != 0.0,
+        "swap_in_progress": swap,
+        "plan": plan.as_ref().map(Plan::json),
         "nodes": nodes,
     }))
 }
@@ -183,6 +261,26 @@ fn print_table(v: &serde_json::Value) {
             "not armed"
         }
     );
+    let p = &v["plan"];
+    if p.is_object() {
+        println!(
+            "planner: {} {}  {:.1}/{:.1} s{}{}",
+            p["trajectory"].as_str().unwrap_or("?"),
+            p["phase"].as_str().unwrap_or("?"),
+            p["t_traj_s"].as_f64().unwrap_or(f64::NAN),
+            p["duration_s"].as_f64().unwrap_or(f64::NAN),
+            if p["at_rest"] == true {
+                "  at rest"
+            } else {
+                ""
+            },
+            if p["fault_latched"] == true {
+                "  FAULT latched: `taut arm` re-arms"
+            } else {
+                ""
+            }
+        );
+    }
     println!(
         "{:<14} {:<13} {:<10} {:>8} {:>4} {:<9} {:>8} {:>9} {:>7} {:>5} {:>8} {:>8}  fault",
         "name",
@@ -246,9 +344,13 @@ mod tests {
 
     #[test]
     fn the_launchers_status_text_is_parsed_and_a_malformed_one_refused() -> Result<()> {
-        let (active, armed, p) =
-            parse("active b armed 1\ncontroller@2 controller-b controller 4242 1 running\nsim sim sim - 0 gone\n")?;
+        let a = parse("active b armed 1\nplan running 1.500 10.000 0 0 spiral-sim\ncontroller@2 controller-b controller 4242 1 running\nsim sim sim - 0 gone\n")?;
+        let (active, armed, p) = (a.active, a.armed, a.procs);
         assert_eq!((active.as_str(), armed), ("b", true));
+        assert_eq!(
+            a.plan.map(|p| (p.phase, p.t_traj_s, p.trajectory)),
+            Some(("running".into(), 1.5, "spiral-sim".into()))
+        );
         assert_eq!(p.len(), 2);
         assert_eq!(p[0].pid, Some(4242));
         assert_eq!(p[0].restarts, 1);
@@ -257,6 +359,7 @@ mod tests {
         assert_eq!(state_word(&p[0], None), "starting");
         assert!(parse("hello").is_err());
         assert!(parse("active a armed 0\nonly three fields").is_err());
+        assert!(parse("active a armed 0\nplan running x 1 0 0 t").is_err());
         Ok(())
     }
 }

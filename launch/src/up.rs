@@ -89,6 +89,12 @@ pub struct UpArgs {
     /// launch file's `sched` keys; refused settings warn and run on).
     #[arg(long)]
     pub sched: Option<String>,
+    /// Operating mode: arm and hold the platform where it is, running no trajectory;
+    /// then `taut go`, `taut hold`, `taut swap`, `taut arm` from another terminal. The
+    /// run ends only on `taut stop`, Ctrl-C or `--duration`; a latched fault stops
+    /// motion and waits for `taut arm` instead of ending the run. See docs/operate.md.
+    #[arg(long, conflicts_with = "trajectory")]
+    pub idle: bool,
 }
 
 /// Everything resolved and checked before a single process starts.
@@ -174,10 +180,12 @@ fn plan(a: &UpArgs) -> Result<Plan> {
     Gains::from_arg(&gains)?
         .for_loop(&robot, &spec)
         .with_context(|| format!("refusing to run {law} at {rate_hz} Hz"))?;
-    let trajectory = a
-        .trajectory
-        .clone()
-        .unwrap_or_else(|| run.trajectory.clone());
+    // Idle: the planner holds where the platform is (`hold`) until `taut go`.
+    let trajectory = match (&a.trajectory, a.idle) {
+        (_, true) => "hold".to_string(),
+        (Some(t), false) => t.clone(),
+        (None, false) => run.trajectory.clone(),
+    };
     let traj = Trajectory::from_arg(&trajectory, &robot)?;
     let traj_duration_s = traj.duration_s();
     let dt = 1.0 / rate_hz.min(100.0);
@@ -288,6 +296,8 @@ fn settings(a: &UpArgs, plan: &Plan) -> Result<RunSettings> {
             velocity: plan.velocity,
             grace_s: file.run.stop_grace_s,
         },
+        idle: a.idle,
+        trajectory: plan.vars.trajectory.clone(),
     })
 }
 
@@ -351,7 +361,11 @@ pub fn run_up(a: UpArgs) -> Result<()> {
         eprintln!(
             "taut up: {} on {} at {} Hz{}, prefix `{}`, log {}",
             plan.vars.law,
-            plan.vars.trajectory,
+            if a.idle {
+                "idle (holding; `taut go` starts a trajectory)"
+            } else {
+                &plan.vars.trajectory
+            },
             plan.vars.rate,
             if plan.vars.lockstep {
                 " (lockstep)"

@@ -1,0 +1,363 @@
+//! Operating a running set, the launcher's side (`docs/operate.md`): `taut arm`,
+//! `taut go`, `taut hold`, and what `taut up --idle` changes.
+//!
+//! - **Arm** clears the launcher's record of the current fault (the history stays for
+//!   the summary) and sends a fresh `Arm` at a tick, with the live controller's slot as
+//!   the active one: the planner, tension, driveio and mocap clear their latches on it.
+//!   Refused, with nothing changed, while the cause is still there: mocap reports the
+//!   pose Lost or Stale, a critical process is gone or restarting, no controller
+//!   process is live in either slot. The planner keeps a stopped plan stopped: nothing
+//!   moves again until `taut go`.
+//! - **Go** checks the trajectory here with the planner's own code (load, the approach
+//!   from where the reference rests, the feasibility check), refuses a bad one at once
+//!   with the error, and else sends it on `planner/goal` for a tick; answered `Done`
+//!   once the reference runs it (its tick and duration).
+//! - **Hold** sends a hold goal: the planner's controlled stop, the set stays armed;
+//!   answered `Done` once the reference is at rest.
+//!
+//! Go and Hold are refused while the set is not armed (before the Arm, during the
+//! ordered stop, while a fault is latched), and while another goal is being carried
+//! out; Go also while the reference moves (`taut hold` first).
+
+use super::Run;
+use crate::supervisor::Supervisor;
+use anyhow::Result;
+use std::time::{Duration, Instant};
+use taut::msg::{
+    Command, GoalKind, LauncherRequest, LauncherResponse, NodeState, PlanPhase, PlannerGoal,
+    PoseStatus, ResponseStatus, Slot,
+};
+use taut::request::Incoming;
+use taut::timing;
+use taut::trajectory::{check_feasible, Trajectory};
+
+/// From the goal's tick, the planner has this long to run it (a go) or to come to
+/// rest (a hold) before the request is answered as failed, s.
+pub const GOAL_TIMEOUT_S: f64 = 5.0;
+
+/// A goal sent, waiting for the reference to show it.
+pub struct PendingGoal {
+    inc: Incoming,
+    req: LauncherRequest,
+    kind: GoalKind,
+    at_tick: u64,
+    sent: Instant,
+    /// Go: the trajectory's name, duration and approach as checked here.
+    name: String,
+    duration_s: f64,
+    approach_s: f64,
+}
+
+/// What the launcher knows for operating the set.
+#[derive(Default)]
+pub struct Operate {
+    /// Goals sent so far (each goal's epoch).
+    goal_epoch: u64,
+    /// The goal being carried out.
+    pending: Option<PendingGoal>,
+    /// The newest pose's status (`None` before any).
+    pub pose_status: Option<PoseStatus>,
+    /// The newest reference: its tick, position and duration.
+    pub ref_tick: u64,
+    pub ref_position: Option<[f64; 3]>,
+    pub duration_s: f64,
+    /// The trajectory the planner runs (the launch's, then each go's).
+    pub trajectory: String,
+    /// Faults cleared by `taut arm`, for the summary: (arm tick, the fault's line).
+    pub cleared: Vec<(u64, String)>,
+}
+
+impl Operate {
+    /// Nothing sent yet; the planner runs `trajectory` of `duration_s`.
+    pub fn new(trajectory: &str, duration_s: f64) -> Self {
+        Self {
+            trajectory: trajectory.to_string(),
+            duration_s,
+            ..Self::default()
+        }
+    }
+}
+
+impl Run<'_, '_, '_> {
+    /// Answers `req` on `inc` with `status` and `text`.
+    fn answer(&self, inc: &Incoming, status: ResponseStatus, text: &str, at: u64) -> Result<()> {
+        let mut r = LauncherResponse::to(inc.request(), status, text);
+        r.at_tick = at;
+        self.ports.requests.respond(inc, r)?;
+        Ok(())
+    }
+
+    /// Why the set may not take a goal now; `Ok` when it may.
+    fn check_armed(&self) -> Result<(), String> {
+        if self.armed.is_none() {
+            return Err("the set is not armed yet (it arms once every node is ready)".into());
+        }
+        if self.stopping {
+            return Err("the run is stopping".into());
+        }
+        if let Some(f) = &self.fault {
+            return Err(format!(
+                "the set is not armed: {}; `taut arm` re-arms it once the cause is gone",
+                f.line(self.arm_ns())
+            ));
+        }
+        if self.op.pending.is_some() {
+            return Err("another `taut go` or `taut hold` is being carried out".into());
+        }
+        Ok(())
+    }
+
+    /// `taut arm`.
+    pub(super) fn serve_arm(&mut self, sup: &Supervisor, inc: &Incoming) -> Result<()> {
+        if self.armed.is_none() || self.stopping {
+            let why = if self.stopping {
+                "the run is stopping"
+            } else {
+                "the set has not armed yet (it arms once every node is ready)"
+            };
+            return self.refuse(inc, why);
+        }
+        let Some(fault) = self.fault.clone() else {
+            let text = "the set is armed and no fault is latched: nothing changed";
+            return self.answer(inc, ResponseStatus::Done, text, 0);
+        };
+        let slot = match self.check_arm(sup) {
+            Ok(s) => s,
+            Err(why) => return self.refuse(inc, &format!("{why}; nothing changed")),
+        };
+        self.active_slot = slot;
+        let at = self.send(Command::Arm)?;
+        let line = fault.line(self.arm_ns());
+        self.fault = None;
+        self.op.cleared.push((at, line.clone()));
+        let law = self.ctl[slot.wire() as usize]
+            .as_ref()
+            .map_or("?".to_string(), |c| c.law.clone());
+        let text = format!(
+            "armed at tick {at}, slot {slot} ({law}) active; cleared: {line}; nothing moves until `taut go`"
+        );
+        eprintln!(
+            "\ntaut up: `taut arm` (pid {}): {text}",
+            inc.request().client_pid
+        );
+        self.answer(inc, ResponseStatus::Done, &text, at)
+    }
+
+    fn refuse(&self, inc: &Incoming, why: &str) -> Result<()> {
+        let kind = inc
+            .request()
+            .kind()
+            .map_or("request".to_string(), |k| format!("{k:?}").to_lowercase());
+        eprintln!("\ntaut up: `taut {kind}` refused: {why}");
+        self.answer(inc, ResponseStatus::Refused, why, 0)
+    }
+
+    /// Whether the cause of a fault is gone; `Ok(slot)`: the slot to arm with (the
+    /// active one if its controller is live, else the other's).
+    fn check_arm(&self, sup: &Supervisor) -> Result<Slot, String> {
+        if self.swap.is_some() {
+            return Err("a swap is in progress".into());
+        }
+        match self.op.pose_status {
+            Some(PoseStatus::Valid) => {}
+            Some(s) => {
+                return Err(format!(
+                    "mocap reports the pose {s:?}: tracking is not back"
+                ))
+            }
+            None => return Err("no pose from mocap yet".into()),
+        }
+        for p in sup.procs.iter().filter(|p| !p.retired && p.spec.critical) {
+            if p.gone.is_some() {
+                return Err(format!("process `{}` is gone for good", p.spec.name));
+            }
+            if p.restarting() {
+                return Err(format!("process `{}` is restarting", p.spec.name));
+            }
+        }
+        let live = |slot: Slot| {
+            let c = self.ctl[slot.wire() as usize].as_ref()?;
+            let p = &sup.procs[c.proc];
+            let pid = p.pid()?;
+            let h = self.beats.get(p.spec.node_name())?;
+            let up = matches!(
+                h.state(),
+                Ok(NodeState::Ready | NodeState::Running | NodeState::Holding)
+            );
+            (h.pid == pid && up).then_some(slot)
+        };
+        live(self.active_slot)
+            .or_else(|| live(self.active_slot.other()))
+            .ok_or_else(|| "no controller process is live in either slot".to_string())
+    }
+
+    /// `taut go`: checks the trajectory and sends it to the planner.
+    pub(super) fn serve_go(&mut self, inc: Incoming) -> Result<()> {
+        if let Err(why) = self.check_armed() {
+            return self.refuse(&inc, &why);
+        }
+        if !self.at_rest {
+            let why = format!(
+                "a trajectory is running (`{}`, {:.1} of {:.1} s): `taut hold` stops it",
+                self.op.trajectory, self.t_traj_s, self.op.duration_s
+            );
+            return self.refuse(&inc, &why);
+        }
+        let arg = inc.request().text(0);
+        let t0 = Instant::now();
+        let checked = self.check_trajectory(&arg);
+        let check_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let traj = match checked {
+            Ok(t) => t,
+            Err(why) => return self.refuse(&inc, &format!("--trajectory {arg}: {why}")),
+        };
+        let at = self.send_goal(GoalKind::Go, &arg)?;
+        let mut r = LauncherResponse::to(
+            inc.request(),
+            ResponseStatus::Accepted,
+            &format!(
+                "`{}` checked ({check_ms:.1} ms): {:.1} s, {:.1} s of approach; starting at tick {at}",
+                traj.name(),
+                traj.duration_s(),
+                traj.approach_s()
+            ),
+        );
+        r.at_tick = at;
+        r.value = GOAL_TIMEOUT_S;
+        self.ports.requests.respond(&inc, r)?;
+        eprintln!(
+            "\ntaut up: `taut go {arg}` (pid {}): checked in {check_ms:.1} ms; starting at tick {at}",
+            inc.request().client_pid
+        );
+        self.op.pending = Some(PendingGoal {
+            req: *inc.request(),
+            inc,
+            kind: GoalKind::Go,
+            at_tick: at,
+            sent: Instant::now(),
+            name: arg,
+            duration_s: traj.duration_s(),
+            approach_s: traj.approach_s(),
+        });
+        Ok(())
+    }
+
+    /// The trajectory `arg` as the planner will plan it from where the reference rests,
+    /// checked with the planner's code; `Err` with the reason (file, field, why).
+    fn check_trajectory(&self, arg: &str) -> Result<Trajectory, String> {
+        let robot = &self.s.swap.robot;
+        let t = Trajectory::from_arg(arg, robot).map_err(|e| e.to_string())?;
+        let from = self.op.ref_position.map_or(robot.home_m, Into::into);
+        let t = t.from_rest_at(from);
+        check_feasible(robot, &t, 1.0 / self.s.rate_hz).map_err(|e| e.to_string())?;
+        Ok(t)
+    }
+
+    /// Publishes a goal for the next command tick; returns the tick.
+    fn send_goal(&mut self, kind: GoalKind, text: &str) -> Result<u64> {
+        let at = self.command_tick()?;
+        self.op.goal_epoch += 1;
+        let g = PlannerGoal::new(kind, self.op.goal_epoch, at, text)?;
+        self.ports.goal.publish(g)?;
+        Ok(at)
+    }
+
+    /// `taut hold`.
+    pub(super) fn serve_hold(&mut self, inc: Incoming) -> Result<()> {
+        if let Err(why) = self.check_armed() {
+            return self.refuse(&inc, &why);
+        }
+        let at = self.send_goal(GoalKind::Hold, "")?;
+        let mut r = LauncherResponse::to(
+            inc.request(),
+            ResponseStatus::Accepted,
+            &format!("controlled stop from tick {at}; the set stays armed"),
+        );
+        r.at_tick = at;
+        r.value = GOAL_TIMEOUT_S;
+        self.ports.requests.respond(&inc, r)?;
+        eprintln!(
+            "\ntaut up: `taut hold` (pid {}): controlled stop from tick {at}",
+            inc.request().client_pid
+        );
+        self.op.pending = Some(PendingGoal {
+            req: *inc.request(),
+            inc,
+            kind: GoalKind::Hold,
+            at_tick: at,
+            sent: Instant::now(),
+            name: self.op.trajectory.clone(),
+            duration_s: 0.0,
+            approach_s: 0.0,
+        });
+        Ok(())
+    }
+
+    /// Answers the pending goal once the reference shows it (or it failed).
+    pub(super) fn advance_goal(&mut self) -> Result<()> {
+        let Some(g) = &self.op.pending else {
+            return Ok(());
+        };
+        let reached = self.op.ref_tick > g.at_tick;
+        let dt = 1.0 / self.s.rate_hz;
+        let since = (self.op.ref_tick.saturating_sub(g.at_tick) + 1) as f64 * dt;
+        let (status, text) = if let Some(f) = &self.fault {
+            let line = f.line(self.arm_ns());
+            (ResponseStatus::Refused, format!("a fault latched: {line}"))
+        } else if self.stopping {
+            (ResponseStatus::Refused, "the run is stopping".into())
+        } else if g.kind == GoalKind::Go
+            && reached
+            && self.phase == Some(PlanPhase::Running)
+            && self.t_traj_s <= since + 1e-9
+        {
+            let text = format!(
+                "started `{}` at tick {}: {:.1} s ({:.1} s of approach)",
+                g.name, g.at_tick, g.duration_s, g.approach_s
+            );
+            (ResponseStatus::Done, text)
+        } else if g.kind == GoalKind::Hold
+            && reached
+            && self.at_rest
+            && self.phase == Some(PlanPhase::Stopped)
+        {
+            let text = format!("at rest (the controlled stop began at tick {})", g.at_tick);
+            (ResponseStatus::Done, text)
+        } else if g.sent.elapsed() > Duration::from_secs_f64(GOAL_TIMEOUT_S) {
+            let what = if g.kind == GoalKind::Go {
+                "run it"
+            } else {
+                "come to rest"
+            };
+            let text =
+                format!("the planner did not {what} within {GOAL_TIMEOUT_S} s (see its log)");
+            (ResponseStatus::Refused, text)
+        } else {
+            return Ok(());
+        };
+        let Some(g) = self.op.pending.take() else {
+            return Ok(());
+        };
+        if status == ResponseStatus::Done && g.kind == GoalKind::Go {
+            self.op.trajectory = g.name.clone();
+        }
+        eprintln!("taut up: `taut {:?}`: {text}", g.kind);
+        let mut r = LauncherResponse::to(&g.req, status, &text);
+        r.at_tick = g.at_tick;
+        r.value = g.duration_s;
+        if self.ports.requests.respond(&g.inc, r).is_ok() {
+            self.ports
+                .requests
+                .linger(&g.inc, Duration::from_secs_f64(timing::REQUEST_ANSWER_S));
+        }
+        Ok(())
+    }
+
+    /// While a goal is pending: the loop's longest wait.
+    pub(super) fn goal_poll(&self) -> Option<Duration> {
+        self.op
+            .pending
+            .as_ref()
+            .map(|_| Duration::from_secs_f64(super::swap::POLL_S))
+    }
+}
