@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 pub use swap::SwapSettings;
 use swap::{Ctl, Job};
 use taut::msg::{
-    CameraFrame, Command, FaultKind, Health, NodeState, PlanPhase, PlannerGoal, Pose, Reference,
-    Slot, SystemCommand, TensionSetpoint, WrenchCommand, NO_SLOT,
+    CameraFrame, Command, FaultKind, Health, NodeState, PlanPhase, PlannerGoal, Reference, Slot,
+    SystemCommand, TensionSetpoint, WrenchCommand, NO_SLOT,
 };
 use taut::node::{now_ns, NodeBuilder, NodeError, Publisher, Subscriber, TautNode};
 use taut::request::{self, Incoming};
@@ -42,8 +42,6 @@ pub struct Ports {
     tension: Subscriber<TensionSetpoint>,
     /// The operator's goals for the planner (`taut go`, `taut hold`).
     goal: Publisher<PlannerGoal>,
-    /// The pose, for `taut arm`'s check that tracking is back.
-    pose: Subscriber<Pose>,
     pub requests: request::Server,
 }
 
@@ -72,7 +70,6 @@ impl Ports {
             ],
             tension: node.subscriber_with_buffer(&topics::TENSION, SWAP_BUFFER)?,
             goal: node.publisher(&topics::PLANNER_GOAL)?,
-            pose: node.subscriber(&topics::POSE)?,
             own_health: node.publisher(&topics::HEALTH)?,
             command,
             requests,
@@ -252,6 +249,7 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
     fn read_camera(&mut self) -> Result<()> {
         while let Some(f) = self.ports.camera.receive()? {
             self.clock.observe(f.header.tick, f.header.t_meas_ns);
+            self.op.see_frame(&f);
         }
         Ok(())
     }
@@ -307,9 +305,6 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             self.op.ref_tick = r.header.tick;
             self.op.ref_position = Some(r.position_m);
             self.op.duration_s = r.duration_s;
-        }
-        if let Some(p) = self.ports.pose.latest()? {
-            self.op.pose_status = p.status().ok();
         }
         self.advance_goal()?;
         if let Some(a) = self.armed.as_mut() {

@@ -4,9 +4,10 @@
 //! - **Arm** clears the launcher's record of the current fault (the history stays for
 //!   the summary) and sends a fresh `Arm` at a tick, with the live controller's slot as
 //!   the active one: the planner, tension, driveio and mocap clear their latches on it.
-//!   Refused, with nothing changed, while the cause is still there: mocap reports the
-//!   pose Lost or Stale, a critical process is gone or restarting, no controller
-//!   process is live in either slot. The planner keeps a stopped plan stopped: nothing
+//!   Refused, with nothing changed, while the cause is still there: the camera's
+//!   newest frame is untracked, not finite or older than [`FRAME_FRESH_S`] (mocap's own
+//!   pose stays Lost after a loss until this very re-arm), a critical process is gone
+//!   or restarting, no controller process is live in either slot. The planner keeps a stopped plan stopped: nothing
 //!   moves again until `taut go`.
 //! - **Go** checks the trajectory here with the planner's own code (load, the approach
 //!   from where the reference rests, the feasibility check), refuses a bad one at once
@@ -25,8 +26,9 @@ use anyhow::Result;
 use std::time::{Duration, Instant};
 use taut::msg::{
     Command, GoalKind, LauncherRequest, LauncherResponse, NodeState, PlanPhase, PlannerGoal,
-    PoseStatus, ResponseStatus, Slot,
+    ResponseStatus, Slot,
 };
+use taut::node::now_ns;
 use taut::request::Incoming;
 use taut::timing;
 use taut::trajectory::{check_feasible, Trajectory};
@@ -34,6 +36,10 @@ use taut::trajectory::{check_feasible, Trajectory};
 /// From the goal's tick, the planner has this long to run it (a go) or to come to
 /// rest (a hold) before the request is answered as failed, s.
 pub const GOAL_TIMEOUT_S: f64 = 5.0;
+
+/// `taut arm` needs a tracked camera frame at most this old, s: a tenth of a second is
+/// mocap's own lost-tracking bound.
+pub const FRAME_FRESH_S: f64 = 0.1;
 
 /// A goal sent, waiting for the reference to show it.
 pub struct PendingGoal {
@@ -55,8 +61,9 @@ pub struct Operate {
     goal_epoch: u64,
     /// The goal being carried out.
     pending: Option<PendingGoal>,
-    /// The newest pose's status (`None` before any).
-    pub pose_status: Option<PoseStatus>,
+    /// The newest camera frame: tracked with a finite position, and its receive time,
+    /// monotonic ns (`None` before any).
+    camera: Option<(bool, u64)>,
     /// The newest reference: its tick, position and duration.
     pub ref_tick: u64,
     pub ref_position: Option<[f64; 3]>,
@@ -68,6 +75,12 @@ pub struct Operate {
 }
 
 impl Operate {
+    /// Notes a camera frame (for `taut arm`'s check that tracking is back).
+    pub fn see_frame(&mut self, f: &taut::msg::CameraFrame) {
+        let ok = f.tracked != 0 && taut::msg::all_finite(&f.position_m);
+        self.camera = Some((ok, f.header.t_meas_ns));
+    }
+
     /// Nothing sent yet; the planner runs `trajectory` of `duration_s`.
     pub fn new(trajectory: &str, duration_s: f64) -> Self {
         Self {
@@ -158,14 +171,16 @@ impl Run<'_, '_, '_> {
         if self.swap.is_some() {
             return Err("a swap is in progress".into());
         }
-        match self.op.pose_status {
-            Some(PoseStatus::Valid) => {}
-            Some(s) => {
-                return Err(format!(
-                    "mocap reports the pose {s:?}: tracking is not back"
-                ))
+        let fresh = |t: u64| now_ns().saturating_sub(t) as f64 * 1e-9 <= FRAME_FRESH_S;
+        match self.op.camera {
+            Some((true, t)) if fresh(t) => {}
+            Some((true, _)) => {
+                return Err("the camera sends no frames: tracking is not back".into())
             }
-            None => return Err("no pose from mocap yet".into()),
+            Some((false, _)) => {
+                return Err("the camera reports the body untracked: tracking is not back".into())
+            }
+            None => return Err("no camera frame yet".into()),
         }
         for p in sup.procs.iter().filter(|p| !p.retired && p.spec.critical) {
             if p.gone.is_some() {
