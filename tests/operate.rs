@@ -20,6 +20,12 @@ const STILL_M: f64 = 1e-12;
 /// reacts to, and a tenth of the smallest path the tests run.
 const PUT_M: f64 = 1e-3;
 
+/// From tension's open-loop gravity hold back to the law, the platform settles by at
+/// most this, m: the law holds a 5 % heavier payload about 1.1 mm below its reference
+/// (0.49 N over SMC-HT's K·Λ = 450 N/m), so the handover moves it by that, plus the
+/// camera noise; pulling it back to where the fault stopped it would be tens of mm.
+const SETTLE_M: f64 = 2.5e-3;
+
 fn sleep_s(s: f64) {
     std::thread::sleep(Duration::from_secs_f64(s));
 }
@@ -246,10 +252,12 @@ fn the_working_day_idle_go_wait_hold_then_stop() {
 }
 
 /// Guarantee: after lost tracking in an idle run the set holds and waits: `taut arm` is
-/// refused while mocap still reports the pose lost (nothing changes), is carried out
-/// once tracking is back, and `taut go hold` then holds where the platform is. No motion
-/// happens from the fault to the arm, nor from the arm to the go (the reference stays
-/// put, the platform too), and the run ends on `taut stop` with exit 0. A regression:
+/// refused while the camera still reports the body lost (nothing changes), is carried out
+/// once tracking is back, and `taut go hold` then holds where the platform is. Nothing
+/// is commanded from the fault to the arm (the reference stays put; the platform sags
+/// only as far as tension's open-loop gravity hold lets it), and nothing moves from the
+/// arm to after the go (the re-arm holds where the platform is, the go holds there),
+/// and the run ends on `taut stop` with exit 0. A regression:
 /// an arm accepted while blind, motion resuming by itself at the arm or when frames
 /// return, or an idle run ended by the fault.
 #[test]
@@ -274,9 +282,7 @@ fn lost_tracking_then_arm_then_go_hold_holds_and_nothing_moves_before_the_arm() 
     .unwrap();
     end.succeeded().unwrap();
     assert!(
-        refusals
-            .iter()
-            .any(|r| r.contains("Lost") || r.contains("Stale")),
+        refusals.iter().any(|r| r.contains("tracking is not back")),
         "`taut arm` was never refused while tracking was lost: {refusals:?}"
     );
     let log = end.log().unwrap();
@@ -297,14 +303,21 @@ fn lost_tracking_then_arm_then_go_hold_holds_and_nothing_moves_before_the_arm() 
         .expect("mocap never latched");
     assert!(fault_tick < arm_tick && arm_tick < go[0]);
     let armed = first_armed_tick(log).unwrap();
-    reference_still(log, armed, go[0]).unwrap();
-    reference_still(log, go[0], go[0] + 900).unwrap();
-    let moved = platform_excursion(log, fault_tick, go[0] + 900).unwrap();
+    // Held until the re-arm; then held where the platform is (it sagged under the
+    // open-loop gravity hold), through the go.
+    reference_still(log, armed, arm_tick).unwrap();
+    reference_still(log, arm_tick, go[0] + 900).unwrap();
+    let sag = platform_excursion(log, fault_tick, arm_tick).unwrap();
+    let moved = platform_excursion(log, arm_tick, go[0] + 900).unwrap();
     eprintln!(
-        "lost: the platform moved at most {:.3} mm from the fault to after the go",
+        "lost: the platform sagged {:.3} mm under the gravity hold, then moved at most {:.3} mm from the arm to after the go",
+        sag * 1e3,
         moved * 1e3
     );
-    assert!(moved <= PUT_M, "the platform moved {moved} m");
+    assert!(
+        moved <= SETTLE_M,
+        "the platform moved {moved} m after the arm"
+    );
     let holds_after_arm = log
         .samples(&topics::TENSION)
         .iter()

@@ -30,6 +30,7 @@ use taut::msg::{
 };
 use taut::node::now_ns;
 use taut::request::Incoming;
+use taut::stages::planner::check_dt_s;
 use taut::timing;
 use taut::trajectory::{check_feasible, Trajectory};
 
@@ -264,7 +265,7 @@ impl Run<'_, '_, '_> {
         let t = Trajectory::from_arg(arg, robot).map_err(|e| e.to_string())?;
         let from = self.op.ref_position.map_or(robot.home_m, Into::into);
         let t = t.from_rest_at(from);
-        check_feasible(robot, &t, 1.0 / self.s.rate_hz).map_err(|e| e.to_string())?;
+        check_feasible(robot, &t, check_dt_s(1.0 / self.s.rate_hz)).map_err(|e| e.to_string())?;
         Ok(t)
     }
 

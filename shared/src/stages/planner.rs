@@ -11,7 +11,11 @@
 //!   motion), then rest.
 //! - **Stopped**: on Stop, on a relayed fault, or when mocap reports tracking Lost: a
 //!   controlled stop from wherever the reference was (no velocity step). A later
-//!   re-arm keeps it there: nothing moves again until a new trajectory is started.
+//!   re-arm keeps it stopped: nothing moves again until a new trajectory is started.
+//!   Should the platform have drifted meanwhile (the gravity hold of tension is open
+//!   loop: a heavier payload sags) farther than [`REPLAN_TOLERANCE_M`] from the held
+//!   reference, the re-arm moves the held reference to where the platform is, so the
+//!   law does not pull it back: the reference steps, the platform does not move.
 //! - A planner that starts while the set is already armed (a restart; the Arm is
 //!   history) holds where the platform is: it never starts the path again from t = 0.
 //! - The reference never steps (FAULTS 23). The trajectory already starts where the
@@ -43,6 +47,13 @@ use nalgebra::Vector3;
 /// than the platform moves while the set waits for the Arm.
 pub const REPLAN_TOLERANCE_M: f64 = 0.005;
 
+/// The sample spacing of the feasibility check of a `taut go`, s: the control period,
+/// but at least 10 ms, as `taut up` checks before anything starts (the check runs
+/// between two ticks; its cost is bounded per piece either way).
+pub fn check_dt_s(dt_s: f64) -> f64 {
+    dt_s.max(0.01)
+}
+
 /// Goals kept until their tick (the launcher sends one at a time; a few is plenty).
 const MAX_PENDING_GOALS: usize = 8;
 
@@ -72,6 +83,9 @@ pub struct PlannerStage {
     dt_s: f64,
     /// The last valid measured position, m.
     last_pose: Option<Vector3<f64>>,
+    /// The newest finite measured position, valid or not (mocap keeps a latched loss
+    /// Lost, with fresh positions, until the re-arm), m.
+    seen_pose: Option<Vector3<f64>>,
     end_ramp: StopRamp,
     phase: Phase,
     last_sent: Option<u64>,
@@ -92,6 +106,7 @@ impl PlannerStage {
             robot,
             dt_s,
             last_pose: None,
+            seen_pose: None,
             end_ramp,
             phase: Phase::Waiting,
             last_sent: None,
@@ -239,7 +254,7 @@ impl PlannerStage {
             .map_err(|e| e.to_string())
             .map(|t| t.from_rest_at(from))
             .and_then(|t| {
-                check_feasible(&self.robot, &t, self.dt_s)
+                check_feasible(&self.robot, &t, check_dt_s(self.dt_s))
                     .map(|()| t)
                     .map_err(|e| e.to_string())
             });
@@ -268,13 +283,15 @@ impl PlannerStage {
             let ramp = StopRamp::from(&RefPoint::rest(p.position_m.into()), STOP_DECEL_MPS2);
             self.phase = Phase::Stopped { k, ramp, t_s: 0.0 };
         }
+        let pos: Vector3<f64> = p.position_m.into();
+        let finite = pos.iter().all(|x| x.is_finite());
+        if finite {
+            self.seen_pose = Some(pos);
+        }
         if p.status() == Ok(PoseStatus::Lost) {
             self.stop(k + 1); // lost tracking: controlled stop (FAULTS 8)
-        } else if p.status() == Ok(PoseStatus::Valid) {
-            let pos: Vector3<f64> = p.position_m.into();
-            if pos.iter().all(|x| x.is_finite()) {
-                self.last_pose = Some(pos);
-            }
+        } else if p.status() == Ok(PoseStatus::Valid) && finite {
+            self.last_pose = Some(pos);
         }
         let first = self.last_sent.map_or(k, |s| (s + 1).max(k));
         for tick in first..=k + 1 {
@@ -289,6 +306,29 @@ impl PlannerStage {
             Ok(PlanPhase::Running) => NodeState::Running,
             _ => NodeState::Holding,
         });
+    }
+
+    /// At a re-arm: a held reference (at rest) farther than [`REPLAN_TOLERANCE_M`] from
+    /// where the platform is now moves there, from tick `k`.
+    fn reanchor(&mut self, k: u64) {
+        let here = self.reference(k);
+        let (Some(p), true) = (self.seen_pose, here.velocity_mps == [0.0; 3]) else {
+            return;
+        };
+        let held: Vector3<f64> = here.position_m.into();
+        let stopped = matches!(here.phase(), Ok(PlanPhase::Stopped | PlanPhase::Finished));
+        if stopped && (p - held).norm() > REPLAN_TOLERANCE_M {
+            eprintln!(
+                "planner: re-armed with the platform {:.1} mm from the held reference: holding where it is",
+                (p - held).norm() * 1e3
+            );
+            let ramp = StopRamp::from(&RefPoint::rest(p), STOP_DECEL_MPS2);
+            self.phase = Phase::Stopped {
+                k,
+                ramp,
+                t_s: here.t_traj_s,
+            };
+        }
     }
 
     /// The first tick not yet published.
@@ -322,7 +362,10 @@ impl Stage for PlannerStage {
             }
             // The operator's re-arm clears what latched here; the plan stays stopped
             // until a new trajectory is started (`taut go`).
-            Command::Arm => cx.clear_fault(),
+            Command::Arm => {
+                cx.clear_fault();
+                self.reanchor(o.at_tick.max(next));
+            }
             Command::Stop | Command::Fault => self.stop(o.at_tick.max(next)),
             _ => {}
         }
@@ -638,6 +681,35 @@ mod tests {
             None,
             "the re-arm did not clear the planner's fault"
         );
+        Ok(())
+    }
+
+    #[test]
+    fn a_rearm_holds_where_a_sagged_platform_is_without_pulling_it_back() -> Result<(), StageError>
+    {
+        let mut h = hold_planner()?;
+        h.command(Command::Arm, Slot::A, 1);
+        run(&mut h, 0..100)?;
+        h.command(Command::Fault, Slot::A, 0);
+        run(&mut h, 100..200)?;
+        let mut sagged = pose(200, PoseStatus::Lost);
+        sagged.position_m = [0.0, 0.0, 0.43];
+        h.command(Command::Arm, Slot::A, 205);
+        let mut out = Vec::new();
+        for k in 200..300 {
+            sagged.header.tick = k;
+            out.extend(h.step(PlannerIn::Pose(sagged), k, 0)?);
+        }
+        let at = |k: u64| {
+            out.iter()
+                .find(|r| r.header.tick == k)
+                .map(|r| r.position_m)
+        };
+        assert_eq!(at(204), Some([0.0, 0.0, 0.45]));
+        assert_eq!(at(205), Some([0.0, 0.0, 0.43]));
+        assert!(out
+            .iter()
+            .all(|r| speed(r) == 0.0 && r.phase() == Ok(PlanPhase::Stopped)));
         Ok(())
     }
 }

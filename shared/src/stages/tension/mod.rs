@@ -241,6 +241,9 @@ impl Stage for TensionStage {
                     self.latched = false;
                     self.held_run = 0;
                     cx.clear_fault();
+                    // Holding until it follows a command again: never a Fault state
+                    // without a fault in the next beat.
+                    cx.set_state(NodeState::Holding);
                     self.gate.expect_command_from(o.at_tick.max(cx.tick()));
                 }
             }
