@@ -309,55 +309,75 @@ impl Run<'_, '_, '_> {
         Ok(())
     }
 
-    /// Answers the pending goal once the reference shows it (or it failed).
-    pub(super) fn advance_goal(&mut self) -> Result<()> {
-        let Some(g) = &self.op.pending else {
-            return Ok(());
-        };
+    /// Reads the newest reference: the plan's phase, time, rest, tick and position.
+    pub(super) fn read_reference(&mut self) -> Result<()> {
+        if let Some(r) = self.ports.reference.latest()? {
+            self.phase = r.phase().ok();
+            self.t_traj_s = r.t_traj_s;
+            self.at_rest = r.velocity_mps.iter().all(|v| *v == 0.0);
+            self.seen_running |= self.phase == Some(PlanPhase::Running);
+            self.op.ref_tick = r.header.tick;
+            self.op.ref_position = Some(r.position_m);
+            self.op.duration_s = r.duration_s;
+        }
+        Ok(())
+    }
+
+    /// Where the pending goal `g` stands: `None` while it is being carried out.
+    fn goal_verdict(&self, g: &PendingGoal) -> Option<(ResponseStatus, String)> {
         let reached = self.op.ref_tick > g.at_tick;
         let dt = 1.0 / self.s.rate_hz;
         let since = (self.op.ref_tick.saturating_sub(g.at_tick) + 1) as f64 * dt;
-        let (status, text) = if let Some(f) = &self.fault {
+        if let Some(f) = &self.fault {
             let line = f.line(self.arm_ns());
-            (ResponseStatus::Refused, format!("a fault latched: {line}"))
-        } else if self.stopping {
-            (ResponseStatus::Refused, "the run is stopping".into())
-        } else if g.kind == GoalKind::Go
-            && reached
-            && self.phase == Some(PlanPhase::Running)
-            && self.t_traj_s <= since + 1e-9
-        {
-            let text = format!(
-                "started `{}` at tick {}: {:.1} s ({:.1} s of approach)",
-                g.name, g.at_tick, g.duration_s, g.approach_s
-            );
-            (ResponseStatus::Done, text)
-        } else if g.kind == GoalKind::Hold
-            && reached
-            && self.at_rest
-            && self.phase == Some(PlanPhase::Stopped)
-        {
-            let text = format!("at rest (the controlled stop began at tick {})", g.at_tick);
-            (ResponseStatus::Done, text)
-        } else if g.sent.elapsed() > Duration::from_secs_f64(GOAL_TIMEOUT_S) {
-            let what = if g.kind == GoalKind::Go {
-                "run it"
-            } else {
-                "come to rest"
-            };
-            let text =
-                format!("the planner did not {what} within {GOAL_TIMEOUT_S} s (see its log)");
-            (ResponseStatus::Refused, text)
-        } else {
+            return Some((ResponseStatus::Refused, format!("a fault latched: {line}")));
+        }
+        if self.stopping {
+            return Some((ResponseStatus::Refused, "the run is stopping".into()));
+        }
+        // The new trajectory runs: its time counts from the goal's tick.
+        let runs = self.phase == Some(PlanPhase::Running) && self.t_traj_s <= since + 1e-9;
+        let rests = self.at_rest && self.phase == Some(PlanPhase::Stopped);
+        match g.kind {
+            GoalKind::Go if reached && runs => Some((
+                ResponseStatus::Done,
+                format!(
+                    "started `{}` at tick {}: {:.1} s ({:.1} s of approach)",
+                    g.name, g.at_tick, g.duration_s, g.approach_s
+                ),
+            )),
+            GoalKind::Hold if reached && rests => Some((
+                ResponseStatus::Done,
+                format!("at rest (the controlled stop began at tick {})", g.at_tick),
+            )),
+            _ if g.sent.elapsed() > Duration::from_secs_f64(GOAL_TIMEOUT_S) => {
+                let what = match g.kind {
+                    GoalKind::Go => "run it",
+                    GoalKind::Hold => "come to rest",
+                };
+                Some((
+                    ResponseStatus::Refused,
+                    format!("the planner did not {what} within {GOAL_TIMEOUT_S} s (see its log)"),
+                ))
+            }
+            _ => None,
+        }
+    }
+
+    /// Answers the pending goal once the reference shows it (or it failed).
+    pub(super) fn advance_goal(&mut self) -> Result<()> {
+        let Some(verdict) = self.op.pending.as_ref().and_then(|g| self.goal_verdict(g)) else {
             return Ok(());
         };
         let Some(g) = self.op.pending.take() else {
             return Ok(());
         };
+        let (status, text) = verdict;
         if status == ResponseStatus::Done && g.kind == GoalKind::Go {
             self.op.trajectory = g.name.clone();
         }
-        eprintln!("taut up: `taut {:?}`: {text}", g.kind);
+        let what = format!("{:?}", g.kind).to_lowercase();
+        eprintln!("taut up: `taut {what}`: {text}");
         let mut r = LauncherResponse::to(&g.req, status, &text);
         r.at_tick = g.at_tick;
         r.value = g.duration_s;

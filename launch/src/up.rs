@@ -496,10 +496,19 @@ fn finish(
         v["lockstep"] = serde_json::json!(plan.vars.lockstep);
         v["ended_by"] = serde_json::json!(end.key());
         v["fault"] = fault.unwrap_or(serde_json::Value::Null);
+        v["faults_cleared"] = serde_json::json!(run
+            .op
+            .cleared
+            .iter()
+            .map(|(tick, line)| serde_json::json!({"armed_at_tick": tick, "fault": line}))
+            .collect::<Vec<_>>());
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         if let Some(l) = &run.fault {
             println!("FAULT          {}", l.line(run.arm_ns()));
+        }
+        for (tick, line) in &run.op.cleared {
+            println!("cleared        by `taut arm` at tick {tick}: {line}");
         }
         if let Some(s) = &summary {
             report::print_summary(s);
