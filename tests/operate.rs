@@ -285,6 +285,12 @@ fn lost_tracking_then_arm_then_go_hold_holds_and_nothing_moves_before_the_arm() 
         refusals.iter().any(|r| r.contains("tracking is not back")),
         "`taut arm` was never refused while tracking was lost: {refusals:?}"
     );
+    let cleared = end.json["faults_cleared"].as_array().map_or(0, Vec::len);
+    assert_eq!(
+        cleared, 1,
+        "the summary lists {cleared} cleared faults: {}",
+        end.json
+    );
     let log = end.log().unwrap();
     let arm_tick = log
         .samples(&topics::SYSTEM_COMMAND)
