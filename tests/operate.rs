@@ -46,6 +46,15 @@ fn ok(live: &Live, args: &[&str]) -> Result<TautRun, String> {
     }
 }
 
+/// `taut ARGS`, which must be refused (non-zero) with every one of `says` in its answer.
+fn refused(live: &Live, args: &[&str], says: &[&str]) -> Result<(), String> {
+    let r = taut(live, args)?;
+    match !r.status.success() && says.iter().all(|w| r.stdout.contains(w)) {
+        true => Ok(()),
+        false => Err(format!("expected a refusal saying {says:?}:\n{r}")),
+    }
+}
+
 /// `taut arm` until it is carried out (it is refused while the cause is there); the
 /// refusals seen before.
 fn arm_when_possible(live: &Live, guard_s: f64) -> Result<Vec<String>, String> {
@@ -132,7 +141,9 @@ fn first_armed_tick(log: &RunLog) -> Result<u64, String> {
 }
 
 /// Guarantee: the lab's working day. `taut up --idle` arms and holds: until the first
-/// `taut go` the reference does not move and the platform stays put. `taut go FILE
+/// `taut go` the reference does not move and the platform stays put; a waypoint file
+/// with a bad number is refused at once naming the file and the key, `taut arm` with
+/// nothing latched changes nothing, a go while a trajectory runs is refused. `taut go FILE
 /// --wait` runs a short waypoint path to its end (Finished, at rest); a second `taut
 /// go`, then `taut hold`: a controlled stop (no velocity step, to rest) with the set
 /// still armed (drives Armed, no fault latched); `taut stop` ends the run with exit 0.
@@ -148,9 +159,21 @@ fn the_working_day_idle_go_wait_hold_then_stop() {
     )
     .unwrap();
     let file = path.display().to_string();
+    let bad = dir.path("bad.toml");
+    std::fs::write(
+        &bad,
+        "waypoints_mm = [[0, 0, 0], [15, 0, 0]]\nspeed_mm_s = 0.0\nramp_s = 0.5\n",
+    )
+    .unwrap();
+    let bad = bad.display().to_string();
     let end = run_to_end("op1", &["--idle"], |live| {
         live.obs.armed_pid("planner")?;
         sleep_s(1.5);
+        refused(live, &["go", &bad], &["bad.toml", "speed_mm_s"])?;
+        let r = ok(live, &["arm"])?;
+        if !r.stdout.contains("nothing changed") {
+            return Err(format!("`taut arm` with nothing latched:\n{r}"));
+        }
         let st = ok(live, &["status", "--json"])?.json()?;
         if st["plan"]["at_rest"] != true || st["armed"] != true {
             return Err(format!("idle set not armed at rest: {st}"));
@@ -159,6 +182,7 @@ fn the_working_day_idle_go_wait_hold_then_stop() {
         ok(live, &["go", "--trajectory", "spiral-sim"])?;
         // Past the approach back to the spiral's start (2 s), into the spiral.
         sleep_s(3.0);
+        refused(live, &["go", "triangle"], &["`taut hold` stops it"])?;
         ok(live, &["hold"])?;
         let st = ok(live, &["status", "--json"])?.json()?;
         if st["plan"]["phase"] != "stopped" || st["plan"]["fault_latched"] != false {

@@ -496,12 +496,16 @@ fn finish(
         v["lockstep"] = serde_json::json!(plan.vars.lockstep);
         v["ended_by"] = serde_json::json!(end.key());
         v["fault"] = fault.unwrap_or(serde_json::Value::Null);
-        v["faults_cleared"] = serde_json::json!(run
-            .op
-            .cleared
-            .iter()
-            .map(|(tick, line)| serde_json::json!({"armed_at_tick": tick, "fault": line}))
-            .collect::<Vec<_>>());
+        // Only when there are any: the rest of the summary is the log's (`taut report`).
+        if !run.op.cleared.is_empty() {
+            let cleared: Vec<serde_json::Value> = run
+                .op
+                .cleared
+                .iter()
+                .map(|(tick, line)| serde_json::json!({"armed_at_tick": tick, "fault": line}))
+                .collect();
+            v["faults_cleared"] = serde_json::json!(cleared);
+        }
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         if let Some(l) = &run.fault {
