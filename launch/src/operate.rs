@@ -7,7 +7,7 @@ use crate::status::plan_of;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::time::{Duration, Instant};
-use taut::msg::{LauncherRequest, LauncherResponse, RequestKind, ResponseStatus};
+use taut::msg::{LauncherRequest, LauncherResponse, PlanPhase, RequestKind, ResponseStatus};
 use taut::trajectory::PRESETS;
 
 /// Clear a latched fault of a running `taut up` and re-arm it at a tick.
@@ -177,8 +177,8 @@ fn wait_finished(prefix: &str, duration_s: f64, json: bool) -> Result<()> {
                 p.trajectory
             );
         }
-        match p.phase.as_str() {
-            "finished" if p.at_rest => {
+        match p.phase {
+            Some(PlanPhase::Finished) if p.at_rest => {
                 if !json {
                     println!(
                         "taut go: `{}` finished ({:.1} s), at rest",
@@ -187,7 +187,7 @@ fn wait_finished(prefix: &str, duration_s: f64, json: bool) -> Result<()> {
                 }
                 return Ok(());
             }
-            "stopped" => bail!(
+            Some(PlanPhase::Stopped) => bail!(
                 "`{}` stopped at t = {:.1} of {:.1} s (`taut hold`, or a fault)",
                 p.trajectory,
                 p.t_traj_s,
@@ -205,7 +205,10 @@ fn wait_finished(prefix: &str, duration_s: f64, json: bool) -> Result<()> {
         if !json && printed.elapsed().as_secs_f64() >= WAIT_PRINT_S {
             eprintln!(
                 "taut go: `{}` {} {:.1}/{:.1} s",
-                p.trajectory, p.phase, p.t_traj_s, p.duration_s
+                p.trajectory,
+                p.phase_word(),
+                p.t_traj_s,
+                p.duration_s
             );
             printed = Instant::now();
         }

@@ -9,7 +9,7 @@ use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
-use taut::msg::{Health, LauncherRequest, NodeState, RequestKind, ResponseStatus};
+use taut::msg::{Health, LauncherRequest, NodeState, PlanPhase, RequestKind, ResponseStatus};
 use taut::node::{NodeBuilder, Subscriber, TautNode};
 use taut::timing;
 
@@ -41,8 +41,8 @@ struct Proc {
 /// The planner as the launcher reported it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
-    /// `waiting`, `running`, `finished`, `stopped`, or `-` before any reference.
-    pub phase: String,
+    /// The planner's phase; `None` before any reference.
+    pub phase: Option<PlanPhase>,
     pub t_traj_s: f64,
     pub duration_s: f64,
     pub at_rest: bool,
@@ -51,14 +51,36 @@ pub struct Plan {
     pub trajectory: String,
 }
 
+/// The phase of its lowercase name in the status text (`run_status.rs` writes it).
+fn phase_named(name: &str) -> Option<PlanPhase> {
+    [
+        PlanPhase::Waiting,
+        PlanPhase::Running,
+        PlanPhase::Finished,
+        PlanPhase::Stopped,
+    ]
+    .into_iter()
+    .find(|p| format!("{p:?}").to_lowercase() == name)
+}
+
 impl Plan {
+    /// The phase as the status text says it.
+    pub fn phase_word(&self) -> String {
+        self.phase
+            .map_or("-".into(), |p| format!("{p:?}").to_lowercase())
+    }
+
     fn parse(l: &str) -> Option<Plan> {
         let f: Vec<&str> = l.split_whitespace().collect();
         let ["plan", phase, t, d, rest, fault, name] = f.as_slice() else {
             return None;
         };
+        let phase = match *phase {
+            "-" => None,
+            name => Some(phase_named(name)?),
+        };
         Some(Plan {
-            phase: phase.to_string(),
+            phase,
             t_traj_s: t.parse().ok()?,
             duration_s: d.parse().ok()?,
             at_rest: *rest == "1",
@@ -69,7 +91,7 @@ impl Plan {
 
     pub fn json(&self) -> serde_json::Value {
         serde_json::json!({
-            "phase": self.phase, "t_traj_s": self.t_traj_s, "duration_s": self.duration_s,
+            "phase": self.phase_word(), "t_traj_s": self.t_traj_s, "duration_s": self.duration_s,
             "at_rest": self.at_rest, "fault_latched": self.faulted, "trajectory": self.trajectory,
         })
     }
@@ -349,7 +371,7 @@ mod tests {
         assert_eq!((active.as_str(), armed), ("b", true));
         assert_eq!(
             a.plan.map(|p| (p.phase, p.t_traj_s, p.trajectory)),
-            Some(("running".into(), 1.5, "spiral-sim".into()))
+            Some((Some(PlanPhase::Running), 1.5, "spiral-sim".into()))
         );
         assert_eq!(p.len(), 2);
         assert_eq!(p[0].pid, Some(4242));
@@ -360,6 +382,8 @@ mod tests {
         assert!(parse("hello").is_err());
         assert!(parse("active a armed 0\nonly three fields").is_err());
         assert!(parse("active a armed 0\nplan running x 1 0 0 t").is_err());
+        assert!(parse("active a armed 0\nplan flying 1 1 0 0 t").is_err());
+        assert_eq!(phase_named("stopped"), Some(PlanPhase::Stopped));
         Ok(())
     }
 }
