@@ -166,8 +166,8 @@ impl Run<'_, '_, '_> {
         self.answer(inc, ResponseStatus::Refused, why, 0)
     }
 
-    /// Whether the cause of a fault is gone; `Ok(slot)`: the slot to arm with (the
-    /// active one if its controller is live, else the other's).
+    /// Whether the cause of a fault is gone (FAULTS 26); `Ok(slot)`: the slot to arm with
+    /// (the active one if its controller is live, else the other's).
     fn check_arm(&self, sup: &Supervisor) -> Result<Slot, String> {
         if self.swap.is_some() {
             return Err("a swap is in progress".into());

@@ -309,7 +309,7 @@ impl PlannerStage {
     }
 
     /// At a re-arm: a held reference (at rest) farther than [`REPLAN_TOLERANCE_M`] from
-    /// where the platform is now moves there, from tick `k`.
+    /// where the platform is now moves there, from tick `k` (FAULTS 26).
     fn reanchor(&mut self, k: u64) {
         let here = self.reference(k);
         let (Some(p), true) = (self.seen_pose, here.velocity_mps == [0.0; 3]) else {
