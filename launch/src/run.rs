@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 pub use swap::SwapSettings;
 use swap::{Ctl, Job};
 use taut::msg::{
-    CameraFrame, Command, FaultKind, Health, NodeState, PlanPhase, Reference, Slot, SystemCommand,
-    TensionSetpoint, WrenchCommand, NO_SLOT,
+    CameraFrame, Command, FaultKind, Health, NodeState, PlanPhase, PlannerGoal, Reference, Slot,
+    SystemCommand, TensionSetpoint, WrenchCommand, NO_SLOT,
 };
 use taut::node::{now_ns, NodeBuilder, NodeError, Publisher, Subscriber, TautNode};
 use taut::request::{self, Incoming};
@@ -40,6 +40,8 @@ pub struct Ports {
     /// comparison, the switch, the ticks without an active command).
     wrench: [Subscriber<WrenchCommand>; 2],
     tension: Subscriber<TensionSetpoint>,
+    /// The operator's goals for the planner (`taut go`, `taut hold`).
+    goal: Publisher<PlannerGoal>,
     pub requests: request::Server,
 }
 
@@ -67,6 +69,7 @@ impl Ports {
                 node.subscriber_with_buffer(&topics::WRENCH_B, SWAP_BUFFER)?,
             ],
             tension: node.subscriber_with_buffer(&topics::TENSION, SWAP_BUFFER)?,
+            goal: node.publisher(&topics::PLANNER_GOAL)?,
             own_health: node.publisher(&topics::HEALTH)?,
             command,
             requests,
@@ -92,6 +95,11 @@ pub struct RunSettings {
     pub progress: bool,
     /// What a hot-swap needs of the run.
     pub swap: SwapSettings,
+    /// `taut up --idle`: arms and holds; the run ends only on `taut stop`, Ctrl-C or
+    /// `--duration`, and a latched fault waits for `taut arm` instead of ending it.
+    pub idle: bool,
+    /// The trajectory the planner starts with.
+    pub trajectory: String,
 }
 
 /// The Arm as sent.
@@ -152,6 +160,8 @@ pub struct Run<'a, 'w, 's> {
     swap: Option<Job>,
     /// Swaps started so far (names the new controllers).
     swaps: u32,
+    /// `taut arm`, `taut go`, `taut hold`.
+    pub op: operate::Operate,
 }
 
 impl<'a, 'w, 's> Run<'a, 'w, 's> {
@@ -187,6 +197,7 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
             ctl: [None, None],
             swap: None,
             swaps: 0,
+            op: operate::Operate::new(&s.trajectory, s.traj_duration_s),
         }
     }
 
@@ -208,20 +219,11 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
     /// the reference of tick k + 1 from the pose of tick k, so it must have the command
     /// before that in-flight tick reaches it. Returns the tick.
     pub fn send(&mut self, c: Command) -> Result<u64> {
-        self.read_camera()?;
-        self.epoch += 1;
         let at_tick = match c {
             Command::Fault | Command::Shutdown => 0,
-            _ => {
-                let rate = lead_rate(
-                    self.armed.is_some(),
-                    self.s.lockstep,
-                    self.s.rate_hz,
-                    self.clock.rate_hz(),
-                );
-                self.clock.newest() + 1 + timing::command_lead_ticks(rate)
-            }
+            _ => self.command_tick()?,
         };
+        self.epoch += 1;
         self.ports.command.publish(SystemCommand {
             command: c.wire(),
             active_slot: self.active_slot.wire(),
@@ -232,9 +234,22 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
         Ok(at_tick)
     }
 
+    /// The tick a command sent now is scheduled at (see [`Run::send`]).
+    fn command_tick(&mut self) -> Result<u64> {
+        self.read_camera()?;
+        let rate = lead_rate(
+            self.armed.is_some(),
+            self.s.lockstep,
+            self.s.rate_hz,
+            self.clock.rate_hz(),
+        );
+        Ok(self.clock.newest() + 1 + timing::command_lead_ticks(rate))
+    }
+
     fn read_camera(&mut self) -> Result<()> {
         while let Some(f) = self.ports.camera.receive()? {
             self.clock.observe(f.header.tick, f.header.t_meas_ns);
+            self.op.see_frame(&f);
         }
         Ok(())
     }
@@ -282,12 +297,8 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
         }
         self.advance_swap(sup)?;
         self.read_camera()?;
-        if let Some(r) = self.ports.reference.latest()? {
-            self.phase = r.phase().ok();
-            self.t_traj_s = r.t_traj_s;
-            self.at_rest = r.velocity_mps.iter().all(|v| *v == 0.0);
-            self.seen_running |= self.phase == Some(PlanPhase::Running);
-        }
+        self.read_reference()?;
+        self.advance_goal()?;
         if let Some(a) = self.armed.as_mut() {
             let drive_ticks = self.beats.get(&self.s.driveio).map_or(0, |h| h.ticks);
             match a.reached {
@@ -312,7 +323,9 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
         if self.tty && self.s.progress {
             eprintln!();
         }
-        let tail = if first {
+        let tail = if first && self.s.idle {
+            "; stopping motion; `taut arm` re-arms once the cause is gone"
+        } else if first {
             "; stopping motion, then the run ends"
         } else if self.stopping {
             " (during the ordered stop)"
@@ -490,8 +503,10 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
                 }
                 return Ok(End::Duration);
             }
-            let finished =
-                self.seen_running && self.at_rest && self.phase == Some(PlanPhase::Finished);
+            let finished = !self.s.idle
+                && self.seen_running
+                && self.at_rest
+                && self.phase == Some(PlanPhase::Finished);
             if finished {
                 return Ok(End::Finished);
             }
@@ -506,160 +521,50 @@ impl<'a, 'w, 's> Run<'a, 'w, 's> {
                 deadlines.push(t.saturating_duration_since(Instant::now()));
             }
             deadlines.extend(self.swap_poll());
+            deadlines.extend(self.goal_poll());
             let timeout = deadlines.into_iter().min().unwrap_or_default();
             let notes = self.step(sup, timeout)?;
-            for n in notes {
-                match n {
-                    Note::Interrupt => {
-                        eprintln!("\ntaut up: Ctrl-C: stopping in order");
-                        return Ok(End::Interrupted);
-                    }
-                    Note::StopRequest => return Ok(End::StopRequested),
-                    Note::Fault => {
-                        self.relay_fault()?;
-                        return Ok(End::Fault);
-                    }
-                    Note::Child(ev) => {
-                        if let Some(end) = self.on_child(sup, ev)? {
-                            return Ok(end);
-                        }
-                    }
-                }
+            if let Some(end) = self.react(sup, notes)? {
+                return Ok(end);
             }
         }
     }
 
-    /// Reports a child's exit or restart; a critical process gone for good latches a
-    /// fault (a crash loop, or a stage that died) and ends the run.
-    fn on_child(&mut self, sup: &Supervisor, ev: Event) -> Result<Option<End>> {
-        match ev {
-            Event::Exited {
-                name,
-                ended,
-                restart_in_s,
-            } => {
-                eprintln!(
-                    "\ntaut up: `{name}` exited ({ended}); restarting in {restart_in_s:.1} s"
-                );
-            }
-            Event::Restarted { name, count, .. } => {
-                eprintln!("taut up: `{name}` restarted ({count})")
-            }
-            Event::Gone {
-                name,
-                ended,
-                budget,
-                critical,
-            } => {
-                let why = Event::why_gone(&ended, &budget);
-                let log = sup
-                    .procs
-                    .iter()
-                    .find(|p| p.spec.name == name)
-                    .map(|p| tail(&p.log, 8))
-                    .unwrap_or_default();
-                if !critical {
-                    eprintln!(
-                        "\ntaut up: warning: process `{name}` is gone for good ({why}); the run goes on without it. Its last output:\n{log}"
-                    );
-                    return Ok(None);
+    /// What the armed run does with one wake's notes; `Some` when the run ends.
+    fn react(&mut self, sup: &mut Supervisor, notes: Vec<Note>) -> Result<Option<End>> {
+        for n in notes {
+            match n {
+                Note::Interrupt => {
+                    eprintln!("\ntaut up: Ctrl-C: stopping in order");
+                    return Ok(Some(End::Interrupted));
                 }
-                eprintln!(
-                    "\ntaut up: process `{name}` is gone for good ({why}); its last output:\n{log}"
-                );
-                let (kind, value) = match budget {
-                    Some(b) => (FaultKind::CrashLoop, f64::from(b.restarts)),
-                    None => (FaultKind::StageError, 0.0),
-                };
-                self.latch_own(kind, value, format!("process `{name}` ({why})"))?;
-                return Ok(Some(End::Fault));
+                Note::StopRequest => return Ok(Some(End::StopRequested)),
+                // Idle: the set holds and waits for `taut arm`.
+                Note::Fault => {
+                    self.relay_fault()?;
+                    if !self.s.idle {
+                        return Ok(Some(End::Fault));
+                    }
+                }
+                Note::Child(ev) => match self.on_child(sup, ev)? {
+                    Some(End::Fault) if self.s.idle => {}
+                    Some(end) => return Ok(Some(end)),
+                    None => {}
+                },
             }
         }
         Ok(None)
     }
-
-    /// Waits, at most `limit`, until the reference is at rest after a stop (the
-    /// controlled stop has run). A new Ctrl-C cuts it short.
-    pub fn settle(&mut self, sup: &mut Supervisor, limit: Duration) -> Result<()> {
-        let deadline = Instant::now() + limit;
-        loop {
-            let stopped = matches!(self.phase, Some(PlanPhase::Stopped | PlanPhase::Finished));
-            if stopped && self.at_rest {
-                return Ok(());
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Ok(());
-            }
-            let notes = self.step(sup, left)?;
-            for n in notes {
-                match n {
-                    Note::Interrupt => return Ok(()),
-                    Note::Child(ev) => {
-                        self.on_child(sup, ev)?;
-                    }
-                    Note::Fault | Note::StopRequest => {}
-                }
-            }
-        }
-    }
-
-    /// Keeps the set running and supervised for `for_`, or until a new Ctrl-C.
-    fn linger(&mut self, sup: &mut Supervisor, for_: Duration) -> Result<()> {
-        let until = Instant::now() + for_;
-        loop {
-            let left = until.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Ok(());
-            }
-            for n in self.step(sup, left)? {
-                match n {
-                    Note::Interrupt => return Ok(()),
-                    Note::Child(ev) => {
-                        self.on_child(sup, ev)?;
-                    }
-                    Note::Fault | Note::StopRequest => {}
-                }
-            }
-        }
-    }
-
-    /// The ordered stop: (after a fault, its controlled stop first) Stop, settle,
-    /// Shutdown, then every process in reverse start order.
-    pub fn ordered_stop(
-        &mut self,
-        sup: &mut Supervisor,
-        end: &End,
-        grace: Duration,
-    ) -> Vec<(String, crate::supervisor::Ended)> {
-        let settle = Duration::from_secs_f64(timing::STOP_SETTLE_S);
-        if self.swap.is_some() {
-            let why = format!("the run ended ({}) during the swap", end.key());
-            let _ = self.finish_swap(sup, Some(why));
-        }
-        if *end == End::Fault {
-            let _ = self.settle(sup, settle);
-            // The aftermath goes into the log too: the set holds, supervised, for a while
-            // after the controlled stop (a restarted process shows how it came back).
-            let _ = self.linger(sup, Duration::from_secs_f64(timing::FAULT_RECORD_S));
-        }
-        self.stopping = true;
-        if let Ok(t) = self.send(Command::Stop) {
-            self.stop_tick = t;
-        }
-        if self.armed.is_some() {
-            let _ = self.settle(sup, settle);
-        }
-        let _ = self.send(Command::Shutdown);
-        if self.tty && self.s.progress {
-            eprintln!();
-        }
-        sup.stop_all(grace)
-    }
 }
+
+#[path = "run_end.rs"]
+mod end;
 
 #[path = "run_io.rs"]
 mod io;
+
+#[path = "run_operate.rs"]
+pub mod operate;
 
 #[path = "run_status.rs"]
 mod status;
