@@ -15,7 +15,7 @@
 
 mod summary;
 
-pub use summary::Summary;
+pub use summary::{summarize as summarize_log, Summary};
 
 use std::path::{Path, PathBuf};
 

@@ -707,7 +707,7 @@ pub const NO_SLOT: u32 = u32::MAX;
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("taut.Health.v2")]
+#[type_name("taut.Health.v3")]
 #[repr(C)]
 pub struct Health {
     pub header: Header,
@@ -742,6 +742,30 @@ pub struct Health {
     pub hop_p99_us: f64,
     /// Operator commands that arrived after their `at_tick` had passed (applied late).
     pub late_commands: u64,
+    /// Median compute time of this node's stage step over the last second, µs: each
+    /// step that published an output (the law step, the tension solve, the drive limiter
+    /// with its backend write, ...), timed by the driver on the monotonic clock around
+    /// `Stage::step` (wall time, so a preemption counts); 0 when it made none.
+    #[serde(default)]
+    pub step_p50_us: f64,
+    /// 99th percentile of the stage step over the last second, µs (0 when none).
+    #[serde(default)]
+    pub step_p99_us: f64,
+    /// Longest stage step over the last second, µs (0 when none).
+    #[serde(default)]
+    pub step_max_us: f64,
+    /// Stage steps since the node was first Running (0 before it ran).
+    #[serde(default)]
+    pub run_steps: u64,
+    /// Median of the stage step since the node was first Running, µs (0 before).
+    #[serde(default)]
+    pub run_step_p50_us: f64,
+    /// 99th percentile of the stage step since the node was first Running, µs (0 before).
+    #[serde(default)]
+    pub run_step_p99_us: f64,
+    /// Longest stage step since the node was first Running, µs (0 before).
+    #[serde(default)]
+    pub run_step_max_us: f64,
 }
 
 /// Operator commands, broadcast by the launcher.

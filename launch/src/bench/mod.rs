@@ -13,6 +13,8 @@
 //! JSON line to a file (`--out`). It never fails on a figure.
 
 pub mod chain;
+mod logview;
+mod plot;
 mod procstat;
 mod report;
 
@@ -61,6 +63,11 @@ pub struct BenchArgs {
     /// Append the result as one JSON line (with the commit and the machine) to FILE.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Write SVG figures of each mode into DIR: `MODE_latency_cdf.svg` (end to end and
+    /// the three baselines: CDF on a log axis, and the tail), `MODE_hops_cdf.svg` (one
+    /// curve per hop), `MODE_latency_over_time.svg` (so that stalls show).
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
     /// Keep the run's logs (MCAP and per-process output) in DIR.
     #[arg(long)]
     pub keep: Option<PathBuf>,
@@ -176,6 +183,7 @@ fn bench_mode(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Value
     };
     let mut baselines = serde_json::Map::new();
     let mut p50_99 = std::collections::BTreeMap::new();
+    let mut raw_baselines: Vec<(String, Vec<f64>)> = Vec::new();
     for (key, kind) in [
         ("floor_us", floor_kind),
         ("sockets_us", chain::Kind::Udp),
@@ -187,7 +195,8 @@ fn bench_mode(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Value
         );
         let r = run_chain(a, exe, dir, kind, mode)?;
         let warm = (a.rate * 0.5) as usize;
-        let p = taut::stats::percentiles_us(r.e2e_us.get(warm..).unwrap_or(&[]));
+        let kept = r.e2e_us.get(warm..).unwrap_or(&[]);
+        let p = taut::stats::percentiles_us(kept);
         if let Some(p) = &p {
             p50_99.insert(key, (p.p50, p.p99));
         }
@@ -196,6 +205,22 @@ fn bench_mode(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Value
         v["sent"] = json!(r.sent);
         v["received"] = json!(r.received);
         baselines.insert(key.to_string(), v);
+        let label = format!("{} ({})", key.trim_end_matches("_us"), kind_key(kind));
+        raw_baselines.push((label, kept.to_vec()));
+    }
+    let mut plots = Vec::new();
+    if let Some(d) = &a.plot {
+        let series: Vec<plot::Series<'_>> = raw_baselines
+            .iter()
+            .map(|(label, us)| plot::Series {
+                label: label.clone(),
+                us,
+            })
+            .collect();
+        for f in plot::write(d, mode, a.rate, &set.raw, &series)? {
+            progress(a, &format!("{mode}: plot {}", f.display()));
+            plots.push(f.display().to_string());
+        }
     }
     let e2e = set.summary.latency_us.as_ref();
     let ratio = |key: &str| -> Value {
@@ -224,12 +249,17 @@ fn bench_mode(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Value
         "deadline_misses": set.summary.deadline_misses,
         "deadline_misses_by_node": set.summary.deadline_misses_by_node,
         "ticks": set.summary.ticks,
+        "ticks_running": set.ticks_running,
+        "achieved_rate_hz": logview::achieved_rate_hz(&set.raw),
+        "compute_us": set.compute_us,
+        "tension_status": set.tension_status,
         "cpu_pct": set.cpu_pct,
         "realtime": set.applied,
         "sched_asked": a.sched,
         "baselines": baselines,
         "ratios": {"e2e_over_floor": ratio("floor_us"), "e2e_over_sockets": ratio("sockets_us"),
                    "e2e_over_busy_poll": ratio("busy_poll_us")},
+        "plots": plots,
         "ended_by": set.ended_by,
         "failures": set.failures,
     }))
@@ -254,6 +284,14 @@ fn progress(a: &BenchArgs, what: &str) {
 /// What one run of the process set gave.
 struct SetRun {
     summary: crate::report::Summary,
+    /// Per node, the stage step's compute time (see [`logview::compute_us`]).
+    compute_us: Value,
+    /// Status counts of the Running ticks' setpoints.
+    tension_status: Value,
+    /// Ticks whose reference is Running.
+    ticks_running: u64,
+    /// The raw latencies, for the plots.
+    raw: logview::Raw,
     cpu_pct: std::collections::BTreeMap<String, f64>,
     applied: std::collections::BTreeMap<String, procstat::Applied>,
     ended_by: Value,
@@ -323,9 +361,15 @@ fn run_set(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<SetRun> 
             ),
         );
     }
-    let summary = crate::report::summarize(&log)?;
+    let runlog = taut::runlog::RunLog::read(&log)?;
+    let summary = crate::report::summarize_log(&runlog)?;
+    let (tension_status, ticks_running) = logview::tension_status(&runlog);
     Ok(SetRun {
         summary,
+        compute_us: logview::compute_us(&runlog),
+        tension_status,
+        ticks_running,
+        raw: logview::raw(&runlog),
         cpu_pct: watch.cpu_pct(a.seconds * 0.6),
         applied: watch.applied(),
         ended_by: up["ended_by"].clone(),

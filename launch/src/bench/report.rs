@@ -50,9 +50,12 @@ fn print_mode(v: &Value) {
         v["load_1min"]["before"],
         v["load_1min"]["after"]
     );
+    let rate = v["achieved_rate_hz"]
+        .as_f64()
+        .map_or("-".into(), |r| format!("{r:.1}"));
     println!(
-        "  ticks {}  deadline misses {}",
-        v["ticks"], v["deadline_misses"]
+        "  ticks {} (running {})  deadline misses {}  drive commands at {rate} Hz",
+        v["ticks"], v["ticks_running"], v["deadline_misses"]
     );
     println!(
         "  {:<28} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
@@ -87,6 +90,7 @@ fn print_mode(v: &Value) {
     println!("  taut / floor      {}", ratio("e2e_over_floor"));
     println!("  taut / sockets    {}", ratio("e2e_over_sockets"));
     println!("  taut / busy-poll  {}", ratio("e2e_over_busy_poll"));
+    print_compute(v);
     if let Some(c) = v["cpu_pct"].as_object() {
         let list: Vec<String> = c
             .iter()
@@ -111,5 +115,30 @@ fn print_mode(v: &Value) {
             })
             .collect();
         println!("  applied           {}", list.join(", "));
+    }
+}
+
+/// The compute time per stage and the tension status counts.
+fn print_compute(v: &Value) {
+    if let Some(c) = v["compute_us"].as_object() {
+        println!(
+            "  {:<28} {:>8} {:>8} {:>9} {:>8}",
+            "step compute µs", "p50", "p99", "max", "n"
+        );
+        let f = |x: &Value| x.as_f64().map_or("-".to_string(), |x| format!("{x:.2}"));
+        for (node, p) in c {
+            println!(
+                "    {:<26} {:>8} {:>8} {:>9} {:>8}",
+                node,
+                f(&p["p50"]),
+                f(&p["p99"]),
+                f(&p["max"]),
+                p["n"].as_u64().unwrap_or(0)
+            );
+        }
+    }
+    if let Some(t) = v["tension_status"].as_object() {
+        let list: Vec<String> = t.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        println!("  tension status    {}", list.join("  "));
     }
 }
