@@ -31,6 +31,159 @@ fn sane(what: &str, p: &Value) {
     );
 }
 
+/// One step-time distribution: n > 0, finite, 0 <= p50 <= p99 <= max.
+fn sane_compute(what: &str, p: &Value) {
+    assert!(
+        p["n"].as_u64().is_some_and(|n| n > 0),
+        "{what}: no step: {p}"
+    );
+    let v: Vec<f64> = ["p50", "p99", "max"]
+        .iter()
+        .map(|k| p[*k].as_f64().unwrap_or(f64::NAN))
+        .collect();
+    assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0), "{what}: {p}");
+    assert!(v[0] <= v[1] && v[1] <= v[2], "{what}: not in order: {p}");
+}
+
+/// The compute time per stage and the tension status counts of one mode's result.
+fn check_compute(mode: &str, v: &Value) -> Result<(), String> {
+    let c = v["compute_us"]
+        .as_object()
+        .ok_or(format!("no compute_us: {v}"))?;
+    for stage in ["controller", "tension", "driveio"] {
+        let (name, p) = c
+            .iter()
+            .find(|(k, _)| k.starts_with(stage))
+            .ok_or(format!("{mode}: no compute_us for {stage}: {c:?}"))?;
+        sane_compute(&format!("{mode} compute {name}"), p);
+    }
+    let t = v["tension_status"]
+        .as_object()
+        .ok_or(format!("no tension_status: {v}"))?;
+    let mut sum = 0;
+    for k in [
+        "optimal",
+        "fallback",
+        "saturated",
+        "infeasible",
+        "hold",
+        "unknown",
+    ] {
+        sum += t
+            .get(k)
+            .and_then(Value::as_u64)
+            .ok_or(format!("{mode}: tension_status.{k}: {t:?}"))?;
+    }
+    // One setpoint at most per Running tick; tension skips a tick only when a wrench came
+    // too late for it, never most of them.
+    let running = v["ticks_running"].as_u64().unwrap_or(0);
+    assert!(
+        sum <= running && 2 * sum >= running,
+        "{mode}: {sum} setpoints counted over {running} Running ticks: {t:?}"
+    );
+    assert_eq!(t["unknown"].as_u64(), Some(0), "{t:?}");
+    let rate = v["achieved_rate_hz"].as_f64();
+    assert!(
+        rate.is_some_and(|r| r.is_finite() && r > 0.0),
+        "achieved_rate_hz: {v}"
+    );
+    eprintln!(
+        "{mode}: compute p99 µs {}; tension status {:?}; commands at {:?} Hz",
+        c.iter()
+            .map(|(k, p)| format!("{k} {}", p["p99"]))
+            .collect::<Vec<_>>()
+            .join(", "),
+        t,
+        rate
+    );
+    Ok(())
+}
+
+/// True when `text` is one well-formed `<svg>` element: every tag closed in order.
+fn well_formed_svg(text: &str) -> Result<(), String> {
+    let body = text.trim_start();
+    let body = match body.strip_prefix("<?xml") {
+        Some(rest) => rest
+            .split_once("?>")
+            .map(|(_, b)| b)
+            .unwrap_or("")
+            .trim_start(),
+        None => body,
+    };
+    if !body.starts_with("<svg") || !body.trim_end().ends_with("</svg>") {
+        return Err("not an <svg> element".into());
+    }
+    let mut open: Vec<String> = Vec::new();
+    for seg in body.split('<').skip(1) {
+        let tag = seg
+            .split_once('>')
+            .map(|(t, _)| t)
+            .ok_or("a tag is not closed")?;
+        if let Some(name) = tag.strip_prefix('/') {
+            match open.pop() {
+                Some(o) if o == name.trim() => {}
+                o => return Err(format!("</{name}> closes {o:?}")),
+            }
+        } else if !tag.ends_with('/') && !tag.starts_with('!') && !tag.starts_with('?') {
+            let name = tag.split_whitespace().next().unwrap_or("");
+            open.push(name.to_string());
+        }
+    }
+    if open.is_empty() {
+        Ok(())
+    } else {
+        Err(format!("left open: {open:?}"))
+    }
+}
+
+/// Distinct colours of the plotted curves (2 px lines: each curve and its legend mark).
+fn curves(svg: &str) -> std::collections::BTreeSet<String> {
+    svg.split("<polyline")
+        .skip(1)
+        .filter_map(|p| p.split_once('>').map(|(attrs, _)| attrs))
+        .filter(|a| a.contains("stroke-width=\"2\""))
+        .filter_map(|a| {
+            a.split("stroke=\"")
+                .nth(1)?
+                .split('"')
+                .next()
+                .map(String::from)
+        })
+        .collect()
+}
+
+/// The three figures of `--plot` for one mode: well-formed SVG, one curve per
+/// distribution (the end to end and each baseline with samples; each hop; the max, the
+/// median and the period over time), and their paths in the result.
+fn check_plots(mode: &str, v: &Value, dir: &std::path::Path) -> Result<(), String> {
+    let baselines = ["floor_us", "sockets_us", "busy_poll_us"]
+        .iter()
+        .filter(|b| v["baselines"][**b]["n"].as_u64().unwrap_or(0) > 0)
+        .count();
+    for (file, want) in [
+        ("latency_cdf", 1 + baselines),
+        ("hops_cdf", 4),
+        ("latency_over_time", 3),
+    ] {
+        let path = dir.join(format!("{mode}_{file}.svg"));
+        let text =
+            std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        well_formed_svg(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        let c = curves(&text);
+        assert_eq!(c.len(), want, "{}: curves {c:?}", path.display());
+        let listed = v["plots"].as_array().into_iter().flatten();
+        assert!(
+            listed
+                .filter_map(Value::as_str)
+                .any(|p| p == path.display().to_string()),
+            "{}: not in `plots`: {}",
+            path.display(),
+            v["plots"]
+        );
+    }
+    Ok(())
+}
+
 fn check_mode(mode: &str, v: &Value) -> Result<(), String> {
     assert_eq!(v["mode"].as_str(), Some(mode), "{v}");
     assert_eq!(v["rate_hz"].as_f64(), Some(1000.0));
@@ -69,6 +222,7 @@ fn check_mode(mode: &str, v: &Value) -> Result<(), String> {
         sane(&format!("{mode} {b}"), base);
         assert!(base["received"].as_u64() <= base["sent"].as_u64(), "{base}");
     }
+    check_compute(mode, v)?;
     for r in ["e2e_over_floor", "e2e_over_sockets"] {
         let x = &v["ratios"][r];
         assert!(x["p50"].as_f64().is_some_and(|x| x > 0.0), "{r}: {x}");
@@ -91,14 +245,20 @@ fn check_mode(mode: &str, v: &Value) -> Result<(), String> {
 /// result per mode, each with every key of the issue (mode, rate, machine, end to end
 /// and four hops with sane percentiles, deadline misses, ticks, CPU per process, what
 /// real-time settings applied, three baselines, the ratios), and `--out` appends it as
-/// one JSON line with the commit and the machine. A regression: a key gone, a hop or a
-/// baseline with no value, a ratio that is not a number.
+/// one JSON line with the commit and the machine; the compute time of the controller,
+/// tension and driveio steps and the tension status counts are there and sane; `--plot`
+/// writes three well-formed SVG figures per mode with one curve per distribution. A
+/// regression: a key gone, a hop or a baseline with no value, a ratio that is not a
+/// number, a step time out of order, status counts that do not add up, a plot missing
+/// or a curve left out.
 #[test]
 fn bench_json_has_every_key_for_both_modes_with_counts_above_zero() -> Result<(), String> {
     let _heavy = heavy();
     let dir = Scratch::new("bench-json")?;
     let out = dir.path("runs.jsonl");
     let out_s = out.display().to_string();
+    let plots = dir.path("plots");
+    let plots_s = plots.display().to_string();
     let run = run_taut(
         &s(&[
             "bench",
@@ -109,6 +269,8 @@ fn bench_json_has_every_key_for_both_modes_with_counts_above_zero() -> Result<()
             "--json",
             "--out",
             &out_s,
+            "--plot",
+            &plots_s,
         ]),
         &dir.dir,
     )?;
@@ -116,6 +278,8 @@ fn bench_json_has_every_key_for_both_modes_with_counts_above_zero() -> Result<()
     let v = run.json()?;
     check_mode("event", &v["event"])?;
     check_mode("low-latency", &v["low-latency"])?;
+    check_plots("event", &v["event"], &plots)?;
+    check_plots("low-latency", &v["low-latency"], &plots)?;
     let lines = std::fs::read_to_string(&out).map_err(|e| e.to_string())?;
     let line: Value = serde_json::from_str(lines.trim()).map_err(|e| e.to_string())?;
     assert_eq!(lines.trim().lines().count(), 1);

@@ -52,6 +52,7 @@ enum Cmd {
     Stop(stop::StopArgs),
     /// Measure the control loop's latency per hop and end to end, against a bare
     /// iceoryx2 chain, UDP sockets and busy polling, in one run.
+    #[command(after_help = bench::AFTER_HELP)]
     Bench(bench::BenchArgs),
     /// One process of a `taut bench` baseline chain (started by `taut bench`).
     #[command(hide = true)]

@@ -99,6 +99,7 @@ fn row(p: &Proc, h: Option<&Health>) -> serde_json::Value {
         "state": state_word(p, h),
         "rate_hz": h.map(|h| h.rate_hz),
         "hop_p99_us": h.map(|h| h.hop_p99_us),
+        "step_p99_us": h.map(|h| h.step_p99_us),
         "ticks": h.map(|h| h.ticks),
         "deadline_misses": h.map(|h| h.deadline_misses),
         "late_commands": h.map(|h| h.late_commands),
@@ -184,7 +185,7 @@ fn print_table(v: &serde_json::Value) {
         }
     );
     println!(
-        "{:<14} {:<13} {:<10} {:>8} {:>4} {:<9} {:>8} {:>9} {:>7} {:>5} {:>8} {:>8}  fault",
+        "{:<14} {:<13} {:<10} {:>8} {:>4} {:<9} {:>8} {:>9} {:>10} {:>7} {:>5} {:>8} {:>8}  fault",
         "name",
         "node",
         "role",
@@ -193,6 +194,7 @@ fn print_table(v: &serde_json::Value) {
         "state",
         "rate Hz",
         "hop p99µs",
+        "step p99µs",
         "misses",
         "late",
         "restarts",
@@ -202,7 +204,7 @@ fn print_table(v: &serde_json::Value) {
         |x: &serde_json::Value, d: usize| x.as_f64().map_or("-".into(), |f| format!("{f:.d$}"));
     for n in v["nodes"].as_array().into_iter().flatten() {
         println!(
-            "{:<14} {:<13} {:<10} {:>8} {:>4} {:<9} {:>8} {:>9} {:>7} {:>5} {:>8} {:>8}  {}",
+            "{:<14} {:<13} {:<10} {:>8} {:>4} {:<9} {:>8} {:>9} {:>10} {:>7} {:>5} {:>8} {:>8}  {}",
             n["name"].as_str().unwrap_or(""),
             n["node"].as_str().unwrap_or(""),
             n["role"].as_str().unwrap_or(""),
@@ -211,6 +213,7 @@ fn print_table(v: &serde_json::Value) {
             n["state"].as_str().unwrap_or(""),
             num(&n["rate_hz"], 0),
             num(&n["hop_p99_us"], 0),
+            num(&n["step_p99_us"], 1),
             num(&n["deadline_misses"], 0),
             num(&n["late_commands"], 0),
             n["restarts"],

@@ -26,6 +26,25 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use taut::stats::Percentiles;
 
+/// What `taut bench --help` says after the flags.
+pub const AFTER_HELP: &str = "\
+What it reports, per mode (and in --json):
+  e2e_us, hops          latency camera -> drive command and per hop, µs (min, p50, p90,
+                        p99, p99.9, max), from the run's MCAP log
+  compute_us            per node, the compute time of its stage step (each step that
+                        published: the controller's law, the tension solve, driveio's
+                        limiter with its backend write), since the node was first
+                        Running, µs (n, p50, p99, max); timed by the driver around the
+                        step, carried in its health beats (`taut status` shows the
+                        last second's p99)
+  tension_status        the status of each Running tick's setpoint, counted
+  ticks, ticks_running, achieved_rate_hz, deadline_misses, cpu_pct, realtime (applied)
+  baselines, ratios     floor (bare iceoryx2 woken the same way), sockets (UDP),
+                        busy-poll, run one after the other; taut / each at p50 and p99
+Rates: 1 kHz (the default), 2 kHz and 5 kHz are supported (--rate).
+The tension solver micro-benchmark: `taut bench --solver` from the source tree, or
+`cargo bench -p taut-bench --bench tension`. docs/bench.md has the figures.";
+
 /// Which wake modes to measure.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ModeArg {
@@ -68,6 +87,12 @@ pub struct BenchArgs {
     /// curve per hop), `MODE_latency_over_time.svg` (so that stalls show).
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
+    /// Instead of the process set: the tension solver micro-benchmark, the same code as
+    /// `cargo bench -p taut-bench --bench tension` (which this runs, from the taut source
+    /// tree this is started in or under): pseudoinverse, clarabel built fresh, clarabel
+    /// kept alive and the production path over the same 20 000 ticks.
+    #[arg(long)]
+    pub solver: bool,
     /// Keep the run's logs (MCAP and per-process output) in DIR.
     #[arg(long)]
     pub keep: Option<PathBuf>,
@@ -94,6 +119,9 @@ fn pct_json(p: Option<&Percentiles>) -> Value {
 }
 
 pub fn run_bench(a: BenchArgs) -> Result<()> {
+    if a.solver {
+        return solver_bench();
+    }
     taut::service::check_rate(a.rate).map_err(|why| anyhow!("--rate: {why}"))?;
     if !(a.seconds.is_finite() && a.seconds >= 1.0 && a.seconds <= 600.0) {
         bail!("--seconds: must be from 1 to 600 s");
@@ -484,4 +512,32 @@ fn stop_child(c: &mut Child) {
     }
     let _ = c.kill();
     let _ = c.wait();
+}
+
+/// `--solver`: `cargo bench -p taut-bench --bench tension` in the source tree the
+/// current directory is in (the bench counts allocations with its own global allocator,
+/// which the `taut` binary must not carry, so it stays a cargo bench).
+fn solver_bench() -> Result<()> {
+    let cwd = std::env::current_dir().context("taut bench --solver: no current directory")?;
+    let root = cwd
+        .ancestors()
+        .find(|d| d.join("Cargo.toml").is_file() && d.join("bench/benches/tension.rs").is_file())
+        .ok_or_else(|| {
+            anyhow!(
+                "taut bench --solver runs `cargo bench -p taut-bench --bench tension`, which \
+                 needs the taut source tree: {} is not in one (no Cargo.toml with \
+                 bench/benches/tension.rs above it)",
+                cwd.display()
+            )
+        })?;
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let status = Command::new(&cargo)
+        .args(["bench", "-p", "taut-bench", "--bench", "tension"])
+        .current_dir(root)
+        .status()
+        .with_context(|| format!("taut bench --solver: cannot run {cargo:?}"))?;
+    if !status.success() {
+        bail!("`cargo bench -p taut-bench --bench tension` failed ({status})");
+    }
+    Ok(())
 }
