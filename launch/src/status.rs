@@ -1,5 +1,5 @@
 //! `taut status`: every node of the set running on a prefix, with its pid, role, slot,
-//! state, achieved tick rate, hop p99, deadline misses, late commands, restarts,
+//! state, achieved tick rate, hop p99, step compute p99, deadline misses, late commands, restarts,
 //! rejected inputs and latched fault. The processes come from the launcher (through
 //! its request channel: what it supervises, pids and restarts), everything else from
 //! each node's newest beat on `health` (read through our own node on the prefix).

@@ -109,3 +109,17 @@ pub fn achieved_rate_hz(raw: &Raw) -> Option<f64> {
     let (first, last) = (t.first()?, t.last()?);
     (t.len() >= 2 && last > first).then(|| (t.len() - 1) as f64 / (last - first))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn achieved_rate_counts_commands_after_the_start_over_their_span() {
+        let e2e = (-5..=1000).map(|k| (f64::from(k) * 1e-3, 100.0)).collect();
+        let raw = Raw { e2e, hops: vec![] };
+        let r = achieved_rate_hz(&raw).unwrap_or(0.0);
+        assert!((r - 1000.0).abs() < 1e-6, "{r}");
+        assert_eq!(achieved_rate_hz(&Raw::default()), None);
+    }
+}

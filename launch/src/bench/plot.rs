@@ -305,3 +305,34 @@ fn over_time(file: &Path, mode: &str, rate_hz: f64, e2e: &[(f64, f64)]) -> anyho
     root.present()?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cdf_and_tail_keep_every_tail_sample_and_run_monotone() {
+        let v = sorted(&(0..10_000).rev().map(f64::from).collect::<Vec<_>>());
+        let c = cdf(&v);
+        let t = tail(&v);
+        assert!(c.len() <= CDF_POINTS + TAIL_POINTS + 1, "{}", c.len());
+        assert_eq!(c.last(), Some(&(9999.0, 1.0)));
+        assert_eq!(t.first(), Some(&(MIN_US, 1.0)));
+        assert_eq!(t.last(), Some(&(9999.0, 1e-4)));
+        assert!(c.windows(2).all(|w| w[0].0 <= w[1].0 && w[0].1 < w[1].1));
+        assert!(t.windows(2).all(|w| w[0].1 > w[1].1));
+        // The top TAIL_POINTS samples are all drawn, so p99.9 and max show exactly.
+        assert_eq!(c.iter().filter(|p| p.0 >= 9700.0).count(), TAIL_POINTS);
+    }
+
+    #[test]
+    fn log_axes_span_whole_decades_and_label_plainly() {
+        assert_eq!(decades(23.0, 4500.0), 10.0..10_000.0);
+        assert_eq!(decades(100.0, 100.0), 100.0..1000.0);
+        assert_eq!(decades(f64::NAN, 1.0), 1.0..10.0);
+        assert_eq!(fraction_label(&0.001), "0.001");
+        assert_eq!(fraction_label(&1.0), "1");
+        assert_eq!(us_label(&1000.0), "1000");
+        assert_eq!(us_label(&0.1), "0.1");
+    }
+}
