@@ -43,7 +43,7 @@ What it reports, per mode (and in --json):
                         busy-poll, run one after the other; taut / each at p50 and p99
 Rates: 1 kHz (the default), 2 kHz and 5 kHz are supported (--rate).
 The tension solver micro-benchmark: `taut bench --solver` from the source tree, or
-`cargo bench -p taut-bench --bench tension`. docs/bench.md has the figures.";
+`cargo bench -p taut-bench --bench tension`. docs/realtime.md has the figures.";
 
 /// Which wake modes to measure.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -205,51 +205,12 @@ fn append_line(f: &Path, result: &Value) -> Result<()> {
 fn bench_mode(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Value> {
     let load_before = procstat::load_1min();
     let set = run_set(a, exe, dir, mode)?;
-    let floor_kind = match mode {
-        "low-latency" => chain::Kind::IoxLowLatency,
-        _ => chain::Kind::IoxEvent,
-    };
-    let mut baselines = serde_json::Map::new();
-    let mut p50_99 = std::collections::BTreeMap::new();
-    let mut raw_baselines: Vec<(String, Vec<f64>)> = Vec::new();
-    for (key, kind) in [
-        ("floor_us", floor_kind),
-        ("sockets_us", chain::Kind::Udp),
-        ("busy_poll_us", chain::Kind::Spin),
-    ] {
-        progress(
-            a,
-            &format!("{mode}: baseline {} ({} s)", kind_key(kind), a.seconds),
-        );
-        let r = run_chain(a, exe, dir, kind, mode)?;
-        let warm = (a.rate * 0.5) as usize;
-        let kept = r.e2e_us.get(warm..).unwrap_or(&[]);
-        let p = taut::stats::percentiles_us(kept);
-        if let Some(p) = &p {
-            p50_99.insert(key, (p.p50, p.p99));
-        }
-        let mut v = pct_json(p.as_ref());
-        v["kind"] = json!(kind_key(kind));
-        v["sent"] = json!(r.sent);
-        v["received"] = json!(r.received);
-        baselines.insert(key.to_string(), v);
-        let label = format!("{} ({})", key.trim_end_matches("_us"), kind_key(kind));
-        raw_baselines.push((label, kept.to_vec()));
-    }
-    let mut plots = Vec::new();
-    if let Some(d) = &a.plot {
-        let series: Vec<plot::Series<'_>> = raw_baselines
-            .iter()
-            .map(|(label, us)| plot::Series {
-                label: label.clone(),
-                us,
-            })
-            .collect();
-        for f in plot::write(d, mode, a.rate, &set.raw, &series)? {
-            progress(a, &format!("{mode}: plot {}", f.display()));
-            plots.push(f.display().to_string());
-        }
-    }
+    let Baselines {
+        json: baselines,
+        p50_99,
+        raw: raw_baselines,
+    } = run_baselines(a, exe, dir, mode)?;
+    let plots = write_plots(a, mode, &set.raw, &raw_baselines)?;
     let e2e = set.summary.latency_us.as_ref();
     let ratio = |key: &str| -> Value {
         match (e2e, p50_99.get(key)) {
@@ -291,6 +252,77 @@ fn bench_mode(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Value
         "ended_by": set.ended_by,
         "failures": set.failures,
     }))
+}
+
+/// The three baseline chains of one mode, run one after the other.
+struct Baselines {
+    /// `baselines` of the result: per key, the figures, kind, sent and received.
+    json: serde_json::Map<String, Value>,
+    /// Per key, (p50, p99), µs, for the ratios.
+    p50_99: std::collections::BTreeMap<&'static str, (f64, f64)>,
+    /// Per chain, its legend label and its samples after the warm-up, µs.
+    raw: Vec<(String, Vec<f64>)>,
+}
+
+/// Runs the floor of `mode`, the sockets chain and the busy-polling chain.
+fn run_baselines(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Baselines> {
+    let floor_kind = match mode {
+        "low-latency" => chain::Kind::IoxLowLatency,
+        _ => chain::Kind::IoxEvent,
+    };
+    let mut json = serde_json::Map::new();
+    let mut p50_99 = std::collections::BTreeMap::new();
+    let mut raw: Vec<(String, Vec<f64>)> = Vec::new();
+    for (key, kind) in [
+        ("floor_us", floor_kind),
+        ("sockets_us", chain::Kind::Udp),
+        ("busy_poll_us", chain::Kind::Spin),
+    ] {
+        progress(
+            a,
+            &format!("{mode}: baseline {} ({} s)", kind_key(kind), a.seconds),
+        );
+        let r = run_chain(a, exe, dir, kind, mode)?;
+        let warm = (a.rate * 0.5) as usize;
+        let kept = r.e2e_us.get(warm..).unwrap_or(&[]);
+        let p = taut::stats::percentiles_us(kept);
+        if let Some(p) = &p {
+            p50_99.insert(key, (p.p50, p.p99));
+        }
+        let mut v = pct_json(p.as_ref());
+        v["kind"] = json!(kind_key(kind));
+        v["sent"] = json!(r.sent);
+        v["received"] = json!(r.received);
+        json.insert(key.to_string(), v);
+        let label = format!("{} ({})", key.trim_end_matches("_us"), kind_key(kind));
+        raw.push((label, kept.to_vec()));
+    }
+    Ok(Baselines { json, p50_99, raw })
+}
+
+/// `--plot`: the figures of `mode` (none without it); their paths.
+fn write_plots(
+    a: &BenchArgs,
+    mode: &str,
+    raw: &logview::Raw,
+    baselines: &[(String, Vec<f64>)],
+) -> Result<Vec<String>> {
+    let Some(d) = &a.plot else {
+        return Ok(Vec::new());
+    };
+    let series: Vec<plot::Series<'_>> = baselines
+        .iter()
+        .map(|(label, us)| plot::Series {
+            label: label.clone(),
+            us,
+        })
+        .collect();
+    let mut plots = Vec::new();
+    for f in plot::write(d, mode, a.rate, raw, &series)? {
+        progress(a, &format!("{mode}: plot {}", f.display()));
+        plots.push(f.display().to_string());
+    }
+    Ok(plots)
 }
 
 fn kind_key(k: chain::Kind) -> &'static str {
