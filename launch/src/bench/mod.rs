@@ -13,6 +13,8 @@
 //! JSON line to a file (`--out`). It never fails on a figure.
 
 pub mod chain;
+mod logview;
+mod plot;
 mod procstat;
 mod report;
 
@@ -23,6 +25,25 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use taut::stats::Percentiles;
+
+/// What `taut bench --help` says after the flags.
+pub const AFTER_HELP: &str = "\
+What it reports, per mode (and in --json):
+  e2e_us, hops          latency camera -> drive command and per hop, µs (min, p50, p90,
+                        p99, p99.9, max), from the run's MCAP log
+  compute_us            per node, the compute time of its stage step (each step that
+                        published: the controller's law, the tension solve, driveio's
+                        limiter with its backend write), since the node was first
+                        Running, µs (n, p50, p99, max); timed by the driver around the
+                        step, carried in its health beats (`taut status` shows the
+                        last second's p99)
+  tension_status        the status of each Running tick's setpoint, counted
+  ticks, ticks_running, achieved_rate_hz, deadline_misses, cpu_pct, realtime (applied)
+  baselines, ratios     floor (bare iceoryx2 woken the same way), sockets (UDP),
+                        busy-poll, run one after the other; taut / each at p50 and p99
+Rates: 1 kHz (the default), 2 kHz and 5 kHz are supported (--rate).
+The tension solver micro-benchmark: `taut bench --solver` from the source tree, or
+`cargo bench -p taut-bench --bench tension`. docs/realtime.md has the figures.";
 
 /// Which wake modes to measure.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -61,6 +82,17 @@ pub struct BenchArgs {
     /// Append the result as one JSON line (with the commit and the machine) to FILE.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Write SVG figures of each mode into DIR: `MODE_latency_cdf.svg` (end to end and
+    /// the three baselines: CDF on a log axis, and the tail), `MODE_hops_cdf.svg` (one
+    /// curve per hop), `MODE_latency_over_time.svg` (so that stalls show).
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
+    /// Instead of the process set: the tension solver micro-benchmark, the same code as
+    /// `cargo bench -p taut-bench --bench tension` (which this runs, from the taut source
+    /// tree this is started in or under): pseudoinverse, clarabel built fresh, clarabel
+    /// kept alive and the production path over the same 20 000 ticks.
+    #[arg(long)]
+    pub solver: bool,
     /// Keep the run's logs (MCAP and per-process output) in DIR.
     #[arg(long)]
     pub keep: Option<PathBuf>,
@@ -87,6 +119,9 @@ fn pct_json(p: Option<&Percentiles>) -> Value {
 }
 
 pub fn run_bench(a: BenchArgs) -> Result<()> {
+    if a.solver {
+        return solver_bench();
+    }
     taut::service::check_rate(a.rate).map_err(|why| anyhow!("--rate: {why}"))?;
     if !(a.seconds.is_finite() && a.seconds >= 1.0 && a.seconds <= 600.0) {
         bail!("--seconds: must be from 1 to 600 s");
@@ -170,33 +205,12 @@ fn append_line(f: &Path, result: &Value) -> Result<()> {
 fn bench_mode(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Value> {
     let load_before = procstat::load_1min();
     let set = run_set(a, exe, dir, mode)?;
-    let floor_kind = match mode {
-        "low-latency" => chain::Kind::IoxLowLatency,
-        _ => chain::Kind::IoxEvent,
-    };
-    let mut baselines = serde_json::Map::new();
-    let mut p50_99 = std::collections::BTreeMap::new();
-    for (key, kind) in [
-        ("floor_us", floor_kind),
-        ("sockets_us", chain::Kind::Udp),
-        ("busy_poll_us", chain::Kind::Spin),
-    ] {
-        progress(
-            a,
-            &format!("{mode}: baseline {} ({} s)", kind_key(kind), a.seconds),
-        );
-        let r = run_chain(a, exe, dir, kind, mode)?;
-        let warm = (a.rate * 0.5) as usize;
-        let p = taut::stats::percentiles_us(r.e2e_us.get(warm..).unwrap_or(&[]));
-        if let Some(p) = &p {
-            p50_99.insert(key, (p.p50, p.p99));
-        }
-        let mut v = pct_json(p.as_ref());
-        v["kind"] = json!(kind_key(kind));
-        v["sent"] = json!(r.sent);
-        v["received"] = json!(r.received);
-        baselines.insert(key.to_string(), v);
-    }
+    let Baselines {
+        json: baselines,
+        p50_99,
+        raw: raw_baselines,
+    } = run_baselines(a, exe, dir, mode)?;
+    let plots = write_plots(a, mode, &set.raw, &raw_baselines)?;
     let e2e = set.summary.latency_us.as_ref();
     let ratio = |key: &str| -> Value {
         match (e2e, p50_99.get(key)) {
@@ -224,15 +238,91 @@ fn bench_mode(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Value
         "deadline_misses": set.summary.deadline_misses,
         "deadline_misses_by_node": set.summary.deadline_misses_by_node,
         "ticks": set.summary.ticks,
+        "ticks_running": set.ticks_running,
+        "achieved_rate_hz": logview::achieved_rate_hz(&set.raw),
+        "compute_us": set.compute_us,
+        "tension_status": set.tension_status,
         "cpu_pct": set.cpu_pct,
         "realtime": set.applied,
         "sched_asked": a.sched,
         "baselines": baselines,
         "ratios": {"e2e_over_floor": ratio("floor_us"), "e2e_over_sockets": ratio("sockets_us"),
                    "e2e_over_busy_poll": ratio("busy_poll_us")},
+        "plots": plots,
         "ended_by": set.ended_by,
         "failures": set.failures,
     }))
+}
+
+/// The three baseline chains of one mode, run one after the other.
+struct Baselines {
+    /// `baselines` of the result: per key, the figures, kind, sent and received.
+    json: serde_json::Map<String, Value>,
+    /// Per key, (p50, p99), µs, for the ratios.
+    p50_99: std::collections::BTreeMap<&'static str, (f64, f64)>,
+    /// Per chain, its legend label and its samples after the warm-up, µs.
+    raw: Vec<(String, Vec<f64>)>,
+}
+
+/// Runs the floor of `mode`, the sockets chain and the busy-polling chain.
+fn run_baselines(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<Baselines> {
+    let floor_kind = match mode {
+        "low-latency" => chain::Kind::IoxLowLatency,
+        _ => chain::Kind::IoxEvent,
+    };
+    let mut json = serde_json::Map::new();
+    let mut p50_99 = std::collections::BTreeMap::new();
+    let mut raw: Vec<(String, Vec<f64>)> = Vec::new();
+    for (key, kind) in [
+        ("floor_us", floor_kind),
+        ("sockets_us", chain::Kind::Udp),
+        ("busy_poll_us", chain::Kind::Spin),
+    ] {
+        progress(
+            a,
+            &format!("{mode}: baseline {} ({} s)", kind_key(kind), a.seconds),
+        );
+        let r = run_chain(a, exe, dir, kind, mode)?;
+        let warm = (a.rate * 0.5) as usize;
+        let kept = r.e2e_us.get(warm..).unwrap_or(&[]);
+        let p = taut::stats::percentiles_us(kept);
+        if let Some(p) = &p {
+            p50_99.insert(key, (p.p50, p.p99));
+        }
+        let mut v = pct_json(p.as_ref());
+        v["kind"] = json!(kind_key(kind));
+        v["sent"] = json!(r.sent);
+        v["received"] = json!(r.received);
+        json.insert(key.to_string(), v);
+        let label = format!("{} ({})", key.trim_end_matches("_us"), kind_key(kind));
+        raw.push((label, kept.to_vec()));
+    }
+    Ok(Baselines { json, p50_99, raw })
+}
+
+/// `--plot`: the figures of `mode` (none without it); their paths.
+fn write_plots(
+    a: &BenchArgs,
+    mode: &str,
+    raw: &logview::Raw,
+    baselines: &[(String, Vec<f64>)],
+) -> Result<Vec<String>> {
+    let Some(d) = &a.plot else {
+        return Ok(Vec::new());
+    };
+    let series: Vec<plot::Series<'_>> = baselines
+        .iter()
+        .map(|(label, us)| plot::Series {
+            label: label.clone(),
+            us,
+        })
+        .collect();
+    let mut plots = Vec::new();
+    for f in plot::write(d, mode, a.rate, raw, &series)? {
+        progress(a, &format!("{mode}: plot {}", f.display()));
+        plots.push(f.display().to_string());
+    }
+    Ok(plots)
 }
 
 fn kind_key(k: chain::Kind) -> &'static str {
@@ -254,6 +344,14 @@ fn progress(a: &BenchArgs, what: &str) {
 /// What one run of the process set gave.
 struct SetRun {
     summary: crate::report::Summary,
+    /// Per node, the stage step's compute time (see [`logview::compute_us`]).
+    compute_us: Value,
+    /// Status counts of the Running ticks' setpoints.
+    tension_status: Value,
+    /// Ticks whose reference is Running.
+    ticks_running: u64,
+    /// The raw latencies, for the plots.
+    raw: logview::Raw,
     cpu_pct: std::collections::BTreeMap<String, f64>,
     applied: std::collections::BTreeMap<String, procstat::Applied>,
     ended_by: Value,
@@ -323,9 +421,15 @@ fn run_set(a: &BenchArgs, exe: &Path, dir: &Path, mode: &str) -> Result<SetRun> 
             ),
         );
     }
-    let summary = crate::report::summarize(&log)?;
+    let runlog = taut::runlog::RunLog::read(&log)?;
+    let summary = crate::report::summarize_log(&runlog)?;
+    let (tension_status, ticks_running) = logview::tension_status(&runlog);
     Ok(SetRun {
         summary,
+        compute_us: logview::compute_us(&runlog),
+        tension_status,
+        ticks_running,
+        raw: logview::raw(&runlog),
         cpu_pct: watch.cpu_pct(a.seconds * 0.6),
         applied: watch.applied(),
         ended_by: up["ended_by"].clone(),
@@ -440,4 +544,32 @@ fn stop_child(c: &mut Child) {
     }
     let _ = c.kill();
     let _ = c.wait();
+}
+
+/// `--solver`: `cargo bench -p taut-bench --bench tension` in the source tree the
+/// current directory is in (the bench counts allocations with its own global allocator,
+/// which the `taut` binary must not carry, so it stays a cargo bench).
+fn solver_bench() -> Result<()> {
+    let cwd = std::env::current_dir().context("taut bench --solver: no current directory")?;
+    let root = cwd
+        .ancestors()
+        .find(|d| d.join("Cargo.toml").is_file() && d.join("bench/benches/tension.rs").is_file())
+        .ok_or_else(|| {
+            anyhow!(
+                "taut bench --solver runs `cargo bench -p taut-bench --bench tension`, which \
+                 needs the taut source tree: {} is not in one (no Cargo.toml with \
+                 bench/benches/tension.rs above it)",
+                cwd.display()
+            )
+        })?;
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let status = Command::new(&cargo)
+        .args(["bench", "-p", "taut-bench", "--bench", "tension"])
+        .current_dir(root)
+        .status()
+        .with_context(|| format!("taut bench --solver: cannot run {cargo:?}"))?;
+    if !status.success() {
+        bail!("`cargo bench -p taut-bench --bench tension` failed ({status})");
+    }
+    Ok(())
 }

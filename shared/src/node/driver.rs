@@ -22,13 +22,15 @@
 //! sequence however the arrivals interleave. Wake strategies plug in here and nowhere
 //! else.
 
+mod beat;
+
+pub use beat::health_sample;
+use beat::Beat;
+
 use super::lowlat::{LowLatencySettings, Predictor};
 use super::{now_ns, NodeError, Publisher, Subscriber, TautNode, WakeStrategy};
-use crate::msg::{Command, Health, NodeState, Sample, NO_SLOT};
-use crate::stage::{
-    apply_order, Clock, Context, HealthState, Order, Polled, Schedule, Stage, StageError,
-};
-use crate::stats::Histogram;
+use crate::msg::{Command, NodeState, Sample};
+use crate::stage::{apply_order, Clock, Context, Order, Polled, Schedule, Stage, StageError};
 use crate::timing::HEARTBEAT_PERIOD_NS;
 use crate::topics::{self, Topic};
 use core::time::Duration;
@@ -591,8 +593,13 @@ impl<S: Stage> Core<'_, S> {
         for (tick, port, t_pub, item) in self.batch.drain(..) {
             apply_due(stage, &mut self.schedule, tick, now, cx)?;
             cx.begin(now, tick);
+            let t0 = now_ns();
             stage.step(item, cx)?;
+            let step_ns = now_ns().saturating_sub(t0);
             if flush(cx, self.ports, Some(t_pub), &mut self.beat)? {
+                // Only the steps that made an output: the law, the solve, the drive
+                // command, not the cheap bookkeeping of an input that makes none.
+                self.beat.step.record(step_ns, cx.health().state);
                 if let Some(p) = self.produced.get_mut(port) {
                     *p = Some((tick, t_pub));
                 }
@@ -651,79 +658,4 @@ fn flush<I, O>(
         beat.hop.record_ns(now_ns().saturating_sub(t));
     }
     Ok(any)
-}
-
-/// The heartbeat: what was last sent, the tick rate and the hop latency window.
-struct Beat {
-    last: Option<(NodeState, Option<crate::msg::FaultKind>)>,
-    last_ns: u64,
-    last_ticks: u64,
-    rate_hz: f64,
-    hop: Histogram,
-    hop_p99_us: f64,
-    hop_since_ns: u64,
-}
-
-impl Beat {
-    fn new() -> Self {
-        let now = now_ns();
-        Self {
-            last: None,
-            last_ns: now,
-            last_ticks: 0,
-            rate_hz: 0.0,
-            hop: Histogram::new(),
-            hop_p99_us: 0.0,
-            hop_since_ns: now,
-        }
-    }
-
-    /// Sends a beat when `due`, or when the state or the fault changed.
-    fn send<O>(&mut self, node: &TautNode, cx: &Context<O>, due: bool) -> Result<(), NodeError> {
-        let h = cx.health();
-        let key = (h.state, h.fault.map(|f| f.kind));
-        if !due && self.last == Some(key) {
-            return Ok(());
-        }
-        let now = now_ns();
-        let dt = now.saturating_sub(self.last_ns);
-        if due && dt > 0 {
-            self.rate_hz = (h.ticks.saturating_sub(self.last_ticks)) as f64 * 1e9 / dt as f64;
-            self.last_ticks = h.ticks;
-            self.last_ns = now;
-        }
-        if now.saturating_sub(self.hop_since_ns) >= 1_000_000_000 {
-            self.hop_p99_us = self.hop.quantile_us(0.99);
-            self.hop.reset();
-            self.hop_since_ns = now;
-        }
-        self.last = Some(key);
-        node.beat(&health_sample(h, cx.tick(), self.rate_hz, self.hop_p99_us))
-    }
-}
-
-/// The `health` sample for a node's state.
-pub fn health_sample(h: &HealthState, tick: u64, rate_hz: f64, hop_p99_us: f64) -> Health {
-    let (fault, fault_tick, fault_time_ns, fault_value) = h.fault.map_or((0, 0, 0, 0.0), |f| {
-        (f.kind.wire(), f.tick, f.time_ns, f.value)
-    });
-    let mut s = Health {
-        pid: std::process::id(),
-        state: h.state.wire(),
-        ticks: h.ticks,
-        rejected: h.rejected,
-        deadline_misses: h.deadline_misses,
-        dropped: h.dropped,
-        fault,
-        slot: h.slot.map_or(NO_SLOT, |s| s.wire()),
-        fault_tick,
-        fault_time_ns,
-        fault_value,
-        rate_hz,
-        hop_p99_us,
-        late_commands: h.late_commands,
-        ..Health::default()
-    };
-    s.header.tick = tick;
-    s
 }
