@@ -36,6 +36,13 @@ pub fn hold_latch_ticks(rate_hz: f64) -> u64 {
 /// platform, holding its last tensions meanwhile, barely moves.
 pub const DRIVE_WATCHDOG_PERIODS: u64 = 50;
 
+/// The shortest driveio watchdog in real time, s: the machine's scheduling stalls last
+/// milliseconds whatever the control rate, so at rates above 1 kHz the watchdog keeps
+/// this wall time rather than shrinking with the period (50 periods are 10 ms at 5 kHz,
+/// which a shared VM's stalls trip). The platform barely moves in 50 ms on its last
+/// tensions at any rate.
+pub const DRIVE_WATCHDOG_MIN_S: f64 = 0.05;
+
 /// Lockstep: time stands still between ticks, so only a long silence tells a dead
 /// process. Tension's stale time and driveio's watchdog are both this long, so a busy
 /// machine never holds a healthy controller and lockstep stays deterministic, ns.
@@ -152,13 +159,13 @@ pub fn period_ns(rate_hz: f64) -> u64 {
     ((1e9 / rate_hz) as u64).max(1)
 }
 
-/// driveio's watchdog at `rate_hz`, ns: [`DRIVE_WATCHDOG_PERIODS`] in real time,
-/// [`LOCKSTEP_STALE_NS`] in lockstep.
+/// driveio's watchdog at `rate_hz`, ns: [`DRIVE_WATCHDOG_PERIODS`] in real time, at
+/// least [`DRIVE_WATCHDOG_MIN_S`]; [`LOCKSTEP_STALE_NS`] in lockstep.
 pub fn drive_watchdog_ns(rate_hz: f64, lockstep: bool) -> u64 {
     if lockstep {
         LOCKSTEP_STALE_NS
     } else {
-        DRIVE_WATCHDOG_PERIODS * period_ns(rate_hz)
+        (DRIVE_WATCHDOG_PERIODS * period_ns(rate_hz)).max((DRIVE_WATCHDOG_MIN_S * 1e9) as u64)
     }
 }
 
@@ -188,6 +195,9 @@ mod tests {
         }
         assert_eq!(hold_latch_ticks(1000.0), 20);
         assert_eq!(drive_watchdog_ns(1000.0, false), 50_000_000);
+        // Above 1 kHz the wall time stays; below, 50 periods are longer.
+        assert_eq!(drive_watchdog_ns(5000.0, false), 50_000_000);
+        assert_eq!(drive_watchdog_ns(40.0, false), 50 * 25_000_000);
     }
 
     #[test]

@@ -9,7 +9,6 @@ use taut::drive::spec::DriveSpec;
 use taut::drive::symbols::SymbolMap;
 use taut::drive::{DriveBackend, SimTopics};
 use taut::service::CommonArgs;
-use taut::timing;
 #[derive(Parser, Debug)]
 #[command(
     about = "Drive I/O: clamps, rate-limits and watches setpoints, then commands the drives."
@@ -21,9 +20,10 @@ pub(crate) struct Args {
     #[arg(long, default_value_t = 2000.0)]
     pub(crate) rate_limit: f64,
     /// Watchdog in real time: periods without a setpoint while armed before the safe
-    /// state and a latched fault (lockstep: 1 s). Default: `taut::timing`'s 50.
-    #[arg(long, default_value_t = timing::DRIVE_WATCHDOG_PERIODS)]
-    pub(crate) watchdog_periods: u64,
+    /// state and a latched fault (lockstep: 1 s). Default: 50 periods, and never less
+    /// than 50 ms (`taut::timing::drive_watchdog_ns`); a number given here is taken as is.
+    #[arg(long)]
+    pub(crate) watchdog_periods: Option<u64>,
     /// The drives: `sim` (the simulator's topics) or `ads:HOST[:TCP_PORT]/NET.ID:AMS_PORT`
     /// (a TwinCAT PLC, or the simulator serving ADS). Default sim.
     #[arg(long, default_value = "sim")]

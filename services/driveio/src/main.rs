@@ -25,11 +25,9 @@ fn main() -> Result<()> {
     let robot = c.robot()?;
     let mut s = DriveSettings::from_robot(&robot, c.rate);
     s.rate_limit_n_per_s = args.rate_limit;
-    s.watchdog_ns = if c.lockstep {
-        timing::drive_watchdog_ns(c.rate, true)
-    } else {
-        args.watchdog_periods
-            .saturating_mul(timing::period_ns(c.rate))
+    s.watchdog_ns = match args.watchdog_periods {
+        Some(n) if !c.lockstep => n.saturating_mul(timing::period_ns(c.rate)),
+        _ => timing::drive_watchdog_ns(c.rate, c.lockstep),
     };
     s.validate("driveio command line")
         .context("driveio settings")?;
