@@ -24,19 +24,24 @@ pub fn serve(
         None => SymbolMap::default(),
     };
     map.validate()?;
-    let plc = SimPlc::serve(&t, &map, n)?;
-    if let Some(m) = mistype {
-        let (sym, ty) = m
-            .split_once('=')
-            .context("--ads-mistype: expected SYMBOL=TYPE")?;
-        let ty = PlcType::parse(ty.trim())
-            .with_context(|| format!("--ads-mistype: unknown PLC type `{ty}`"))?;
-        anyhow::ensure!(
-            plc.mistype(sym.trim(), ty),
-            "--ads-mistype: `{sym}` is not a symbol of {}",
-            map.source
-        );
-    }
+    let mistype = match mistype {
+        Some(m) => {
+            let (sym, ty) = m
+                .split_once('=')
+                .context("--ads-mistype: expected SYMBOL=TYPE")?;
+            let ty = PlcType::parse(ty.trim())
+                .with_context(|| format!("--ads-mistype: unknown PLC type `{ty}`"))?;
+            let sym = sym.trim();
+            anyhow::ensure!(
+                map.roles().any(|r| map.name(r) == sym),
+                "--ads-mistype: `{sym}` is not a symbol of {}",
+                map.source
+            );
+            Some((sym, ty))
+        }
+        None => None,
+    };
+    let plc = SimPlc::serve_mistyped(&t, &map, n, mistype)?;
     eprintln!("sim: serving the drives over ADS at {t} ({})", map.source);
     Ok(Some(plc))
 }

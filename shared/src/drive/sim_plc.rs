@@ -171,17 +171,34 @@ impl SimPlc {
     /// and port, as driveio's spec names them) and starts the PLC task. The host must
     /// be an address of this machine.
     pub fn serve(target: &AdsTarget, map: &SymbolMap, n: usize) -> io::Result<Self> {
-        let server =
-            AdsServer::start(&target.socket(), target.net_id, target.ams_port).map_err(|e| {
+        Self::serve_mistyped(target, map, n, None)
+    }
+
+    /// [`SimPlc::serve`], with one symbol given another type (fault injection: a PLC
+    /// whose variable is mistyped) from the first connection on.
+    pub fn serve_mistyped(
+        target: &AdsTarget,
+        map: &SymbolMap,
+        n: usize,
+        mistype: Option<(&str, PlcType)>,
+    ) -> io::Result<Self> {
+        let n = n.min(MAX_CABLES);
+        // The whole table is in place before the server listens: a driveio that
+        // connects at once must never find a symbol missing.
+        let vars: Vec<(&str, PlcType)> = map
+            .roles()
+            .map(|r| match mistype {
+                Some((sym, ty)) if sym == map.name(r) => (sym, ty),
+                _ => (map.name(r), map.expected(r, n)),
+            })
+            .collect();
+        let server = AdsServer::start_with(&target.socket(), target.net_id, target.ams_port, &vars)
+            .map_err(|e| {
                 io::Error::new(
                     e.kind(),
                     format!("serving ADS at {} ({target}): {e}", target.socket()),
                 )
             })?;
-        let n = n.min(MAX_CABLES);
-        for r in map.roles() {
-            server.set_type(map.name(r), map.expected(r, n));
-        }
         let server = Arc::new(server);
         let stop = Arc::new(AtomicBool::new(false));
         let ever_true = Arc::new(AtomicBool::new(false));
@@ -221,16 +238,6 @@ impl SimPlc {
     /// The server itself (tests: stats, types).
     pub fn server(&self) -> &AdsServer {
         &self.server
-    }
-
-    /// Gives `symbol` another type (fault injection: a PLC whose variable is mistyped);
-    /// false when the map has no such symbol.
-    pub fn mistype(&self, symbol: &str, ty: PlcType) -> bool {
-        if !self.map.roles().any(|r| self.map.name(r) == symbol) {
-            return false;
-        }
-        self.server.set_type(symbol, ty);
-        true
     }
 
     /// What taut wrote last, as a drive command: the setpoints, their tick, and the

@@ -88,10 +88,25 @@ impl AdsServer {
     /// Starts a server on `bind` (e.g. `127.0.0.1:0` for a free loopback port) that
     /// answers as AMS address `net_id:ams_port`, with no variables yet.
     pub fn start(bind: &str, net_id: [u8; 6], ams_port: u16) -> io::Result<Self> {
+        Self::start_with(bind, net_id, ams_port, &[])
+    }
+
+    /// [`AdsServer::start`] with the variables `vars` in place before the first client
+    /// can connect (a client that connects at once never sees a partial symbol table).
+    pub fn start_with(
+        bind: &str,
+        net_id: [u8; 6],
+        ams_port: u16,
+        vars: &[(&str, PlcType)],
+    ) -> io::Result<Self> {
         let listener = TcpListener::bind(bind)?;
         let addr = listener.local_addr()?;
+        let mut state = State::new(net_id, ams_port);
+        for (name, ty) in vars {
+            state.set_var(name, *ty);
+        }
         let shared = Arc::new(Shared {
-            state: Mutex::new(State::new(net_id, ams_port)),
+            state: Mutex::new(state),
             written: Condvar::new(),
             stop: AtomicBool::new(false),
             conns: Mutex::new(Vec::new()),
@@ -110,11 +125,7 @@ impl AdsServer {
 
     /// Starts a loopback server with the default AMS address and `vars`.
     pub fn loopback(vars: &[(&str, PlcType)]) -> io::Result<Self> {
-        let s = Self::start("127.0.0.1:0", DEFAULT_NET_ID, PLC_PORT)?;
-        for (name, ty) in vars {
-            s.set_type(name, *ty);
-        }
-        Ok(s)
+        Self::start_with("127.0.0.1:0", DEFAULT_NET_ID, PLC_PORT, vars)
     }
 
     /// The TCP address it listens on.
