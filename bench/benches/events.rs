@@ -19,6 +19,11 @@
 //!   wake, no fd); each stage in `Listener::blocking_wait` (`sem_wait`);
 //! - `udp`: the sample over UDP on the loopback, each stage blocked in `recv`.
 //!
+//! Every stage blocks without a timeout because that is the only futex wait the
+//! semaphore offers: its `timed_wait` is an adaptive poll (`sched_yield`, then sleeps)
+//! on a monotonic clock. Its listener cannot go into a WaitSet either (not
+//! `FileDescriptorBased`); see docs/realtime.md for what that means for taut.
+//!
 //! Cases are interleaved in rounds of 2 s (A, B, C, ... then again) so load drift hits
 //! them alike; `TAUT_BENCH_SECONDS` (default 10) is the time per case. Real-time
 //! settings come from the environment as for every taut process. It prints figures
