@@ -131,19 +131,36 @@ fn smc_ht_to_pid_and_back_under_motion_misses_no_tick_and_jumps_less_than_one_pe
 ) -> Result<(), String> {
     let mut answers = Vec::new();
     let mut statuses = Vec::new();
+    // The PID comes from "a new build": a copy of the controller binary elsewhere.
+    let build = taut_tests::Scratch::new("swap-laws-build")?;
+    let new_build = build.path("taut-controller");
+    std::fs::copy(taut_tests::bin_dir().join("taut-controller"), &new_build)
+        .map_err(|e| format!("copying the controller: {e}"))?;
+    let binary = new_build.display().to_string();
+    let mut exe_of_the_new_build = None;
     let end: Ended = run_to_end("swap-laws", &[], |live| {
         moving(live)?;
         statuses.push(status(live)?);
-        for law in ["pid", "smc-ht"] {
-            let r = swap(live, law, &[])?;
+        for (law, extra) in [("pid", vec!["--binary", binary.as_str()]), ("smc-ht", vec![])] {
+            let r = swap(live, law, &extra)?;
             if !r.status.success() {
                 return Err(format!("swap to {law} failed:\n{r}"));
             }
-            answers.push(r.json()?);
+            let a = r.json()?;
+            if law == "pid" {
+                let pid = a["new"]["pid"].as_u64().unwrap_or(0);
+                exe_of_the_new_build = std::fs::read_link(format!("/proc/{pid}/exe")).ok();
+            }
+            answers.push(a);
             statuses.push(status(live)?);
         }
         Ok(())
     })?;
+    assert_eq!(
+        exe_of_the_new_build.as_deref(),
+        Some(new_build.as_path()),
+        "the PID controller did not run the new build"
+    );
     end.succeeded()?;
     let log = end.log()?;
     let cmds = slot_commands(log);
@@ -258,6 +275,12 @@ fn a_new_controller_that_exits_publishes_nan_or_starts_too_slowly_is_refused_and
         let bad = swap(live, "pid", &["--gains", &fixture("up/negative_gain.toml")])?;
         if bad.status.success() || !bad.stderr.contains("kp_n_per_m") {
             return Err(format!("a bad gains file was not refused by name:\n{bad}"));
+        }
+        // A binary that is not an executable: refused before anything starts.
+        let toml = fixture("up/negative_gain.toml");
+        let not_exe = swap(live, "pid", &["--binary", &toml])?;
+        if not_exe.status.success() || !not_exe.stderr.contains("not an executable file") {
+            return Err(format!("a non-executable binary was not refused:\n{not_exe}"));
         }
         for fault in ["exit", "nan", "slow-start"] {
             let r = swap(live, "pid", &["--test-fault", fault])?;

@@ -289,8 +289,9 @@ pub fn test_fault_code(name: &str) -> Option<f64> {
     }
 }
 
-/// The new controller's process: the old one's, named `controller@<n>`, on the free
-/// slot's node, with its own law and gains, told the old law and gains to follow.
+/// The new controller's process: the old one's (or the binary the request names),
+/// named `controller@<n>`, on the free slot's node, with its own law and gains, told
+/// the old law and gains to follow.
 fn new_controller(
     old_proc: &crate::supervisor::Proc,
     n: u32,
@@ -305,6 +306,10 @@ fn new_controller(
     spec.name = format!("controller@{n}");
     spec.node = Some(format!("controller-{free}"));
     spec.wait_ready = false;
+    let binary = req.text(2);
+    if !binary.is_empty() {
+        spec.binary = binary;
+    }
     set_flag(&mut args, "--slot", free.letter());
     set_flag(&mut args, "--law", law.name());
     set_flag(&mut args, "--gains", gains);
@@ -455,8 +460,11 @@ impl Run<'_, '_, '_> {
             SHADOW_TIMEOUT_S + SWITCH_TIMEOUT_S + OVERLAP_S + self.s.swap.grace_s + 1.0;
         self.ports.requests.respond(&inc, accepted)?;
         eprintln!(
-            "\ntaut up: swap: `{name}` ({law}, gains {gains}) started in slot {free} (pid {}), shadowing slot {} ({})",
-            new_side.pid, old_side.slot, old_side.law
+            "\ntaut up: swap: `{name}` ({law}, gains {gains}) started in slot {free} (pid {}, {}), shadowing slot {} ({})",
+            new_side.pid,
+            sup.procs[new_proc].spec.binary,
+            old_side.slot,
+            old_side.law
         );
         let job = Job::new(inc, req, old_side, new_side, self.clock.newest(), self.s);
         self.swap = Some(job);

@@ -6,6 +6,7 @@ use crate::preflight::resolve_prefix;
 use crate::run::swap::test_fault_code;
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, Subcommand};
+use std::path::{Path, PathBuf};
 use taut::control::{Gains, LawKind};
 use taut::msg::{LauncherRequest, LauncherResponse, RequestKind, ResponseStatus};
 
@@ -32,6 +33,11 @@ pub struct SwapControllerArgs {
     /// starts).
     #[arg(long, default_value = "sim")]
     pub gains: String,
+    /// The new controller's binary (a new build of `taut-controller`), instead of the
+    /// one the run started with. Checked here (an executable file) before anything
+    /// starts; the new process shadows first, so a build that misbehaves is refused.
+    #[arg(long, value_name = "PATH")]
+    pub binary: Option<PathBuf>,
     /// Topic prefix of the run. Default: $TAUT_PREFIX, else `taut`.
     #[arg(long)]
     pub prefix: Option<String>,
@@ -55,6 +61,18 @@ fn gains_arg(g: &str) -> Result<String> {
         return Ok(g.to_string());
     }
     let abs = std::fs::canonicalize(g).with_context(|| format!("--gains {g}"))?;
+    Ok(abs.display().to_string())
+}
+
+/// The binary argument as the launcher must read it: an absolute path to an executable
+/// file.
+fn binary_arg(b: &Path) -> Result<String> {
+    use std::os::unix::fs::PermissionsExt;
+    let abs = std::fs::canonicalize(b).with_context(|| format!("--binary {}", b.display()))?;
+    let meta = std::fs::metadata(&abs).with_context(|| format!("--binary {}", b.display()))?;
+    if !meta.is_file() || meta.permissions().mode() & 0o111 == 0 {
+        bail!("--binary {}: not an executable file", b.display());
+    }
     Ok(abs.display().to_string())
 }
 
@@ -108,6 +126,9 @@ pub fn run_swap(a: SwapArgs) -> Result<()> {
     let mut req = LauncherRequest::new(RequestKind::Swap, 1);
     req.set_text(0, law.name())?;
     req.set_text(1, &gains).context("--gains")?;
+    if let Some(b) = &a.binary {
+        req.set_text(2, &binary_arg(b)?).context("--binary")?;
+    }
     if let Some(f) = &a.test_fault {
         req.value = test_fault_code(f).ok_or_else(|| anyhow!("--test-fault: unknown `{f}`"))?;
     }
