@@ -229,6 +229,19 @@ fn the_working_day_idle_go_wait_hold_then_stop() {
         moved > 0.012,
         "the short path moved the reference only {moved} m"
     );
+    // The summary covers both trajectories: the Running time of the first go (from its
+    // start to its last Running reference) and the part of the second before the hold.
+    let first_running = refs
+        .iter()
+        .filter(|r| (go[0]..go[1]).contains(&r.header.tick))
+        .filter(|r| r.phase() == Ok(PlanPhase::Running))
+        .map(|r| r.t_traj_s)
+        .fold(0.0, f64::max);
+    let covered = end.json["duration_s"].as_f64().unwrap_or(0.0);
+    assert!(
+        covered > first_running + 0.05,
+        "the summary's {covered} s does not cover the second go beyond the first's {first_running} s"
+    );
     let after_hold: Vec<_> = refs.iter().filter(|r| r.header.tick >= hold[0]).collect();
     assert!(after_hold
         .iter()

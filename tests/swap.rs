@@ -141,7 +141,10 @@ fn smc_ht_to_pid_and_back_under_motion_misses_no_tick_and_jumps_less_than_one_pe
     let end: Ended = run_to_end("swap-laws", &[], |live| {
         moving(live)?;
         statuses.push(status(live)?);
-        for (law, extra) in [("pid", vec!["--binary", binary.as_str()]), ("smc-ht", vec![])] {
+        for (law, extra) in [
+            ("pid", vec!["--binary", binary.as_str()]),
+            ("smc-ht", vec![]),
+        ] {
             let r = swap(live, law, &extra)?;
             if !r.status.success() {
                 return Err(format!("swap to {law} failed:\n{r}"));
@@ -280,7 +283,9 @@ fn a_new_controller_that_exits_publishes_nan_or_starts_too_slowly_is_refused_and
         let toml = fixture("up/negative_gain.toml");
         let not_exe = swap(live, "pid", &["--binary", &toml])?;
         if not_exe.status.success() || !not_exe.stderr.contains("not an executable file") {
-            return Err(format!("a non-executable binary was not refused:\n{not_exe}"));
+            return Err(format!(
+                "a non-executable binary was not refused:\n{not_exe}"
+            ));
         }
         for fault in ["exit", "nan", "slow-start"] {
             let r = swap(live, "pid", &["--test-fault", fault])?;

@@ -112,7 +112,7 @@ pub struct Summary {
     pub ticks: u64,
     /// Ticks whose reference is Running.
     pub ticks_running: u64,
-    /// Trajectory time covered while running, s.
+    /// Trajectory time covered while running, s (summed over the run's trajectories).
     pub duration_s: f64,
     /// The tracking figures cover the ticks before this one: the first fault's tick.
     pub rmse_before_tick: Option<u64>,
@@ -176,10 +176,11 @@ pub fn summarize(log: &RunLog) -> anyhow::Result<Summary> {
         .collect();
     let e = errors(&scope, |p| p.pose_m);
     let et = errors(&scope, |p| p.truth_m);
-    let duration_s = match (track.first(), track.last()) {
-        (Some(a), Some(b)) => b.t_traj_s - a.t_traj_s,
-        _ => 0.0,
-    };
+    // Summed over every trajectory the run ran (`taut go` starts each at t = 0 again).
+    let duration_s = track
+        .windows(2)
+        .map(|w| (w[1].t_traj_s - w[0].t_traj_s).max(0.0))
+        .sum();
     let running: BTreeSet<u64> = track.iter().map(|p| p.tick).collect();
     let setpoints = log.samples(&topics::TENSION);
     let measured = log.samples(&topics::DRIVE_FEEDBACK);
