@@ -325,7 +325,8 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
-    fn stage() -> Result<Harness<DriveioStage>, StageError> {
+    /// Two cables, 1–100 N, 2000 N/s, 1 kHz, a 50 ms watchdog, holding 10 N each.
+    pub(super) fn limiter() -> DriveLimiter {
         let s = DriveSettings {
             f_min_n: 1.0,
             f_max_n: 100.0,
@@ -333,11 +334,11 @@ mod tests {
             period_s: 0.001,
             watchdog_ns: 50 * MS,
         };
-        Harness::new(DriveioStage::new(
-            DriveLimiter::new(s, &[10.0, 10.0]),
-            1.0,
-            100.0,
-        ))
+        DriveLimiter::new(s, &[10.0, 10.0])
+    }
+
+    fn stage() -> Result<Harness<DriveioStage>, StageError> {
+        Harness::new(DriveioStage::new(limiter(), 1.0, 100.0))
     }
 
     /// A 2-cable setpoint of 11 N for tick `k`, measured at k ms.

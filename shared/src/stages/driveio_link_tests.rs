@@ -3,9 +3,9 @@
 //! path. The backend here is a recording fake (the ADS backend itself is tested against
 //! the fake PLC in `drive/ads/tests.rs`).
 
-use super::tests::{setpoint, states as commands};
+use super::tests::{limiter, setpoint, states as commands};
 use super::*;
-use crate::drive::{DriveSettings, LinkStats};
+use crate::drive::LinkStats;
 use crate::msg::Slot;
 use crate::stage::testing::Harness;
 use std::cell::RefCell;
@@ -90,24 +90,12 @@ impl DriveBackend for Fake {
 }
 
 fn stage() -> Result<(Harness<DriveioStage>, Rc<RefCell<Log>>), StageError> {
-    let s = DriveSettings {
-        f_min_n: 1.0,
-        f_max_n: 100.0,
-        rate_limit_n_per_s: 2000.0,
-        period_s: 0.001,
-        watchdog_ns: 50 * MS,
-    };
     let log = Rc::new(RefCell::new(Log {
         tension_n: 10.0,
         ..Log::default()
     }));
     let backend = Box::new(Fake(Rc::clone(&log)));
-    let h = Harness::new(DriveioStage::with_backend(
-        DriveLimiter::new(s, &[10.0, 10.0]),
-        backend,
-        1.0,
-        100.0,
-    ))?;
+    let h = Harness::new(DriveioStage::with_backend(limiter(), backend, 1.0, 100.0))?;
     Ok((h, log))
 }
 
