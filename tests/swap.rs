@@ -89,39 +89,19 @@ fn smc_ht_to_pid_and_back_under_motion_has_an_active_command_at_every_handover_t
 ) -> Result<(), String> {
     let mut answers = Vec::new();
     let mut statuses = Vec::new();
-    // The PID comes from "a new build": a copy of the controller binary elsewhere.
-    let build = taut_tests::Scratch::new("swap-laws-build")?;
-    let new_build = build.path("taut-controller");
-    std::fs::copy(taut_tests::bin_dir().join("taut-controller"), &new_build)
-        .map_err(|e| format!("copying the controller: {e}"))?;
-    let binary = new_build.display().to_string();
-    let mut exe_of_the_new_build = None;
     let end: Ended = run_to_end("swap-laws", &[], |live| {
         moving(live)?;
         statuses.push(status(live)?);
-        for (law, extra) in [
-            ("pid", vec!["--binary", binary.as_str()]),
-            ("smc-ht", vec![]),
-        ] {
-            let r = swap(live, law, &extra)?;
+        for law in ["pid", "smc-ht"] {
+            let r = swap(live, law, &[])?;
             if !r.status.success() {
                 return Err(format!("swap to {law} failed:\n{r}"));
             }
-            let a = r.json()?;
-            if law == "pid" {
-                let pid = a["new"]["pid"].as_u64().unwrap_or(0);
-                exe_of_the_new_build = std::fs::read_link(format!("/proc/{pid}/exe")).ok();
-            }
-            answers.push(a);
+            answers.push(r.json()?);
             statuses.push(status(live)?);
         }
         Ok(())
     })?;
-    assert_eq!(
-        exe_of_the_new_build.as_deref(),
-        Some(new_build.as_path()),
-        "the PID controller did not run the new build"
-    );
     end.succeeded()?;
     let log = end.log()?;
     let cmds = slot_commands(log);
@@ -340,9 +320,15 @@ fn a_swap_between_two_instances_of_the_same_law_is_bit_for_bit_continuous_in_loc
     let plain = run_to_end("swap-same-plain", &args, |_| Ok(()))?;
     plain.succeeded()?;
     let mut answer = Value::Null;
+    // The new instance comes from "a new build": a copy of the controller binary.
+    let build = taut_tests::Scratch::new("swap-same-build")?;
+    let new_build = build.path("taut-controller");
+    std::fs::copy(taut_tests::bin_dir().join("taut-controller"), &new_build)
+        .map_err(|e| format!("copying the controller: {e}"))?;
+    let binary = new_build.display().to_string();
     let swapped = run_to_end("swap-same", &args, |live| {
         live.obs.armed_pid("sim")?;
-        let r = swap(live, "smc-ht", &[])?;
+        let r = swap(live, "smc-ht", &["--binary", &binary])?;
         if !r.status.success() {
             return Err(format!("the swap failed:\n{r}"));
         }
@@ -350,6 +336,15 @@ fn a_swap_between_two_instances_of_the_same_law_is_bit_for_bit_continuous_in_loc
         Ok(())
     })?;
     swapped.succeeded()?;
+    let pid = answer["new"]["pid"].as_u64().unwrap_or(0);
+    assert!(
+        swapped
+            .run
+            .stderr
+            .contains(&format!("(pid {pid}, {binary})")),
+        "the launcher did not start the new build:\n{}",
+        swapped.run
+    );
     assert_eq!(answer["refused"], Value::Null, "{answer}");
     assert_eq!(answer["wrench_jump_n"].as_f64(), Some(0.0), "{answer}");
     assert_eq!(answer["missed_ticks"], 0, "{answer}");
