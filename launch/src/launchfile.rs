@@ -88,6 +88,13 @@ pub struct RunDefaults {
     /// A refused real-time setting (`sched`, `cpus`, `mlockall`) stops the process with
     /// an error naming it, instead of a warning. Default false.
     pub realtime_strict: bool,
+    /// Scheduling policy of the control path (every process but the logger) in a
+    /// real-time run: `fifo:PRIO`, `rr:PRIO` or `other` (off). A process's own `sched`
+    /// wins over it, `taut up --sched` over both. Applied only where the system permits
+    /// it (the launcher probes once and says so), never in lockstep (a lockstep chain
+    /// runs flat out and would starve the time-shared logger). Default `fifo:50`
+    /// (docs/realtime.md).
+    pub control_sched: String,
 }
 
 impl Default for RunDefaults {
@@ -106,6 +113,7 @@ impl Default for RunDefaults {
             stop_grace_s: 3.0,
             wake: "event".into(),
             realtime_strict: false,
+            control_sched: taut::node::realtime::CONTROL_SCHED_DEFAULT.into(),
         }
     }
 }
@@ -271,13 +279,21 @@ fn default_true() -> bool {
 
 impl ProcessSpec {
     /// The environment that carries its wake strategy and real-time settings to the
-    /// process (read by `taut::node` at start): `wake` overrides the launch file's.
-    pub fn runtime_env(&self, run: &RunDefaults, wake: Option<&str>) -> Vec<(String, String)> {
+    /// process (read by `taut::node` at start): `wake` overrides the launch file's;
+    /// `control` is the control path's policy as the launcher resolved it (`None`:
+    /// none), taken by every process but the logger that has no `sched` of its own.
+    pub fn runtime_env(
+        &self,
+        run: &RunDefaults,
+        wake: Option<&str>,
+        control: Option<&str>,
+    ) -> Vec<(String, String)> {
         use taut::node::realtime::{CPUS_ENV, MLOCKALL_ENV, SCHED_ENV, STRICT_ENV};
         let wake = wake.or(self.wake.as_deref()).unwrap_or(&run.wake);
         let mut env = vec![(taut::node::WAKE_ENV.to_string(), wake.to_string())];
-        if let Some(s) = &self.sched {
-            env.push((SCHED_ENV.into(), s.clone()));
+        let control = control.filter(|_| self.role() != Some(Role::Logger));
+        if let Some(s) = self.sched.as_deref().or(control) {
+            env.push((SCHED_ENV.into(), s.to_string()));
         }
         if let Some(c) = &self.cpus {
             env.push((CPUS_ENV.into(), c.clone()));
@@ -483,6 +499,9 @@ impl Launch {
             check_realtime(&c, &key, p)?;
         }
         check_wake(&c, "run.wake", &file.run.wake)?;
+        if let Err(why) = taut::node::realtime::Policy::parse(&file.run.control_sched) {
+            return c.fail("run.control_sched", why);
+        }
         Ok(Self { path, file })
     }
 

@@ -223,7 +223,7 @@ fn wake_and_real_time_keys_reach_the_process_environment() {
     let l = l.as_ref().map_err(|e| e.to_string());
     let env = |i: usize, wake: Option<&str>| -> Vec<(String, String)> {
         l.as_ref()
-            .map(|l| l.file.process[i].runtime_env(&l.file.run, wake))
+            .map(|l| l.file.process[i].runtime_env(&l.file.run, wake, None))
             .unwrap_or_default()
     };
     let pairs = |v: &[(&str, &str)]| -> Vec<(String, String)> {
@@ -243,4 +243,61 @@ fn wake_and_real_time_keys_reach_the_process_environment() {
     );
     assert_eq!(env(1, None)[0], ("TAUT_WAKE".into(), "event".into()));
     assert_eq!(env(1, Some("low-latency"))[0].1, "low-latency");
+}
+
+#[test]
+fn the_control_path_policy_reaches_every_process_but_the_logger_and_yields_to_its_own() {
+    let l = parse(
+        "[[process]]
+name = \"log\"
+binary = \"taut-logger\"
+         [[process]]
+name = \"ctl\"
+binary = \"taut-controller\"
+         [[process]]
+name = \"ten\"
+binary = \"taut-tension\"
+sched = \"rr:20\"
+",
+    );
+    let l = l.as_ref().map_err(|e| e.to_string());
+    let sched = |i: usize, control: Option<&str>| -> Option<String> {
+        l.as_ref().ok().and_then(|l| {
+            l.file.process[i]
+                .runtime_env(&l.file.run, None, control)
+                .into_iter()
+                .find(|(k, _)| k == "TAUT_SCHED")
+                .map(|(_, v)| v)
+        })
+    };
+    assert_eq!(
+        l.as_ref().map(|l| l.file.run.control_sched.clone()),
+        Ok("fifo:50".to_string()),
+        "the default"
+    );
+    assert_eq!(
+        sched(0, Some("fifo:50")),
+        None,
+        "the logger keeps the normal policy"
+    );
+    assert_eq!(sched(1, Some("fifo:50")).as_deref(), Some("fifo:50"));
+    assert_eq!(
+        sched(1, None),
+        None,
+        "not resolved (lockstep, not permitted, off)"
+    );
+    assert_eq!(
+        sched(2, Some("fifo:50")).as_deref(),
+        Some("rr:20"),
+        "its own wins"
+    );
+    let bad =
+        parse("[run]\ncontrol_sched = \"fifo:0\"\n[[process]]\nname = \"a\"\nbinary = \"b\"\n")
+            .err()
+            .map(|e| e.to_string());
+    assert!(
+        bad.as_deref()
+            .is_some_and(|e| e.contains("run.control_sched") && e.contains("1..=99")),
+        "{bad:?}"
+    );
 }

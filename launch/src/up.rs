@@ -301,6 +301,29 @@ fn settings(a: &UpArgs, plan: &Plan) -> Result<RunSettings> {
     })
 }
 
+/// The control path's scheduling policy for this run (`run.control_sched`), or `None`:
+/// in lockstep, when it is `other`, when `--sched` sets every process anyway, or when
+/// the system does not permit it (said once, here, instead of by every process).
+fn control_sched(plan: &Plan, flag: Option<&str>) -> Option<String> {
+    use taut::node::realtime::{permitted, Policy};
+    let asked = &plan.launch.file.run.control_sched;
+    if plan.vars.lockstep || flag.is_some() {
+        return None;
+    }
+    match Policy::parse(asked) {
+        Ok(Policy::Other) | Err(_) => None,
+        Ok(p) => match permitted(p) {
+            Ok(()) => Some(asked.clone()),
+            Err(why) => {
+                eprintln!(
+                    "taut up: note: the control path runs at the normal policy: `run.control_sched = \"{asked}\"` is not permitted here ({why}); docs/realtime.md says how to allow it"
+                );
+                None
+            }
+        },
+    }
+}
+
 pub fn run_up(a: UpArgs) -> Result<()> {
     let plan = plan(&a)?;
     if let Some(w) = &a.wake {
@@ -310,6 +333,7 @@ pub fn run_up(a: UpArgs) -> Result<()> {
     if let Some(s) = &a.sched {
         taut::node::realtime::Policy::parse(s).map_err(|why| anyhow!("--sched: {why}"))?;
     }
+    let control = control_sched(&plan, a.sched.as_deref());
     let specs = plan
         .launch
         .file
@@ -319,7 +343,7 @@ pub fn run_up(a: UpArgs) -> Result<()> {
             let mut spec = p.clone();
             spec.restart_args = expand(&p.restart_args, &plan.vars);
             // The launch file's `env` wins over its `wake`/`sched` keys; flags win over both.
-            for (k, v) in p.runtime_env(&plan.launch.file.run, None) {
+            for (k, v) in p.runtime_env(&plan.launch.file.run, None, control.as_deref()) {
                 spec.env.entry(k).or_insert(v);
             }
             if let Some(w) = &a.wake {

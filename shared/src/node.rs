@@ -22,7 +22,7 @@
 
 use crate::msg::{Health, NodeState, Sample, SystemCommand};
 use crate::topics::{self, Topic, MAX_BUFFER};
-use core::cell::Cell;
+use core::cell::{Cell, RefCell};
 use core::time::Duration;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -203,7 +203,7 @@ impl NodeBuilder {
             },
         };
         let rt = realtime::RealtimeSettings::from_env().map_err(NodeError::Config)?;
-        let applied = rt.apply(&self.name)?;
+        let applied = rt.apply_start(&self.name)?;
         if wake == WakeStrategy::LowLatency {
             // Its absolute sleeps must end on time, not up to 50 µs late.
             if let Err(e) = realtime::tight_timer_slack() {
@@ -238,7 +238,8 @@ impl NodeBuilder {
             stats: Stats::default(),
             health: None,
             signals: self.signals,
-            applied,
+            applied: RefCell::new(applied),
+            policy: Cell::new(Some(rt)),
         };
         taut.health = Some(taut.publisher(&topics::HEALTH)?);
         Ok(taut)
@@ -288,7 +289,9 @@ pub struct TautNode {
     stats: Stats,
     health: Option<Publisher<Health>>,
     signals: bool,
-    applied: realtime::Applied,
+    applied: RefCell<realtime::Applied>,
+    /// The settings whose scheduling policy is still to apply ([`TautNode::enter_loop`]).
+    policy: Cell<Option<realtime::RealtimeSettings>>,
 }
 
 impl core::fmt::Debug for TautNode {
@@ -313,9 +316,23 @@ impl TautNode {
     pub fn wake_strategy(&self) -> WakeStrategy {
         self.wake
     }
-    /// What the real-time settings of the environment did at start.
-    pub fn realtime(&self) -> &realtime::Applied {
-        &self.applied
+    /// What the real-time settings of the environment did so far (the affinity and
+    /// `mlockall` at creation, the policy once the loop started).
+    pub fn realtime(&self) -> realtime::Applied {
+        self.applied.borrow().clone()
+    }
+
+    /// The node's loop starts: applies the scheduling policy of the environment's
+    /// real-time settings (`TAUT_SCHED`) to the calling thread, once. The start-up
+    /// before it (ports, loading, checks) ran at the inherited policy, so a process
+    /// started beside a running set does not take a real-time priority's CPU from it
+    /// while it starts. [`crate::node::run`] calls it; a loop of its own must too.
+    pub fn enter_loop(&self) -> Result<(), NodeError> {
+        if let Some(rt) = self.policy.take() {
+            let done = rt.apply_policy(&self.name)?;
+            self.applied.borrow_mut().merge(done);
+        }
+        Ok(())
     }
     /// Dead nodes whose resources were cleaned when this node started.
     pub fn dead_nodes_cleaned(&self) -> u64 {

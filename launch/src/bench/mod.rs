@@ -465,6 +465,23 @@ fn watch_child(
     }
 }
 
+/// The baseline chains' policy: `--sched`, else the one the set's control path takes by
+/// default (`run.control_sched`'s default, where permitted), so a floor is measured the
+/// way the set runs. Not for the busy-poll chain unless asked: four spinning relays at a
+/// real-time priority on two cores would leave every other task the kernel's 5 % reserve.
+fn chain_sched(a: &BenchArgs, kind: chain::Kind) -> Option<String> {
+    use taut::node::realtime::{permitted, Policy, CONTROL_SCHED_DEFAULT};
+    a.sched.clone().or_else(|| {
+        if matches!(kind, chain::Kind::Spin | chain::Kind::SpinNoYield) {
+            return None;
+        }
+        let p = Policy::parse(CONTROL_SCHED_DEFAULT).ok()?;
+        permitted(p)
+            .ok()
+            .map(|()| CONTROL_SCHED_DEFAULT.to_string())
+    })
+}
+
 /// Runs one baseline chain: four relays, then the source; returns what the source saw.
 fn run_chain(
     a: &BenchArgs,
@@ -481,7 +498,7 @@ fn run_chain(
         c.args(["--kind", kind_value(kind), "--rate", &a.rate.to_string()])
             .args(["--seconds", &a.seconds.to_string(), "--prefix", &prefix])
             .args(["--port-base", &port_base.to_string()]);
-        if let Some(s) = &a.sched {
+        if let Some(s) = chain_sched(a, kind) {
             c.env(taut::node::realtime::SCHED_ENV, s);
         }
         c.stdin(Stdio::null());

@@ -35,6 +35,8 @@ fn main() -> Result<()> {
     let ws = node.waitset()?;
     let mut waiter = node.waiter(&ws, &inputs)?;
     node.set_state(NodeState::Running);
+    // Its writer thread (made by `Recorder::subscribe`) keeps the normal policy.
+    node.enter_loop()?;
     let batch = node.wake_strategy() == WakeStrategy::LowLatency;
     loop {
         if batch {

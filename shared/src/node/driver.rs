@@ -379,6 +379,8 @@ pub fn run<S: Stage>(
     stage.start(&mut core.cx)?;
     flush(&mut core.cx, core.ports, None, &mut core.beat)?;
     core.beat.send(node, &core.cx, true)?;
+    // Start-up is done: the loop runs at the process's real-time policy, if it has one.
+    node.enter_loop()?;
 
     // One wait: blocks until an input, a command, the timer (`at`, else the stage's
     // deadline) or the beat. `None` on SIGINT/SIGTERM, else (timer fired, beat due).

@@ -1,5 +1,6 @@
 //! Real-time settings of one process: scheduling policy and priority, CPU affinity,
-//! `mlockall`, applied by the runtime when the node starts.
+//! `mlockall`. The runtime applies the affinity and `mlockall` when the node is
+//! created and the policy when its loop starts ([`RealtimeSettings::apply_policy`]).
 //!
 //! The launcher passes a process's settings from its launch file in the environment
 //! ([`SCHED_ENV`], [`CPUS_ENV`], [`MLOCKALL_ENV`], [`STRICT_ENV`]); a process started
@@ -21,6 +22,23 @@ pub const CPUS_ENV: &str = "TAUT_CPUS";
 pub const MLOCKALL_ENV: &str = "TAUT_MLOCKALL";
 /// Env var: `1` makes a refused setting an error instead of a warning.
 pub const STRICT_ENV: &str = "TAUT_RT_STRICT";
+
+/// The scheduling policy a real-time run gives its control path (every process but the
+/// logger) unless told otherwise: SCHED_FIFO at 50, below the kernel's threaded
+/// interrupts and above every time-shared task (ros2_control's controller manager asks
+/// for the same). The launcher applies it only where [`permitted`] says the system
+/// allows it, and never in lockstep.
+pub const CONTROL_SCHED_DEFAULT: &str = "fifo:50";
+
+/// Whether this process may take policy `p`, probed on a short-lived thread of its own
+/// (Linux sets the policy per thread), so the caller's own policy never changes. The
+/// error is the system's reason (`Operation not permitted` without `CAP_SYS_NICE` or
+/// an `RLIMIT_RTPRIO` of at least the priority).
+pub fn permitted(p: Policy) -> Result<(), String> {
+    std::thread::spawn(move || set_policy(p))
+        .join()
+        .unwrap_or_else(|_| Err("the probe thread panicked".into()))
+}
 
 /// A scheduling policy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -128,6 +146,14 @@ pub struct Refused {
     pub reason: String,
 }
 
+impl Applied {
+    /// Adds what another application did.
+    pub fn merge(&mut self, other: Applied) {
+        self.refused.extend(other.refused);
+        self.done.extend(other.done);
+    }
+}
+
 impl fmt::Display for Applied {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "applied [{}]", self.done.join(", "))?;
@@ -175,10 +201,34 @@ impl RealtimeSettings {
         self.policy.is_none() && self.cpus.is_none() && !self.mlockall
     }
 
-    /// Applies every setting to the calling process (its threads created later inherit
+    /// Applies every setting to the calling thread (threads it creates later inherit
     /// them). Refusals warn once on stderr and are listed in the result; with `strict`
     /// the first refusal is the error.
     pub fn apply(&self, who: &str) -> Result<Applied, Refused> {
+        let mut out = self.apply_start(who)?;
+        out.merge(self.apply_policy(who)?);
+        Ok(out)
+    }
+
+    /// Applies what a process needs from its first instruction: the CPU affinity and
+    /// `mlockall` (so its start-up pages are locked too). Not the policy: see
+    /// [`RealtimeSettings::apply_policy`].
+    pub fn apply_start(&self, who: &str) -> Result<Applied, Refused> {
+        self.apply_some(who, true, false)
+    }
+
+    /// Applies the scheduling policy, to the calling thread only (threads it creates
+    /// later inherit it). The runtime calls it when the node's loop starts, after its
+    /// start-up: a process that starts beside a running set (a controller for a hot
+    /// swap) then does its start-up work (loading, opening ports, checking gains) at the
+    /// normal policy instead of taking a real-time priority's CPU from the running
+    /// control path; helper threads made before (the logger's writer) stay at the
+    /// normal policy.
+    pub fn apply_policy(&self, who: &str) -> Result<Applied, Refused> {
+        self.apply_some(who, false, true)
+    }
+
+    fn apply_some(&self, who: &str, start: bool, policy: bool) -> Result<Applied, Refused> {
         let mut out = Applied::default();
         let mut note = |setting: String, r: Result<(), String>| match r {
             Ok(()) => {
@@ -192,7 +242,7 @@ impl RealtimeSettings {
                 Ok(())
             }
         };
-        if let Some(cpus) = &self.cpus {
+        if let Some(cpus) = self.cpus.as_ref().filter(|_| start) {
             let list = cpus
                 .iter()
                 .map(usize::to_string)
@@ -200,10 +250,10 @@ impl RealtimeSettings {
                 .join(",");
             note(format!("{CPUS_ENV}={list}"), set_affinity(cpus))?;
         }
-        if let Some(p) = self.policy {
+        if let Some(p) = self.policy.filter(|_| policy) {
             note(format!("{SCHED_ENV}={}", p.spelling()), set_policy(p))?;
         }
-        if self.mlockall {
+        if self.mlockall && start {
             note(format!("{MLOCKALL_ENV}=1"), lock_memory())?;
         }
         Ok(out)
@@ -301,6 +351,51 @@ mod tests {
                 .unwrap_or_default();
             assert!(e.starts_with(k) && e.contains(want), "{k}={v}: {e}");
         }
+    }
+
+    fn current_policy() -> i32 {
+        // SAFETY: sched_getscheduler(2) of the calling thread; no memory is passed.
+        #[allow(unsafe_code)]
+        unsafe {
+            libc::sched_getscheduler(0)
+        }
+    }
+
+    #[test]
+    fn the_policy_waits_for_the_loop_and_applies_to_the_calling_thread_only() {
+        let s = RealtimeSettings {
+            policy: Some(Policy::Fifo(10)),
+            ..RealtimeSettings::default()
+        };
+        // On a thread of its own: the test harness's threads keep their policy.
+        let seen = std::thread::spawn(move || {
+            let start = s.apply_start("test");
+            let after_start = current_policy();
+            let policy = s.apply_policy("test");
+            (start, after_start, policy, current_policy())
+        })
+        .join();
+        let Ok((start, after_start, policy, after_policy)) = seen else {
+            panic!("the probe thread panicked");
+        };
+        assert_eq!(start, Ok(Applied::default()), "start-up takes no policy");
+        assert_eq!(after_start, libc::SCHED_OTHER);
+        let policy = policy.unwrap_or_default();
+        match permitted(Policy::Fifo(10)) {
+            Ok(()) => {
+                assert_eq!(policy.done, [format!("{SCHED_ENV}=fifo:10")]);
+                assert_eq!(after_policy, libc::SCHED_FIFO);
+            }
+            Err(why) => {
+                assert_eq!(policy.refused, [(format!("{SCHED_ENV}=fifo:10"), why)]);
+                assert_eq!(after_policy, libc::SCHED_OTHER);
+            }
+        }
+        assert_eq!(
+            current_policy(),
+            libc::SCHED_OTHER,
+            "the probe left no trace"
+        );
     }
 
     #[test]
