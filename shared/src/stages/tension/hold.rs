@@ -2,10 +2,20 @@
 //!
 //! A pure step, time passed in: [`HoldGate`] sees every pose and every followed
 //! command and says when a pose's tick must get a Hold setpoint instead. The measure is
-//! ticks: a Hold is due at the latest on the `stale_ticks`-th tick after the last
-//! setpoint published, however the poses' arrival times jitter; `stale_ns` of silence
-//! after the first unserved pose covers a pose stream that stops. Once holding, every
-//! new pose is held at once until an active command is followed again.
+//! poses: a Hold is due at the latest when the `stale_ticks`-th pose since the last
+//! setpoint arrives without its command, however the poses' arrival times jitter;
+//! `stale_ns` of silence after the first unserved pose covers a pose stream that stops.
+//! Once holding, every new pose is held at once until an active command is followed
+//! again.
+//!
+//! Poses are counted by mocap's sequence numbers (`header.seq`, +1 per pose published),
+//! and the tick distance must reach `stale_ticks` too. Ticks the camera never delivered
+//! are then no one's fault: a camera slower than the control rate (a 240 Hz camera at
+//! 1 kHz leaves 3 ticks between poses), or a backlog mocap did not replay (a late
+//! frame overtaken by newer ones), does not make the next pose a Hold before its
+//! command could come. A pose tension itself missed (it woke late, and its newest-wins
+//! buffer kept only the newest) still counts, since mocap numbered it. Where the
+//! numbers say nothing (a mocap restart starts again from 0), ticks alone count.
 
 use crate::msg::Pose;
 
@@ -25,6 +35,8 @@ pub struct HoldGate {
     stale_ticks: u64,
     stale_ns: u64,
     last_out: Option<u64>,
+    /// mocap's sequence number of the newest pose whose tick has a setpoint.
+    served_seq: Option<u64>,
     holding: bool,
     pending: Option<Pending>,
 }
@@ -37,8 +49,21 @@ impl HoldGate {
             stale_ticks: stale_ticks.max(1),
             stale_ns,
             last_out: None,
+            served_seq: None,
             holding: false,
             pending: None,
+        }
+    }
+
+    fn served(&mut self, seq: u64) {
+        self.served_seq = Some(self.served_seq.map_or(seq, |s| s.max(seq)));
+    }
+
+    /// Serves the pending pose if its tick is `tick` or older.
+    fn serve_pending(&mut self, tick: u64) {
+        if let Some(p) = self.pending.filter(|p| p.pose.header.tick <= tick) {
+            self.served(p.pose.header.seq);
+            self.pending = None;
         }
     }
 
@@ -56,9 +81,7 @@ impl HoldGate {
     pub fn followed(&mut self, tick: u64) {
         self.last_out = Some(tick);
         self.holding = false;
-        if self.pending.is_some_and(|p| p.pose.header.tick <= tick) {
-            self.pending = None;
-        }
+        self.serve_pending(tick);
     }
 
     /// A controller is to take over at `tick` (an operator's Arm or slot switch takes
@@ -75,6 +98,8 @@ impl HoldGate {
     pub fn on_pose(&mut self, pose: Pose, now_ns: u64) {
         let tick = pose.header.tick;
         if self.last_out.is_some_and(|t| tick <= t) {
+            // Its command came first: served.
+            self.served(pose.header.seq);
             return;
         }
         if self.pending.is_some_and(|p| tick <= p.pose.header.tick) {
@@ -95,7 +120,14 @@ impl HoldGate {
     pub fn due(&self, now_ns: u64) -> Option<Pose> {
         let p = self.pending?;
         let anchor = self.last_out.unwrap_or(p.since_tick.saturating_sub(1));
-        let late_ticks = p.pose.header.tick >= anchor.saturating_add(self.stale_ticks);
+        // Poses mocap published since the last served one; unknown after a restart of
+        // mocap (its numbers start again) or before any pose was served.
+        let poses = self
+            .served_seq
+            .filter(|&s| p.pose.header.seq > s)
+            .map(|s| p.pose.header.seq - s);
+        let late_ticks = p.pose.header.tick >= anchor.saturating_add(self.stale_ticks)
+            && poses.is_none_or(|n| n >= self.stale_ticks);
         let late_time = now_ns.saturating_sub(p.since_ns) >= self.stale_ns;
         (self.holding || late_ticks || late_time).then_some(p.pose)
     }
@@ -104,6 +136,7 @@ impl HoldGate {
     pub fn held(&mut self, tick: u64) {
         self.last_out = Some(tick);
         self.holding = true;
+        self.serve_pending(tick);
         self.pending = None;
     }
 
@@ -130,9 +163,15 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    /// A pose of a camera at the control rate: mocap numbers it as its tick.
     fn pose(tick: u64) -> Pose {
+        numbered(tick, tick)
+    }
+
+    fn numbered(tick: u64, seq: u64) -> Pose {
         let mut p = Pose::default();
         p.header.tick = tick;
+        p.header.seq = seq;
         p
     }
 
@@ -214,6 +253,56 @@ mod tests {
         assert!(g.due(15 * MS).is_none());
         assert!(!g.accepts(14));
         assert!(g.accepts(15));
+    }
+
+    #[test]
+    fn a_camera_slower_than_the_rate_is_followed_and_held_only_when_its_commands_stop() {
+        // 250 Hz camera at 1 kHz: a pose every 4 ticks, numbered 1, 2, 3 ... by mocap.
+        let mut g = HoldGate::new(3, 3 * MS);
+        for n in 1..=50u64 {
+            let (k, now) = (4 * n, 4 * n * MS);
+            g.on_pose(numbered(k, n), now);
+            assert!(
+                g.due(now).is_none(),
+                "pose {n} (tick {k}) held before its command"
+            );
+            assert!(g.accepts(k));
+            g.followed(k);
+        }
+        // Its commands stop: the next pose is held at the wall limit, not at once.
+        g.on_pose(numbered(204, 51), 204 * MS);
+        assert!(g.due(204 * MS).is_none());
+        assert_eq!(g.due_at(), Some(207 * MS));
+        assert_eq!(g.due(207 * MS).map(|p| p.header.tick), Some(204));
+        g.held(204);
+        // Holding: the next pose is held at once.
+        g.on_pose(numbered(208, 52), 208 * MS);
+        assert_eq!(g.due(208 * MS).map(|p| p.header.tick), Some(208));
+    }
+
+    #[test]
+    fn ticks_the_camera_never_delivered_do_not_hold_the_pose_after_them() {
+        // A late burst: frames 11 and 12 were overtaken in mocap (no pose), 13 is the
+        // next pose mocap publishes; its command comes 0.2 ms after it.
+        let mut g = HoldGate::new(3, 3 * MS);
+        g.on_pose(numbered(10, 10), 10 * MS);
+        g.followed(10);
+        g.on_pose(numbered(13, 11), 13 * MS);
+        assert!(g.due(13 * MS).is_none(), "one pose since the last setpoint");
+        assert!(g.accepts(13));
+        g.followed(13);
+        // Tension's own late wake (poses 14..16 numbered 12..14, it sees only 16): held.
+        g.on_pose(numbered(16, 14), 40 * MS);
+        assert_eq!(g.due(40 * MS).map(|p| p.header.tick), Some(16));
+    }
+
+    #[test]
+    fn a_restarted_mocap_whose_numbers_start_again_is_counted_in_ticks() {
+        let mut g = HoldGate::new(3, 3 * MS);
+        g.on_pose(numbered(10, 500), 10 * MS);
+        g.followed(10);
+        g.on_pose(numbered(13, 0), 13 * MS);
+        assert_eq!(g.due(13 * MS).map(|p| p.header.tick), Some(13));
     }
 
     #[test]
