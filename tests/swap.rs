@@ -39,6 +39,31 @@ fn status(live: &Live) -> Result<Value, String> {
     r.json()
 }
 
+/// Scheduling policy and real-time priority of a running process, from
+/// `/proc/<pid>/stat` (fields 41 and 40).
+fn policy(pid: u64) -> Result<(i32, u32), String> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map_err(|e| format!("/proc/{pid}/stat: {e}"))?;
+    // Fields after the command name (which may hold spaces) start at field 3.
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let num = |n: usize| f.get(n - 3).and_then(|v| v.parse::<u64>().ok());
+    match (num(41), num(40)) {
+        (Some(p), Some(q)) => Ok((p as i32, q as u32)),
+        _ => Err(format!("/proc/{pid}/stat: no policy in {stat:?}")),
+    }
+}
+
+/// (role, pid, policy, priority) of every node `taut status` lists.
+fn policies(st: &Value) -> Result<Vec<(String, u64, i32, u32)>, String> {
+    let nodes = st["nodes"].as_array().ok_or(format!("no nodes: {st}"))?;
+    nodes
+        .iter()
+        .filter_map(|n| Some((n["role"].as_str()?.to_string(), n["pid"].as_u64()?)))
+        .map(|(role, pid)| policy(pid).map(|(p, q)| (role, pid, p, q)))
+        .collect()
+}
+
 /// Waits until the set moves along the trajectory (the sim runs armed, and a little
 /// of the path is behind us).
 fn moving(live: &mut Live) -> Result<(), String> {
@@ -89,16 +114,20 @@ fn smc_ht_to_pid_and_back_under_motion_has_an_active_command_at_every_handover_t
 ) -> Result<(), String> {
     let mut answers = Vec::new();
     let mut statuses = Vec::new();
+    let mut scheds = Vec::new();
     let end: Ended = run_to_end("swap-laws", &[], |live| {
         moving(live)?;
         statuses.push(status(live)?);
+        scheds.push(policies(&statuses[0])?);
         for law in ["pid", "smc-ht"] {
             let r = swap(live, law, &[])?;
             if !r.status.success() {
                 return Err(format!("swap to {law} failed:\n{r}"));
             }
             answers.push(r.json()?);
-            statuses.push(status(live)?);
+            let st = status(live)?;
+            scheds.push(policies(&st)?);
+            statuses.push(st);
         }
         Ok(())
     })?;
@@ -154,12 +183,25 @@ fn smc_ht_to_pid_and_back_under_motion_has_an_active_command_at_every_handover_t
         let s = a["switch_tick"].as_u64().unwrap_or(0);
         let handover: Vec<&u64> = missed.iter().filter(|k| k.abs_diff(s) <= 3).collect();
         assert!(handover.is_empty(), "held at the handover: {handover:?}");
-        // Elsewhere in the swap a tick or three may go without an active command: the
-        // new process starting and shadowing on two cores the chain already shares
-        // makes tension late (docs/swap.md, "On a quiet machine the swap does cost
-        // ticks"). A heuristic that told those from logic holds by the inputs' lateness
-        // failed on them twice; the handover above is where logic would show.
+        // Elsewhere in the swap a tick or three may go without an active command: this
+        // VM stalls whole cores for milliseconds now and then, swap or no swap
+        // (docs/swap.md, "The figures now"). A heuristic that told those from logic
+        // holds by the inputs' lateness failed on them twice; the handover above is
+        // where logic would show.
         eprintln!("swap at {s}: held or missing {missed:?}");
+    }
+    // A real-time run: the control path at SCHED_FIFO 50 where the system permits it,
+    // the logger at the normal policy; a swap's new controller takes the policy too
+    // (after its start-up, when its loop starts).
+    let fifo = taut::node::realtime::permitted(taut::node::realtime::Policy::Fifo(50)).is_ok();
+    for (i, nodes) in scheds.iter().enumerate() {
+        for (role, pid, p, q) in nodes {
+            let want = match (role.as_str(), fifo) {
+                ("logger", _) | (_, false) => (libc::SCHED_OTHER, 0),
+                _ => (libc::SCHED_FIFO, 50),
+            };
+            assert_eq!((*p, *q), want, "status {i}: {role} (pid {pid})");
+        }
     }
     // The run tracked as SMC-HT and PID do.
     let running = ticks_in_phase(log, PlanPhase::Running);
