@@ -224,7 +224,12 @@ impl NodeBuilder {
             .config(&config)
             .signal_handling_mode(signal_mode(self.signals))
             .create::<ipc::Service>()
-            .map_err(|e| create_err(format!("{e:?}")))?;
+            .map_err(|e| {
+                create_err(format!(
+                    "{e:?}{}",
+                    folder_hint(std::path::Path::new(config.global.root_path().as_str()))
+                ))
+            })?;
         let cleaned = node.try_cleanup_dead_nodes().cleanups;
         // Installs iceoryx2's SIGINT/SIGTERM handler now rather than at the first wait.
         let early_stop = node.wait(Duration::ZERO).is_err();
@@ -251,6 +256,28 @@ fn signal_mode(on: bool) -> SignalHandlingMode {
         SignalHandlingMode::HandleTerminationRequests
     } else {
         SignalHandlingMode::Disabled
+    }
+}
+
+/// Why iceoryx2 may have failed to make a node: its folder (`/tmp/iceoryx2` by default)
+/// exists but this user may not write into it, typically because a run as another user
+/// (root) made it first. Empty when the folder is fine or absent.
+fn folder_hint(root: &std::path::Path) -> String {
+    use rustix::fs::{access, Access};
+    match access(root, Access::WRITE_OK | Access::EXEC_OK) {
+        Err(rustix::io::Errno::ACCESS | rustix::io::Errno::PERM) => {
+            let owner = std::fs::metadata(root)
+                .map(|m| {
+                    use std::os::unix::fs::MetadataExt;
+                    format!(" (it belongs to uid {})", m.uid())
+                })
+                .unwrap_or_default();
+            format!(
+                "; iceoryx2's folder {} is not writable by this user{owner}: a run as another user made it. With no taut running, remove it (it is made again) or run as that user",
+                root.display()
+            )
+        }
+        _ => String::new(),
     }
 }
 
