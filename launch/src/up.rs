@@ -558,3 +558,45 @@ fn finish(
         None => Ok(()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+    use taut::node::realtime::{permitted, Policy};
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        up: UpArgs,
+    }
+
+    fn control(args: &[&str]) -> Option<String> {
+        let cli = Cli::try_parse_from(std::iter::once("up").chain(args.iter().copied()));
+        let a = cli.map(|c| c.up).map_err(|e| e.to_string());
+        let p = a
+            .as_ref()
+            .map_err(|e| e.clone())
+            .and_then(|a| plan(a).map_err(|e| format!("{e:#}")));
+        match (&a, &p) {
+            (Ok(a), Ok(p)) => control_sched(p, a.sched.as_deref()),
+            _ => panic!("{:?} {:?}", a.err(), p.err()),
+        }
+    }
+
+    #[test]
+    fn the_control_path_takes_fifo_50_in_real_time_only_and_only_where_permitted() {
+        let fifo = permitted(Policy::Fifo(50)).is_ok();
+        assert_eq!(
+            control(&[]),
+            fifo.then(|| "fifo:50".to_string()),
+            "real time"
+        );
+        assert_eq!(control(&["--lockstep"]), None, "lockstep never");
+        assert_eq!(
+            control(&["--sched", "other"]),
+            None,
+            "--sched sets every process itself"
+        );
+    }
+}
