@@ -26,7 +26,9 @@ use taut::topics;
 /// Most points drawn per line; longer series are thinned evenly.
 const MAX_POINTS: usize = 4000;
 
-const CABLE_COLORS: [RGBColor; 8] = [
+/// The line colours of every figure (`taut report --plot`, `taut bench --plot`):
+/// matplotlib's tab10, first eight.
+pub const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -99,15 +101,42 @@ fn panel(area: &Area<'_>, title: &str, xd: &str, yd: &str, lines: &[Line]) -> an
         .label_style(("sans-serif", 13))
         .draw()?;
     for l in lines.iter().filter(|l| !l.points.is_empty()) {
-        let c = l.color;
-        chart
-            .draw_series(LineSeries::new(l.points.iter().copied(), c.stroke_width(2)))?
-            .label(l.label.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        line(
+            &mut chart,
+            l.points.iter().copied(),
+            l.label.as_str(),
+            l.color,
+        )?;
     }
+    legend(&mut chart, SeriesLabelPosition::UpperRight)
+}
+
+/// Draws one line of `chart`, 2 px wide, with its entry in the legend.
+pub fn line<'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<X, Y>>,
+    points: impl IntoIterator<Item = (X::ValueType, Y::ValueType)>,
+    label: impl Into<String>,
+    color: RGBColor,
+) -> anyhow::Result<()>
+where
+    X::ValueType: Clone + 'static,
+    Y::ValueType: Clone + 'static,
+{
+    chart
+        .draw_series(LineSeries::new(points, color.stroke_width(2)))?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    Ok(())
+}
+
+/// The legend of `chart`'s labelled lines, at `at`, on a white box.
+pub fn legend<'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, SVGBackend<'a>, CT>,
+    at: SeriesLabelPosition,
+) -> anyhow::Result<()> {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(at)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 13))
@@ -268,7 +297,7 @@ fn plot_tensions(data: &RunLog, file: &Path) -> anyhow::Result<()> {
     let mut lines: Vec<Line> = (0..n)
         .map(|i| Line {
             label: format!("cable {}", i + 1),
-            color: CABLE_COLORS[i % CABLE_COLORS.len()],
+            color: PALETTE[i % PALETTE.len()],
             points: pts.iter().map(|(t, p)| (*t, p.tension_n[i])).collect(),
         })
         .collect();

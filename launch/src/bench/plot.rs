@@ -15,6 +15,7 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
 use super::logview::Raw;
+use crate::plot::{legend, line, PALETTE};
 
 /// Most points per CDF curve; the top [`TAIL_POINTS`] samples are always drawn.
 const CDF_POINTS: usize = 1500;
@@ -24,15 +25,6 @@ const TIME_BINS: usize = 600;
 const BIN_MIN: usize = 10;
 /// Smallest latency drawn on a log axis, µs (a value below counts as this).
 const MIN_US: f64 = 0.1;
-
-const PALETTE: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-];
 
 /// One named distribution, µs.
 pub struct Series<'a> {
@@ -187,19 +179,9 @@ fn cdf_figure(file: &Path, title: &str, dists: &[Series<'_>]) -> anyhow::Result<
         .label_style(("sans-serif", 13))
         .draw()?;
     for (label, color, v) in &sets {
-        let color = *color;
-        c.draw_series(LineSeries::new(cdf(v), color.stroke_width(2)))?
-            .label(format!("{label} (n {})", v.len()))
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+        line(&mut c, cdf(v), format!("{label} (n {})", v.len()), *color)?;
     }
-    c.configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()?;
+    legend(&mut c, SeriesLabelPosition::LowerRight)?;
     // Right: the tail, log fraction.
     let mut c = ChartBuilder::on(&panels[1])
         .caption(
@@ -218,19 +200,9 @@ fn cdf_figure(file: &Path, title: &str, dists: &[Series<'_>]) -> anyhow::Result<
         .label_style(("sans-serif", 13))
         .draw()?;
     for (label, color, v) in &sets {
-        let color = *color;
-        c.draw_series(LineSeries::new(tail(v), color.stroke_width(2)))?
-            .label(label.as_str())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+        line(&mut c, tail(v), label.as_str(), *color)?;
     }
-    c.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()?;
+    legend(&mut c, SeriesLabelPosition::UpperRight)?;
     root.present()?;
     Ok(())
 }
@@ -290,18 +262,9 @@ fn over_time(file: &Path, mode: &str, rate_hz: f64, e2e: &[(f64, f64)]) -> anyho
         ),
     ];
     for (label, color, p) in lines {
-        c.draw_series(LineSeries::new(p, color.stroke_width(2)))?
-            .label(label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+        line(&mut c, p, label, color)?;
     }
-    c.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()?;
+    legend(&mut c, SeriesLabelPosition::UpperRight)?;
     root.present()?;
     Ok(())
 }
