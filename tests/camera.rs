@@ -3,7 +3,7 @@
 //! server streaming several bodies, an unknown body, a refused connection) and rides
 //! through a server restart, the silence counted as lost.
 
-use std::net::{Ipv4Addr, SocketAddrV4, TcpListener, UdpSocket};
+use std::net::{Ipv4Addr, SocketAddrV4};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -16,21 +16,9 @@ use taut::msg::PlanPhase;
 use taut::runlog::RunLog;
 use taut::topics;
 use taut_tests::{
-    heavy, rmse_mm, run_taut, spawn_taut, ticks_in_phase, unique_prefix, up_args, Actual, Observer,
-    Scratch, TautRun,
+    free_port, heavy, rmse_mm, run_taut, spawn_taut, ticks_in_phase, unique_prefix, up_args,
+    Actual, Observer, Scratch, TautRun,
 };
-
-/// A port that was free a moment ago on the loopback, TCP and UDP.
-fn free_port() -> Result<u16, String> {
-    for _ in 0..20 {
-        let t = TcpListener::bind((Ipv4Addr::LOCALHOST, 0)).map_err(|e| e.to_string())?;
-        let port = t.local_addr().map_err(|e| e.to_string())?.port();
-        if UdpSocket::bind((Ipv4Addr::LOCALHOST, port)).is_ok() {
-            return Ok(port);
-        }
-    }
-    Err("no free port".into())
-}
 
 /// The project's VRPN server on `port`, streaming `bodies` at 100 Hz (body i at
 /// x = 0.1·(i+1) m, camera time 10 ms per frame from `t0_s`) until stopped.

@@ -8,8 +8,11 @@ use taut::drive::ads_server::{AdsServer, Fault};
 use taut::drive::plc_type::{Elem, PlcType};
 use taut::drive::symbols::{Role, SymbolMap};
 use taut::msg::{Command, DriveLinkKind, DriveState};
+use taut::node::realtime::{permitted, Policy};
 use taut::topics;
-use taut_tests::{launch_file, run_taut, run_to_end, Ended, Scratch, TautRun};
+use taut_tests::{
+    free_port, launch_file, run_taut, run_to_end, thread_policies, Ended, Scratch, TautRun,
+};
 
 /// A fake PLC with the default symbols for the lab robot's 6 cables.
 fn fake_plc() -> AdsServer {
@@ -115,10 +118,7 @@ fn probe_fails_with_the_reason_when_unreachable_without_route_or_not_running() {
 
 /// A drive spec for the simulator serving ADS on a free loopback port.
 fn sim_ads_spec() -> String {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .unwrap_or_else(|e| panic!("no free port: {e}"));
+    let port = free_port().unwrap_or_else(|e| panic!("{e}"));
     format!("ads:127.0.0.1:{port}/5.80.201.232.1.1:851")
 }
 
@@ -184,13 +184,32 @@ fn a_real_time_run_over_ads_against_the_sim_completes_with_every_tick_over_the_l
     let dir = Scratch::new("ads-rt-launch").unwrap_or_else(|e| panic!("{e}"));
     let launch = ads_launch(&dir, "");
     let spec = sim_ads_spec();
+    let mut threads = Vec::new();
     let end = run_to_end(
         "ads-rt",
         &[&launch, "--drives", &spec, "--duration", "3"],
-        |_| Ok(()),
+        |live| {
+            let sim = live.obs.armed_pid("sim")?;
+            threads = thread_policies(u64::from(sim))?;
+            Ok(())
+        },
     )
     .unwrap_or_else(|e| panic!("{e}"));
     end.succeeded().unwrap_or_else(|e| panic!("{e}"));
+    // The sim's ADS server and PLC task stand in for the PLC: the control path waits on
+    // them every tick, so they run at its policy (SCHED_FIFO 50 where permitted), as
+    // the sim's loop does; else every time-shared task of the machine delays driveio.
+    let want = match permitted(Policy::Fifo(50)) {
+        Ok(()) => (libc::SCHED_FIFO, 50),
+        Err(_) => (libc::SCHED_OTHER, 0),
+    };
+    for name in ["taut-sim", "ads-accept", "ads-conn", "sim-plc"] {
+        let seen: Vec<_> = threads.iter().filter(|t| t.0 == name).collect();
+        assert!(!seen.is_empty(), "no sim thread `{name}`: {threads:?}");
+        for t in seen {
+            assert_eq!((t.1, t.2), want, "sim thread `{name}`: {threads:?}");
+        }
+    }
     let log = end.log().unwrap_or_else(|e| panic!("{e}"));
     let fb = log.samples(&topics::DRIVE_FEEDBACK);
     assert!(fb.len() >= 1000, "only {} drive/feedback samples", fb.len());

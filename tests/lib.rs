@@ -34,7 +34,8 @@ pub use files::{fixture, launch_file, repo_file, Scratch};
 pub use logs::{axes, cable_tensions, published_after, rmse_mm, ticks_in_phase, Actual};
 pub use observe::Observer;
 pub use procs::{
-    alive, heavy, processes_with_prefix, signal, unique_prefix, wait_prefix_gone, ProcessSet,
+    alive, free_port, heavy, policy, processes_with_prefix, signal, thread_policies, unique_prefix,
+    wait_prefix_gone, ProcessSet,
 };
 pub use run::{run_on_prefix, run_to_end, Ended, Live};
 pub use taut_cmd::{run_taut, spawn_taut, up_args, TautChild, TautRun, HANG_GUARD};

@@ -11,7 +11,7 @@ use taut::msg::{NodeState, PlanPhase, TensionStatus, WrenchCommand};
 use taut::runlog::RunLog;
 use taut::topics;
 use taut_tests::{
-    fixture, rmse_mm, run_taut, run_to_end, ticks_in_phase, Actual, Ended, Live, TautRun,
+    fixture, policy, rmse_mm, run_taut, run_to_end, ticks_in_phase, Actual, Ended, Live, TautRun,
 };
 
 /// The bumpless bound: 1 % of the gravity load of the 1 kg platform, N.
@@ -37,21 +37,6 @@ fn status(live: &Live) -> Result<Value, String> {
         return Err(format!("taut status failed:\n{r}"));
     }
     r.json()
-}
-
-/// Scheduling policy and real-time priority of a running process, from
-/// `/proc/<pid>/stat` (fields 41 and 40).
-fn policy(pid: u64) -> Result<(i32, u32), String> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map_err(|e| format!("/proc/{pid}/stat: {e}"))?;
-    // Fields after the command name (which may hold spaces) start at field 3.
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let num = |n: usize| f.get(n - 3).and_then(|v| v.parse::<u64>().ok());
-    match (num(41), num(40)) {
-        (Some(p), Some(q)) => Ok((p as i32, q as u32)),
-        _ => Err(format!("/proc/{pid}/stat: no policy in {stat:?}")),
-    }
 }
 
 /// (role, pid, policy, priority) of every node `taut status` lists.

@@ -132,3 +132,65 @@ impl Drop for ProcessSet {
         }
     }
 }
+
+/// Scheduling policy and real-time priority of a running process's main thread, from
+/// `/proc/<pid>/stat` (fields 41 and 40).
+pub fn policy(pid: u64) -> Result<(i32, u32), String> {
+    stat_policy(&format!("/proc/{pid}/stat"))
+}
+
+/// (thread name, policy, priority) of every thread of a running process, from
+/// `/proc/<pid>/task/<tid>/{comm,stat}`.
+pub fn thread_policies(pid: u64) -> Result<Vec<(String, i32, u32)>, String> {
+    let dir = format!("/proc/{pid}/task");
+    let rd = std::fs::read_dir(&dir).map_err(|e| format!("{dir}: {e}"))?;
+    let mut out = Vec::new();
+    for t in rd.flatten() {
+        let p = t.path();
+        let Ok(comm) = std::fs::read_to_string(p.join("comm")) else {
+            continue; // the thread ended meanwhile
+        };
+        if let Ok((pol, prio)) = stat_policy(&p.join("stat").display().to_string()) {
+            out.push((comm.trim().to_string(), pol, prio));
+        }
+    }
+    Ok(out)
+}
+
+fn stat_policy(path: &str) -> Result<(i32, u32), String> {
+    let stat = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
+    // Fields after the command name (which may hold spaces) start at field 3.
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let num = |n: usize| f.get(n - 3).and_then(|v| v.parse::<u64>().ok());
+    match (num(41), num(40)) {
+        (Some(p), Some(q)) => Ok((p as i32, q as u32)),
+        _ => Err(format!("{path}: no policy in {stat:?}")),
+    }
+}
+
+/// A loopback port free for TCP and UDP now, chosen below the kernel's ephemeral range
+/// (`/proc/sys/net/ipv4/ip_local_port_range`), for a server a test's process set will
+/// bind. A port the kernel handed out for `:0` (the usual trick) is in that range, so
+/// between the check and the server's bind the kernel may give it to any new client
+/// connection (a VRPN link, a probe); below the range only an explicit bind takes it.
+/// Spread by the test process's id, and never the same twice in one process.
+pub fn free_port() -> Result<u16, String> {
+    use std::net::{Ipv4Addr, TcpListener, UdpSocket};
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .unwrap_or(32768);
+    let (base, span) = (low.saturating_sub(12_000).max(1024), 12_000.min(low - 1024));
+    let offset = u64::from(std::process::id()) * 7919;
+    for _ in 0..200 {
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let port = (base + (offset + n * 37) % span) as u16;
+        let tcp = TcpListener::bind((Ipv4Addr::LOCALHOST, port));
+        if tcp.is_ok() && UdpSocket::bind((Ipv4Addr::LOCALHOST, port)).is_ok() {
+            return Ok(port);
+        }
+    }
+    Err(format!("no free loopback port in {base}..{}", base + span))
+}

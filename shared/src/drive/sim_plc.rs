@@ -211,6 +211,7 @@ impl SimPlc {
         let task = std::thread::Builder::new()
             .name("sim-plc".into())
             .spawn(move || {
+                let _rt = crate::node::realtime::control_helper();
                 let mut w = Watch {
                     last_hb: None,
                     since: Instant::now(),

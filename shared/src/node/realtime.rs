@@ -35,7 +35,7 @@ pub const CONTROL_SCHED_DEFAULT: &str = "fifo:50";
 /// error is the system's reason (`Operation not permitted` without `CAP_SYS_NICE` or
 /// an `RLIMIT_RTPRIO` of at least the priority).
 pub fn permitted(p: Policy) -> Result<(), String> {
-    std::thread::spawn(move || set_policy(p))
+    std::thread::spawn(move || set_policy(0, p))
         .join()
         .unwrap_or_else(|_| Err("the probe thread panicked".into()))
 }
@@ -251,7 +251,14 @@ impl RealtimeSettings {
             note(format!("{CPUS_ENV}={list}"), set_affinity(cpus))?;
         }
         if let Some(p) = self.policy.filter(|_| policy) {
-            note(format!("{SCHED_ENV}={}", p.spelling()), set_policy(p))?;
+            let set = set_policy(0, p);
+            let took = set.is_ok();
+            note(format!("{SCHED_ENV}={}", p.spelling()), set)?;
+            if took {
+                for (tid, reason) in helpers_take(p) {
+                    eprintln!("{who}: warning: helper thread {tid} refused `{SCHED_ENV}={}` ({reason}); it runs on without it", p.spelling());
+                }
+            }
         }
         if self.mlockall && start {
             note(format!("{MLOCKALL_ENV}=1"), lock_memory())?;
@@ -274,7 +281,74 @@ fn set_affinity(cpus: &[usize]) -> Result<(), String> {
     })
 }
 
-fn set_policy(p: Policy) -> Result<(), String> {
+/// The control path's helper threads of this process ([`control_helper`]) and the
+/// policy its loop took, once it has.
+struct Helpers {
+    policy: Option<Policy>,
+    tids: Vec<i32>,
+}
+
+static HELPERS: std::sync::Mutex<Helpers> = std::sync::Mutex::new(Helpers {
+    policy: None,
+    tids: Vec::new(),
+});
+
+fn helpers() -> std::sync::MutexGuard<'static, Helpers> {
+    HELPERS
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// The loop took `p`: every helper thread registered so far takes it too (those
+/// registered later take it at once). The refusals, by thread id.
+fn helpers_take(p: Policy) -> Vec<(i32, String)> {
+    let mut h = helpers();
+    h.policy = Some(p);
+    h.tids
+        .iter()
+        .filter_map(|&tid| set_policy(tid, p).err().map(|e| (tid, e)))
+        .collect()
+}
+
+/// Marks the calling thread as part of the control path: a thread the loop waits on
+/// within a tick, e.g. the simulator's ADS server standing in for the PLC (its accept
+/// loop, each connection, its PLC task). It takes the policy the node's loop takes
+/// ([`RealtimeSettings::apply_policy`]), when the loop starts or at once if it has
+/// started; threads it creates later inherit it. Without this, such a thread stays at
+/// the normal policy and every real-time stage that waits on it waits behind every
+/// time-shared task of the machine. Other helper threads (the logger's writer) do not
+/// call it and keep the normal policy. Keep the guard for the thread's life.
+#[must_use = "the thread stays registered only while the guard lives"]
+pub fn control_helper() -> ControlHelper {
+    let tid = rustix::thread::gettid().as_raw_nonzero().get();
+    let mut h = helpers();
+    h.tids.push(tid);
+    if let Some(p) = h.policy {
+        if let Err(e) = set_policy(tid, p) {
+            eprintln!(
+                "warning: helper thread {tid} refused `{SCHED_ENV}={}` ({e}); it runs on without it",
+                p.spelling()
+            );
+        }
+    }
+    ControlHelper { tid }
+}
+
+/// A registered control-path helper thread ([`control_helper`]); dropping it ends the
+/// registration.
+#[derive(Debug)]
+pub struct ControlHelper {
+    tid: i32,
+}
+
+impl Drop for ControlHelper {
+    fn drop(&mut self) {
+        helpers().tids.retain(|&t| t != self.tid);
+    }
+}
+
+/// Sets the policy of thread `tid` (0: the calling thread).
+fn set_policy(tid: i32, p: Policy) -> Result<(), String> {
     let (policy, prio) = match p {
         Policy::Other => (libc::SCHED_OTHER, 0),
         Policy::Fifo(q) => (libc::SCHED_FIFO, i32::from(q)),
@@ -283,10 +357,10 @@ fn set_policy(p: Policy) -> Result<(), String> {
     let param = libc::sched_param {
         sched_priority: prio,
     };
-    // SAFETY: sched_setscheduler(2) on the calling process (pid 0) with a valid,
-    // initialised sched_param that outlives the call; it touches no Rust memory.
+    // SAFETY: sched_setscheduler(2) on a thread id (0: the calling thread) with a
+    // valid, initialised sched_param that outlives the call; it touches no Rust memory.
     #[allow(unsafe_code)]
-    let r = unsafe { libc::sched_setscheduler(0, policy, &param) };
+    let r = unsafe { libc::sched_setscheduler(tid, policy, &param) };
     if r == 0 {
         Ok(())
     } else {
@@ -396,6 +470,56 @@ mod tests {
             libc::SCHED_OTHER,
             "the probe left no trace"
         );
+    }
+
+    /// A thread that registers (or not) as a control-path helper, then reports its
+    /// policy each time it is asked, until the asking side hangs up.
+    fn helper_thread(
+        register: bool,
+    ) -> (std::sync::mpsc::Sender<()>, std::sync::mpsc::Receiver<i32>) {
+        let (ask, asked) = std::sync::mpsc::channel::<()>();
+        let (tell, told) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _rt = register.then(control_helper);
+            let _ = tell.send(current_policy());
+            while asked.recv().is_ok() {
+                let _ = tell.send(current_policy());
+            }
+        });
+        (ask, told)
+    }
+
+    #[test]
+    fn control_helpers_take_the_loops_policy_and_other_threads_keep_theirs() {
+        let policy_of = |h: &(std::sync::mpsc::Sender<()>, std::sync::mpsc::Receiver<i32>)| {
+            h.0.send(()).unwrap_or_else(|e| panic!("{e}"));
+            h.1.recv().unwrap_or_else(|e| panic!("{e}"))
+        };
+        let before = helper_thread(true);
+        let plain = helper_thread(false);
+        for h in [&before, &plain] {
+            h.1.recv().unwrap_or_else(|e| panic!("{e}"));
+        }
+        let s = RealtimeSettings {
+            policy: Some(Policy::Fifo(10)),
+            ..RealtimeSettings::default()
+        };
+        // The loop starts on a thread of its own.
+        let _ = std::thread::spawn(move || s.apply_policy("test")).join();
+        let after = helper_thread(true);
+        let at_once = after.1.recv().unwrap_or_else(|e| panic!("{e}"));
+        let want = match permitted(Policy::Fifo(10)) {
+            Ok(()) => libc::SCHED_FIFO,
+            Err(_) => libc::SCHED_OTHER,
+        };
+        assert_eq!(
+            policy_of(&before),
+            want,
+            "registered before the loop started"
+        );
+        assert_eq!(at_once, want, "registered after: at once");
+        assert_eq!(policy_of(&plain), libc::SCHED_OTHER, "not a helper");
+        assert_eq!(current_policy(), libc::SCHED_OTHER, "the test's own thread");
     }
 
     #[test]

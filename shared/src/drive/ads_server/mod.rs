@@ -9,7 +9,9 @@
 //! an ADS error code, refuse a host without a route; a wrong symbol type is
 //! [`AdsServer::set_type`].
 //!
-//! Threads: one accepts connections, one serves each connection. The owner (a test,
+//! Threads: one accepts connections, one serves each connection; both are control-path
+//! helpers ([`realtime::control_helper`]): in a process whose loop runs at a real-time
+//! policy (the simulator standing in for the PLC), they run at it too. The owner (a test,
 //! the simulator's periodic loop) only takes the state's lock for a copy in or out and
 //! never blocks on a client; [`AdsServer::wait_write`] is there for a loop that wants
 //! to wait for a client's write, with a timeout, and [`AdsServer::write_events`] for a
@@ -23,6 +25,7 @@ pub mod service;
 mod tests;
 
 use super::plc_type::PlcType;
+use crate::node::realtime;
 use service::{Answer, State, AMS_HEADER_LEN};
 pub use service::{Fault, ServerStats};
 use std::io::{self, Read, Write};
@@ -115,7 +118,10 @@ impl AdsServer {
         let sh = Arc::clone(&shared);
         let accept = std::thread::Builder::new()
             .name("ads-accept".into())
-            .spawn(move || accept_loop(&listener, &sh))?;
+            .spawn(move || {
+                let _rt = realtime::control_helper();
+                accept_loop(&listener, &sh);
+            })?;
         Ok(Self {
             shared,
             addr,
@@ -346,6 +352,7 @@ fn accept_loop(listener: &TcpListener, sh: &Arc<Shared>) {
         let _ = std::thread::Builder::new()
             .name("ads-conn".into())
             .spawn(move || {
+                let _rt = realtime::control_helper();
                 serve_connection(stream, &sh);
                 sh.conns().retain(|(i, _)| *i != id);
             });
