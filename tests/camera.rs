@@ -215,9 +215,19 @@ fn taut_track_reads_the_sims_vrpn_server_in_both_forms_and_as_sim() -> Result<()
         let v = r.json()?;
         assert!(num(&v, "received") >= 500, "{spec}: {v}");
         assert_eq!(num(&v, "malformed"), 0, "{spec}: {v}");
-        for k in ["non_finite", "out_of_order", "jump"] {
+        for k in ["non_finite", "jump"] {
             assert_eq!(v["rejected"][k], 0, "{spec}: {k}: {v}");
         }
+        // Over TCP alone the order is the server's. A link with UDP gets its first
+        // reports over TCP until the client has described its UDP port, then over
+        // UDP: the kernel may hand the client the first datagram before the last TCP
+        // report (seen once in CI-like runs: 1 of 1407), and that older report is
+        // refused as out of order, as it must be. More than a couple is a fault.
+        let reordered = v["rejected"]["out_of_order"]
+            .as_u64()
+            .ok_or(format!("{spec}: no rejected.out_of_order: {v}"))?;
+        let allowed = if spec.contains("tcp://") { 0 } else { 2 };
+        assert!(reordered <= allowed, "{spec}: out_of_order: {v}");
         let p = v["position_m"]
             .as_array()
             .ok_or(format!("{spec}: no pose: {v}"))?;
