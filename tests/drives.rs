@@ -184,13 +184,15 @@ fn a_real_time_run_over_ads_against_the_sim_completes_with_every_tick_over_the_l
     let dir = Scratch::new("ads-rt-launch").unwrap_or_else(|e| panic!("{e}"));
     let launch = ads_launch(&dir, "");
     let spec = sim_ads_spec();
-    let mut threads = Vec::new();
+    let (mut threads, mut driveio_threads) = (Vec::new(), Vec::new());
     let end = run_to_end(
         "ads-rt",
         &[&launch, "--drives", &spec, "--duration", "3"],
         |live| {
             let sim = live.obs.armed_pid("sim")?;
             threads = thread_policies(u64::from(sim))?;
+            let driveio = live.obs.armed_pid("driveio")?;
+            driveio_threads = thread_policies(u64::from(driveio))?;
             Ok(())
         },
     )
@@ -209,6 +211,12 @@ fn a_real_time_run_over_ads_against_the_sim_completes_with_every_tick_over_the_l
         for t in seen {
             assert_eq!((t.1, t.2), want, "sim thread `{name}`: {threads:?}");
         }
+    }
+    // driveio waits on the `ads` client's reader thread for every answer: it runs at
+    // the loop's policy too (every driveio thread does: the loop and that reader).
+    assert!(driveio_threads.len() >= 2, "{driveio_threads:?}");
+    for t in &driveio_threads {
+        assert_eq!((t.1, t.2), want, "driveio thread: {driveio_threads:?}");
     }
     let log = end.log().unwrap_or_else(|e| panic!("{e}"));
     let fb = log.samples(&topics::DRIVE_FEEDBACK);

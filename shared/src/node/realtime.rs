@@ -320,7 +320,10 @@ fn helpers_take(p: Policy) -> Vec<(i32, String)> {
 /// call it and keep the normal policy. Keep the guard for the thread's life.
 #[must_use = "the thread stays registered only while the guard lives"]
 pub fn control_helper() -> ControlHelper {
-    let tid = rustix::thread::gettid().as_raw_nonzero().get();
+    register(rustix::thread::gettid().as_raw_nonzero().get())
+}
+
+fn register(tid: i32) -> ControlHelper {
     let mut h = helpers();
     h.tids.push(tid);
     if let Some(p) = h.policy {
@@ -332,6 +335,30 @@ pub fn control_helper() -> ControlHelper {
         }
     }
     ControlHelper { tid }
+}
+
+/// The ids of this process's threads now (`/proc/self/task`).
+pub fn thread_ids() -> Vec<i32> {
+    std::fs::read_dir("/proc/self/task")
+        .map(|rd| {
+            rd.flatten()
+                .filter_map(|e| e.file_name().to_str()?.parse().ok())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Registers as control-path helpers ([`control_helper`]) the threads of this process
+/// that are not in `before` (from [`thread_ids`]): for a helper thread a library
+/// starts (the `ads` client's reader thread), which cannot call [`control_helper`]
+/// itself. Take `before` right before the call that starts it. Keep the guards as
+/// long as the library's object lives.
+pub fn control_helpers_since(before: &[i32]) -> Vec<ControlHelper> {
+    let new: Vec<i32> = thread_ids()
+        .into_iter()
+        .filter(|t| !before.contains(t))
+        .collect();
+    new.into_iter().map(register).collect()
 }
 
 /// A registered control-path helper thread ([`control_helper`]); dropping it ends the

@@ -7,6 +7,7 @@ use super::super::plc_type::PlcType;
 use super::super::spec::AdsTarget;
 use super::super::symbols::{Role, SymbolMap};
 use super::BackendError;
+use crate::node::realtime;
 use ads::client::ReadRequest;
 use ads::{index, Client, Device, Source, Timeouts};
 use std::net::ToSocketAddrs;
@@ -22,6 +23,9 @@ pub struct Link {
     pub client: Client,
     pub target: AdsTarget,
     pub timeout: Duration,
+    /// The `ads` client's reader thread, registered as a control-path helper: driveio's
+    /// loop waits on it for every answer, so it takes the loop's policy.
+    _reader: Vec<realtime::ControlHelper>,
 }
 
 /// What the start-up check found for one symbol of the map.
@@ -129,11 +133,13 @@ impl Link {
             Some(id) => Source::Addr(ads::AmsAddr::new(ads::AmsNetId(id), SOURCE_AMS_PORT)),
             None => Source::Auto,
         };
+        let before = realtime::thread_ids();
         let client = Client::new(addr, timeouts, source).map_err(|e| unreachable(e.to_string()))?;
         Ok(Self {
             client,
             target: target.clone(),
             timeout,
+            _reader: realtime::control_helpers_since(&before),
         })
     }
 
