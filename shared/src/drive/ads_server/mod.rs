@@ -331,7 +331,12 @@ fn accept_loop(listener: &TcpListener, sh: &Arc<Shared>) {
         if sh.stop.load(Ordering::SeqCst) {
             return;
         }
-        let Ok(stream) = stream else { continue };
+        let Ok(stream) = stream else {
+            // An accept that fails at once again (no file descriptors left) must not
+            // spin: this thread may run at a real-time priority.
+            std::thread::sleep(Duration::from_millis(1));
+            continue;
+        };
         let (refuse, id) = {
             let mut st = sh.lock();
             st.stats.connections += 1;
