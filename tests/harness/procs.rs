@@ -182,7 +182,13 @@ pub fn free_port() -> Result<u16, String> {
         .ok()
         .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
         .unwrap_or(32768);
-    let (base, span) = (low.saturating_sub(12_000).max(1024), 12_000.min(low - 1024));
+    let base = low.saturating_sub(12_000).max(1024);
+    let span = low.saturating_sub(base);
+    if span == 0 {
+        return Err(format!(
+            "the ephemeral port range starts at {low}: no room below it above 1024"
+        ));
+    }
     let offset = u64::from(std::process::id()) * 7919;
     for _ in 0..200 {
         let n = NEXT.fetch_add(1, Ordering::Relaxed);

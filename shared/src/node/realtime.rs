@@ -255,9 +255,7 @@ impl RealtimeSettings {
             let took = set.is_ok();
             note(format!("{SCHED_ENV}={}", p.spelling()), set)?;
             if took {
-                for (tid, reason) in helpers_take(p) {
-                    eprintln!("{who}: warning: helper thread {tid} refused `{SCHED_ENV}={}` ({reason}); it runs on without it", p.spelling());
-                }
+                helpers_take(p);
             }
         }
         if self.mlockall && start {
@@ -300,14 +298,23 @@ fn helpers() -> std::sync::MutexGuard<'static, Helpers> {
 }
 
 /// The loop took `p`: every helper thread registered so far takes it too (those
-/// registered later take it at once). The refusals, by thread id.
-fn helpers_take(p: Policy) -> Vec<(i32, String)> {
+/// registered later take it at once, in [`register`]).
+fn helpers_take(p: Policy) {
     let mut h = helpers();
     h.policy = Some(p);
-    h.tids
-        .iter()
-        .filter_map(|&tid| set_policy(tid, p).err().map(|e| (tid, e)))
-        .collect()
+    for &tid in &h.tids {
+        helper_takes(tid, p);
+    }
+}
+
+/// Helper thread `tid` takes `p`; a refusal warns, naming the thread, and it runs on.
+fn helper_takes(tid: i32, p: Policy) {
+    if let Err(e) = set_policy(tid, p) {
+        eprintln!(
+            "warning: helper thread {tid} refused `{SCHED_ENV}={}` ({e}); it runs on without it",
+            p.spelling()
+        );
+    }
 }
 
 /// Marks the calling thread as part of the control path: a thread the loop waits on
@@ -327,12 +334,7 @@ fn register(tid: i32) -> ControlHelper {
     let mut h = helpers();
     h.tids.push(tid);
     if let Some(p) = h.policy {
-        if let Err(e) = set_policy(tid, p) {
-            eprintln!(
-                "warning: helper thread {tid} refused `{SCHED_ENV}={}` ({e}); it runs on without it",
-                p.spelling()
-            );
-        }
+        helper_takes(tid, p);
     }
     ControlHelper { tid }
 }
