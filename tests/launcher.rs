@@ -348,3 +348,70 @@ fn a_crash_loop_is_a_launcher_fault_in_the_log_and_fails_the_run() -> Result<(),
     assert_eq!(beat.sample.fault_value, 2.0);
     Ok(())
 }
+
+/// The names in `/dev/shm` of one prefix's iceoryx2 files (`taut_<prefix>_…`).
+fn shm_files(prefix: &str) -> Result<Vec<String>, String> {
+    let head = format!("taut_{prefix}_");
+    let dir = std::fs::read_dir("/dev/shm").map_err(|e| format!("/dev/shm: {e}"))?;
+    Ok(dir
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&head))
+        .collect())
+}
+
+/// Contract: a command leaves nothing of its prefix in `/dev/shm` once the last user of
+/// the prefix is gone: `taut status` and `taut stop` on an unused prefix, and a short
+/// `taut up`. A regression: each left its 16-byte `…node.<version>.global_mgmt` file,
+/// one per prefix ever used.
+#[test]
+fn no_command_leaves_a_file_of_its_prefix_in_dev_shm() -> Result<(), String> {
+    let dir = Scratch::new("launcher-shm")?;
+    for verb in ["status", "stop"] {
+        let prefix = unique_prefix(&format!("shm{verb}"));
+        let r = run_taut(&s(&[verb, "--prefix", &prefix]), &dir.dir)?;
+        assert!(!r.status.success(), "nothing runs on {prefix}:\n{r}");
+        let left = shm_files(&prefix)?;
+        assert!(left.is_empty(), "`taut {verb}` left {left:?}");
+    }
+    let _g = heavy();
+    let prefix = unique_prefix("shmup");
+    let r = run_taut(
+        &up_args(&prefix, &dir.path("run.mcap"), &["--duration", "1"]),
+        &dir.dir,
+    )?;
+    assert!(r.status.success(), "{r}");
+    let left = shm_files(&prefix)?;
+    assert!(left.is_empty(), "`taut up` left {left:?}");
+    Ok(())
+}
+
+/// Contract: the tidying never touches a prefix that is still in use: `taut status` on a
+/// prefix where another node is alive leaves that node's files, and they go when it
+/// does. A regression: removing another live set's management file under it.
+#[test]
+fn a_prefix_in_use_keeps_its_files_until_its_last_node_is_gone() -> Result<(), String> {
+    let dir = Scratch::new("launcher-shm-live")?;
+    let prefix = unique_prefix("shmlive");
+    let node = NodeBuilder::new("shm-test")
+        .prefix(&prefix)
+        .handle_signals(false)
+        .create()
+        .map_err(|e| e.to_string())?;
+    let before = shm_files(&prefix)?;
+    assert!(
+        before.iter().any(|n| n.ends_with(".global_mgmt")),
+        "a live node has its management file: {before:?}"
+    );
+    let r = run_taut(&s(&["status", "--prefix", &prefix]), &dir.dir)?;
+    assert!(!r.status.success(), "no `taut up` runs on {prefix}:\n{r}");
+    let during = shm_files(&prefix)?;
+    assert!(
+        before.iter().all(|n| during.contains(n)),
+        "`taut status` removed a live node's files: before {before:?}, after {during:?}"
+    );
+    drop(node);
+    let left = shm_files(&prefix)?;
+    assert!(left.is_empty(), "the last node gone, left {left:?}");
+    Ok(())
+}

@@ -79,7 +79,24 @@ enum Cmd {
     Calibrate(calibrate::CalibrateArgs),
 }
 
+/// A reader that stops reading (`taut sim --json | head`) ends the command quietly:
+/// Rust ignores SIGPIPE, so printing to a closed pipe panics; the hook turns that panic
+/// alone into a silent exit 0 (the output was cut by its reader, not by a failure). A
+/// running set's processes get SIGTERM when the launcher goes (their parent-death
+/// signal) and stop in order on their own.
+fn quiet_on_broken_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let msg = info.payload_as_str().unwrap_or("");
+        if msg.starts_with("failed printing to std") && msg.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        default(info)
+    }));
+}
+
 fn main() {
+    quiet_on_broken_pipe();
     let cli = Cli::parse();
     let res: Result<()> = match cli.cmd {
         Cmd::Up(a) => run::run_up(a),
@@ -98,6 +115,9 @@ fn main() {
         Cmd::Workspace(a) => workspace::run_workspace(a),
         Cmd::Calibrate(a) => calibrate::run_calibrate(a),
     };
+    // Every node and port of this process is gone now: the prefix's last file goes too
+    // if nobody else uses the prefix.
+    taut::node::release_used();
     if let Err(e) = res {
         eprintln!("taut: error: {e:#}");
         std::process::exit(1);

@@ -219,6 +219,7 @@ impl NodeBuilder {
             reason,
         };
         let config = iceoryx_config(&prefix)?;
+        release::note_used(&prefix);
         let node_name = NodeName::new(&self.name).map_err(|e| create_err(format!("{e:?}")))?;
         let node = iceoryx2::prelude::NodeBuilder::new()
             .name(&node_name)
@@ -236,7 +237,7 @@ impl NodeBuilder {
         let early_stop = node.wait(Duration::ZERO).is_err();
         let mut taut = TautNode {
             node,
-            prefix,
+            prefix: prefix.clone(),
             name: self.name,
             wake,
             cleaned,
@@ -246,53 +247,11 @@ impl NodeBuilder {
             signals: self.signals,
             applied: RefCell::new(applied),
             policy: Cell::new(Some(rt)),
+            _release: release::OnDrop(prefix),
         };
         taut.health = Some(taut.publisher(&topics::HEALTH)?);
         Ok(taut)
     }
-}
-
-fn signal_mode(on: bool) -> SignalHandlingMode {
-    if on {
-        SignalHandlingMode::HandleTerminationRequests
-    } else {
-        SignalHandlingMode::Disabled
-    }
-}
-
-/// Why iceoryx2 may have failed to make a node: its folder (`/tmp/iceoryx2` by default)
-/// exists but this user may not write into it, typically because a run as another user
-/// (root) made it first. Empty when the folder is fine or absent.
-fn folder_hint(root: &std::path::Path) -> String {
-    use rustix::fs::{access, Access};
-    match access(root, Access::WRITE_OK | Access::EXEC_OK) {
-        Err(rustix::io::Errno::ACCESS | rustix::io::Errno::PERM) => {
-            let owner = std::fs::metadata(root)
-                .map(|m| {
-                    use std::os::unix::fs::MetadataExt;
-                    format!(" (it belongs to uid {})", m.uid())
-                })
-                .unwrap_or_default();
-            format!(
-                "; iceoryx2's folder {} is not writable by this user{owner}: a run as another user made it. With no taut running, remove it (it is made again) or run as that user",
-                root.display()
-            )
-        }
-        _ => String::new(),
-    }
-}
-
-/// iceoryx2's config for one prefix: its own file prefix, so every resource (nodes,
-/// services, shared memory) of one taut prefix is separate from every other's. Built
-/// from the defaults, so no config file is looked up and nothing warns about one.
-pub fn iceoryx_config(prefix: &str) -> Result<Config, NodeError> {
-    let mut config = Config::default();
-    let file_prefix = format!("taut_{prefix}_");
-    config.global.prefix = FileName::new(file_prefix.as_bytes())
-        .map_err(|e| NodeError::Config(format!("prefix `{prefix}`: {e:?}")))?;
-    config.global.node.cleanup_dead_nodes_on_creation = true;
-    config.global.service.cleanup_dead_nodes_on_open = true;
-    Ok(config)
 }
 
 /// Counters and state reported in the heartbeat.
@@ -320,6 +279,9 @@ pub struct TautNode {
     applied: RefCell<taut_rt::Applied>,
     /// The settings whose scheduling policy is still to apply ([`TautNode::enter_loop`]).
     policy: Cell<Option<taut_rt::RealtimeSettings>>,
+    /// Declared last, so dropped after the node and its heartbeat port: then removes the
+    /// prefix's leftover file if this was its last user ([`release_prefix`]).
+    _release: release::OnDrop,
 }
 
 impl core::fmt::Debug for TautNode {
@@ -608,8 +570,14 @@ impl TautNode {
 }
 
 mod ports;
+mod release;
+mod setup;
 use ports::{EventFactory, PubSubFactory};
 pub use ports::{Input, Publisher, Subscriber};
+pub(crate) use release::note_used;
+pub use release::{release_prefix, release_used, Release};
+pub use setup::iceoryx_config;
+use setup::{folder_hint, signal_mode};
 mod wait;
 pub use wait::{CommandTracker, Fired, Waiter, Wake};
 mod wire;

@@ -88,6 +88,7 @@ impl Channel {
         };
         set_log_level_from_env_or(LogLevel::Warn);
         let config = iceoryx_config(prefix).map_err(err)?;
+        crate::node::note_used(prefix);
         let name = NodeName::new(role).map_err(|e| err(format!("node name: {e:?}")))?;
         let node = NodeBuilder::new()
             .name(&name)
