@@ -207,3 +207,27 @@ fn an_unknown_world_is_refused_naming_it() -> Result<(), String> {
     }
     Ok(())
 }
+
+/// Contract: a reader that stops reading (`taut sim --json | head -1`) ends `taut sim`
+/// quietly: no panic, no message, exit 0. Here the pipe is closed before anything is
+/// printed. A regression: "failed printing to stdout: Broken pipe" as a panic, exit 101.
+#[test]
+fn a_closed_stdout_ends_taut_sim_quietly() -> Result<(), String> {
+    use std::process::{Command, Stdio};
+    let dir = Scratch::new("sim-pipe")?;
+    let exe = taut_tests::ensure_built()?.join("taut");
+    let mut child = Command::new(exe)
+        .args(["sim", "--json", "--trajectory", "hold"])
+        .current_dir(&dir.dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| e.to_string())?;
+    drop(child.stdout.take());
+    let out = child.wait_with_output().map_err(|e| e.to_string())?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!stderr.contains("Broken pipe"), "{stderr}");
+    assert!(out.status.success(), "{:?}\n{stderr}", out.status);
+    Ok(())
+}

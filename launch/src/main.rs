@@ -9,6 +9,7 @@ mod drives;
 mod lab;
 mod launchfile;
 mod operate;
+mod out;
 mod plot;
 mod preflight;
 mod report;
@@ -97,7 +98,22 @@ fn quiet_on_broken_pipe() {
 
 fn main() {
     quiet_on_broken_pipe();
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if e.use_stderr() && std::env::args().any(|a| a == "--json") => {
+            // A bad command line with --json: the refusal as JSON too.
+            let text = e.to_string();
+            let first = text
+                .lines()
+                .next()
+                .unwrap_or("")
+                .trim_start_matches("error: ");
+            println!("{}", out::refusal(&anyhow::anyhow!("{first}")));
+            e.exit()
+        }
+        Err(e) => e.exit(),
+    };
+    let json = wants_json(&cli.cmd);
     let res: Result<()> = match cli.cmd {
         Cmd::Up(a) => run::run_up(a),
         Cmd::Sim(a) => sim::run_sim(a),
@@ -119,7 +135,35 @@ fn main() {
     // if nobody else uses the prefix.
     taut::node::release_used();
     if let Err(e) = res {
+        if json {
+            out::json_refusal(&e);
+        }
         eprintln!("taut: error: {e:#}");
         std::process::exit(1);
+    }
+}
+
+/// Whether the command was asked for JSON (`--json`).
+fn wants_json(cmd: &Cmd) -> bool {
+    match cmd {
+        Cmd::Up(a) => a.json,
+        Cmd::Sim(a) => a.json,
+        Cmd::Report(a) => a.json,
+        Cmd::Drives(a) => match &a.cmd {
+            drives::DrivesCmd::Probe(p) => p.json,
+        },
+        Cmd::Stop(a) => a.json,
+        Cmd::Bench(a) => a.json,
+        Cmd::BenchChain(_) => false,
+        Cmd::Track(a) => a.json,
+        Cmd::Swap(a) => match &a.what {
+            swap::SwapWhat::Controller(c) => c.json,
+        },
+        Cmd::Status(a) => a.json,
+        Cmd::Arm(a) => a.json,
+        Cmd::Go(a) => a.json,
+        Cmd::Hold(a) => a.json,
+        Cmd::Workspace(a) => a.json,
+        Cmd::Calibrate(a) => a.json,
     }
 }

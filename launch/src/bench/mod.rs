@@ -49,7 +49,8 @@ With --group STAGES (e.g. controller,tension,driveio), per mode:
   group_ratio           grouped / separate end to end, at p50 and p99
   steal_pct             host steal while each set ran (vmstat's st): on a shared VM
                         a figure measured under steal is the neighbours' as much as ours
-Rates: 1 kHz (the default), 2 kHz and 5 kHz are supported (--rate).
+Rate: one per run, 1 kHz by default; --rate takes 10 to 10000 Hz, the same range
+as `taut up` (the set and every baseline chain run at that one rate).
 The tension solver micro-benchmark: `taut bench --solver` from the source tree, or
 `cargo bench -p taut-bench --bench tension`. docs/realtime.md has the figures.";
 
@@ -189,7 +190,7 @@ pub fn run_bench(a: BenchArgs) -> Result<()> {
         Value::Object(results)
     };
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        crate::out::json_pretty(&out)?;
     } else {
         report::print(&out);
     }

@@ -151,16 +151,23 @@ fn watch_child(
     let mut watch = procstat::Watch::new(child.id());
     let start = Instant::now();
     let bound = Duration::from_secs_f64(a.seconds + 120.0);
+    // On a terminal the line is rewritten in place; elsewhere a plain line every 10 s.
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let mut next_plain = 10.0;
     loop {
         if let Some(st) = child.try_wait()? {
-            if !a.json {
+            if !a.json && tty {
                 eprintln!();
             }
             return Ok((st, watch));
         }
         watch.sample();
-        if !a.json {
-            eprint!("\r  running {:5.1} s", start.elapsed().as_secs_f64());
+        let t = start.elapsed().as_secs_f64();
+        if !a.json && tty {
+            eprint!("\r  running {t:5.1} s");
+        } else if !a.json && t >= next_plain {
+            eprintln!("  running {t:5.1} s");
+            next_plain += 10.0;
         }
         if start.elapsed() > bound {
             let _ = child.kill();

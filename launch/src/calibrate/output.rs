@@ -153,7 +153,8 @@ fn to_json(a: &CalibrateArgs, robot: &Robot, c: &Calibration) -> Value {
 
 pub fn print(a: &CalibrateArgs, robot: &Robot, c: &Calibration) {
     if a.json {
-        println!("{}", to_json(a, robot, c));
+        // A closed stdout is the only failure here; the command's result stands.
+        let _ = crate::out::json_line(&to_json(a, robot, c));
         return;
     }
     println!(

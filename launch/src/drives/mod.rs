@@ -67,7 +67,7 @@ fn run_probe(a: ProbeArgs) -> Result<()> {
     let robot = crate::sim::load_robot(&a.robot).context("robot file")?;
     let r = probe(&target, &map, &robot, a.reads);
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&to_json(&r))?);
+        crate::out::json_pretty(&to_json(&r))?;
     } else {
         print_table(&r);
     }

@@ -76,7 +76,7 @@ pub struct LaunchFile {
 pub struct RunDefaults {
     /// Robot file, relative to the launch file; empty = the built-in lab robot. Default "".
     pub robot: String,
-    /// Control law: smc-ht, pid, olc or smc-ht-dob. Default smc-ht.
+    /// Control law: smc-ht, pid, olc, smc-ht-dob; on a 6-DOF robot also smc-ht-6d, pid-6d, olc-6d, smc-ht-dob-6d. Default smc-ht.
     pub law: String,
     /// Trajectory preset or waypoint file. Default spiral-sim.
     pub trajectory: String,

@@ -97,7 +97,7 @@ fn ask(
     }
     if !done {
         if json {
-            println!("{}", serde_json::to_string_pretty(&v)?);
+            crate::out::json_pretty(&v)?;
         }
         bail!("`taut {what}` was not carried out: {}", last.text());
     }
@@ -113,7 +113,7 @@ pub fn run_arm(a: ArmArgs) -> Result<()> {
         a.json,
     )?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        crate::out::json_pretty(&v)?;
     }
     Ok(())
 }
@@ -127,7 +127,7 @@ pub fn run_hold(a: HoldArgs) -> Result<()> {
         a.json,
     )?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        crate::out::json_pretty(&v)?;
     }
     Ok(())
 }
@@ -155,12 +155,12 @@ pub fn run_go(a: GoArgs) -> Result<()> {
         let r = wait_finished(&prefix, last.value, a.json);
         v["finished"] = serde_json::json!(r.is_ok());
         if a.json {
-            println!("{}", serde_json::to_string_pretty(&v)?);
+            crate::out::json_pretty(&v)?;
         }
         return r;
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        crate::out::json_pretty(&v)?;
     }
     Ok(())
 }

@@ -53,7 +53,7 @@ pub fn extract(log: &RunLog, dir: &Path, json: bool, force: bool) -> anyhow::Res
             .map(|(n, f)| (n.to_string(), f.display().to_string().into()))
             .collect();
         let v = serde_json::json!({ "log": log.path().display().to_string(), "files": files, "rerun": rerun });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        crate::out::json_pretty(&v)?;
     } else {
         for (name, f) in &files {
             println!("{name:<13}{}", f.display());

@@ -58,7 +58,7 @@ pub fn run_report(args: ReportArgs) -> anyhow::Result<()> {
     }
     let summary = summary::summarize(&log)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        crate::out::json_pretty(&summary)?;
     } else {
         print_summary(&summary);
     }

@@ -21,7 +21,7 @@ pub enum ViewSwitch {
 pub struct UpArgs {
     /// Launch file. Default: launch/sim.toml if it exists here, else the built-in copy.
     pub launch_file: Option<PathBuf>,
-    /// Control law: smc-ht, pid, olc or smc-ht-dob (overrides the launch file).
+    /// Control law: smc-ht, pid, olc, smc-ht-dob; on a 6-DOF robot also smc-ht-6d, pid-6d, olc-6d, smc-ht-dob-6d (overrides the launch file).
     #[arg(long)]
     pub law: Option<String>,
     /// Trajectory preset or waypoint file (overrides the launch file).

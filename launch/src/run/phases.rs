@@ -218,12 +218,19 @@ impl Run<'_, '_, '_> {
             Some(p) => format!("{p:?}").to_lowercase(),
             None => "-".into(),
         };
+        // In idle mode, between goes, the set holds: no path has a time to count.
+        let moving = matches!(self.phase, Some(PlanPhase::Running));
+        let path = if self.s.idle && !moving {
+            "idle, holding".to_string()
+        } else {
+            format!(
+                "{} {phase} {:6.1}/{:.1} s",
+                self.op.trajectory, self.t_traj_s, self.op.duration_s
+            )
+        };
         let line = format!(
-            "[{:6.1} s] {} {phase} {:6.1}/{:.1} s  ticks {ticks:>8}  {rate:7.0} Hz  deadline misses {misses}{fault}",
+            "[{:6.1} s] {path}  ticks {ticks:>8}  {rate:7.0} Hz  deadline misses {misses}{fault}",
             a.sent.elapsed().as_secs_f64(),
-            self.op.trajectory,
-            self.t_traj_s,
-            self.op.duration_s
         );
         if self.tty {
             eprint!("\r{line}");

@@ -66,7 +66,7 @@ pub fn finish(
                 "armed": false,
                 "failures": failures,
             });
-            println!("{}", serde_json::to_string_pretty(&v)?);
+            crate::out::json_pretty(&v)?;
         } else {
             eprintln!("taut up: {msg}");
         }
@@ -99,7 +99,7 @@ fn print_summary(a: &UpArgs, plan: &Plan, run: &Run, end: &End, failures: &[Stri
     };
     if a.json {
         let v = summary_json(summary.as_ref(), plan, run, end, failures)?;
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        crate::out::json_pretty(&v)?;
         return Ok(());
     }
     if let Some(l) = &run.fault {

@@ -191,7 +191,7 @@ fn print_json(
             v["vs_pid_6d_pct"] = improvement(r, find(reports, "pid-6d"), false);
             v["vs_pid_6d_truth_pct"] = improvement(r, find(reports, "pid-6d"), true);
         }
-        println!("{}", serde_json::to_string(&v)?);
+        crate::out::json_line(&v)?;
     }
     Ok(())
 }

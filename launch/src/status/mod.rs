@@ -90,7 +90,9 @@ fn row(p: &Proc, h: Option<&Health>) -> serde_json::Value {
         "rate_hz": h.map(|h| h.rate_hz),
         "hop_p99_us": h.map(|h| h.hop_p99_us),
         "step_p99_us": h.map(|h| h.step_p99_us),
-        "ticks": h.map(|h| h.ticks),
+        // The logger's beat counts the messages it wrote, not control ticks.
+        "ticks": h.filter(|_| p.role != "logger").map(|h| h.ticks),
+        "messages": h.filter(|_| p.role == "logger").map(|h| h.ticks),
         "deadline_misses": h.map(|h| h.deadline_misses),
         "late_commands": h.map(|h| h.late_commands),
         "rejected": h.map(|h| h.rejected),
@@ -169,7 +171,7 @@ pub fn run_status(a: StatusArgs) -> Result<()> {
     loop {
         let v = snapshot(&prefix, &mut w).map_err(|e| anyhow!("{e:#}"))?;
         if a.json {
-            println!("{}", serde_json::to_string(&v)?);
+            crate::out::json_line(&v)?;
         } else {
             if a.watch {
                 print!("\x1b[2J\x1b[H");

@@ -38,7 +38,7 @@ fn print(a: &StopArgs, prefix: &str, r: &LauncherResponse) -> Result<()> {
             "fault_tick": fault.map(|_| r.fault_tick),
             "answer": r.text(),
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        crate::out::json_pretty(&v)?;
     } else {
         println!("taut stop: prefix `{prefix}`: {}", r.text());
     }

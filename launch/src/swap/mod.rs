@@ -31,14 +31,15 @@ pub struct SwapArgs {
 
 #[derive(Debug, Subcommand)]
 pub enum SwapWhat {
-    /// Replace the active controller while the robot moves, without a missed tick or a
-    /// jump: start the new one in the free slot, shadow, switch at a tick, stop the old.
+    /// Replace the active controller while the robot moves, with no jump in the wrench:
+    /// start the new one in the free slot, shadow, switch at a tick, stop the old. On a
+    /// loaded machine a swap can cost a few held ticks (counted in the answer).
     Controller(SwapControllerArgs),
 }
 
 #[derive(Debug, Args)]
 pub struct SwapControllerArgs {
-    /// The new controller's law: smc-ht, pid, olc or smc-ht-dob.
+    /// The new controller's law: smc-ht, pid, olc, smc-ht-dob; on a 6-DOF robot also smc-ht-6d, pid-6d, olc-6d, smc-ht-dob-6d.
     #[arg(long)]
     pub law: String,
     /// Its gains: sim, exp or a file (checked here and by the launcher before anything
@@ -142,7 +143,7 @@ fn print(a: &SwapControllerArgs, prefix: &str, r: &LauncherResponse) -> Result<(
     v["prefix"] = serde_json::json!(prefix);
     v["status"] = serde_json::json!(status);
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        crate::out::json_pretty(&v)?;
         return Ok(());
     }
     let side = |s: &serde_json::Value| {

@@ -35,8 +35,10 @@ use verdict::{Seen, Verdict};
 const LOGGER_READY_S: f64 = 10.0;
 /// Each process has this long to exit after SIGTERM, s.
 const STOP_GRACE_S: f64 = 3.0;
-/// The live line's period.
+/// The live line's period on a terminal (rewritten in place).
 const LIVE_PERIOD: Duration = Duration::from_millis(200);
+/// The live line's period elsewhere (a pipe, a CI log): a plain line each time.
+const PLAIN_PERIOD: Duration = Duration::from_secs(10);
 /// How long `track sim` looks for the sim's announcement on the prefix, s.
 const SIM_LOOKUP_S: f64 = 2.0;
 /// Default lowest frame rate while frames arrive, Hz.
@@ -191,7 +193,7 @@ pub fn watch_link(plan: &Plan, live: bool) -> Result<Verdict> {
     let watched = watch(plan, live, &node, &mut sup, &stats, &stem);
     let end_ns = taut::timing::now_ns();
     let ended = sup.stop_all(Duration::from_secs_f64(STOP_GRACE_S));
-    if live {
+    if live && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         eprintln!();
     }
     let (seconds, mut last) = watched?;
@@ -254,6 +256,8 @@ fn watch(
     let end = t0 + Duration::from_secs_f64(plan.seconds);
     let mut last: Option<MocapStats> = None;
     let mut next_line = t0;
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let period = if tty { LIVE_PERIOD } else { PLAIN_PERIOD };
     while Instant::now() < end && !node.shutdown_requested() {
         if let Some(s) = stats.latest()? {
             last = Some(s);
@@ -265,15 +269,16 @@ fn watch(
             }
         }
         if live && Instant::now() >= next_line {
-            live_line(t0.elapsed().as_secs_f64(), last.as_ref());
-            next_line += LIVE_PERIOD;
+            live_line(t0.elapsed().as_secs_f64(), last.as_ref(), tty);
+            next_line += period;
         }
         std::thread::sleep(Duration::from_millis(20));
     }
     Ok((t0.elapsed().as_secs_f64(), last))
 }
 
-fn live_line(t: f64, s: Option<&MocapStats>) {
+/// The live line: rewritten in place with a carriage return on a terminal, else a line.
+fn live_line(t: f64, s: Option<&MocapStats>, tty: bool) {
     let mut err = std::io::stderr();
     let line = match s {
         None => format!("{t:5.1} s  waiting for mocap"),
@@ -294,6 +299,9 @@ fn live_line(t: f64, s: Option<&MocapStats>) {
             )
         }
     };
-    let _ = write!(err, "\r{line:<150}");
+    let _ = match tty {
+        true => write!(err, "\r{line:<150}"),
+        false => writeln!(err, "{line}"),
+    };
     let _ = err.flush();
 }

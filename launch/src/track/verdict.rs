@@ -319,7 +319,7 @@ pub fn verdict(seen: &Seen, limits: &Limits, log: &str) -> Verdict {
 /// The verdict as a table (stdout), or one JSON object.
 pub fn print_verdict(json: bool, v: &Verdict) -> anyhow::Result<()> {
     if json {
-        println!("{}", serde_json::to_string(v)?);
+        crate::out::json_line(&v)?;
         return Ok(());
     }
     let f = &v.figures;

@@ -176,7 +176,7 @@ pub fn run_workspace(a: WorkspaceArgs) -> Result<()> {
     };
     if a.json {
         let v = to_json(&robot, &a, &settings, &s, &rate, &home, results.as_deref());
-        println!("{}", serde_json::to_string(&v)?);
+        crate::out::json_line(&v)?;
     } else {
         print_table(&robot, &a, &settings, &s, &rate, &home, results.as_deref());
         for p in &plots {

@@ -5,16 +5,16 @@ use clap::ValueEnum;
 use taut_core::msg::Slot;
 use taut_domain::control::LawKind;
 
-/// Controller: one control law (smc-ht, pid, olc, smc-ht-dob) publishing wrench commands.
+/// Controller: one control law (one of `taut up --help`'s --law) publishing wrench commands.
 #[derive(Debug, Clone, PartialEq, clap::Parser)]
 #[command(
     name = "taut-controller",
-    about = "Controller: one control law (smc-ht, pid, olc, smc-ht-dob) publishing wrench commands."
+    about = "Controller: one control law (one of `taut up --help`'s --law) publishing wrench commands."
 )]
 pub struct ControllerArgs {
     #[command(flatten)]
     pub common: CommonArgs,
-    /// Control law: smc-ht | pid | olc | smc-ht-dob.
+    /// Control law: smc-ht, pid, olc, smc-ht-dob; on a 6-DOF robot also smc-ht-6d, pid-6d, olc-6d, smc-ht-dob-6d.
     #[arg(long, default_value = "smc-ht")]
     pub law: LawKind,
     /// Gains: sim | exp | a TOML file.
