@@ -75,7 +75,7 @@ fn refused(
         assert!(r.stderr.contains(w), "{tag}: stderr lacks `{w}`:\n{r}");
     }
     assert!(
-        r.stdout.trim().is_empty(),
+        r.printed_only_a_refusal(),
         "{tag}: printed more than the error:\n{r}"
     );
     let mut expected: Vec<String> = keep.iter().map(|k| k.to_string()).collect();
@@ -202,7 +202,7 @@ fn a_bad_log_path_is_refused_naming_it_and_nothing_is_left_behind() -> Result<()
         for w in want {
             assert!(r.stderr.contains(w), "{tag}: stderr lacks `{w}`:\n{r}");
         }
-        assert!(r.stdout.trim().is_empty(), "{tag}:\n{r}");
+        assert!(r.printed_only_a_refusal(), "{tag}:\n{r}");
         let mut k: Vec<String> = keep.iter().map(|x| x.to_string()).collect();
         k.sort();
         assert_eq!(files(&dir), k, "{tag}: files left behind");
@@ -291,7 +291,7 @@ fn bad_arguments_are_refused_naming_their_source() -> Result<(), String> {
         "{r}"
     );
     assert!(
-        !r.stderr.contains("TAUT_PREFIX") && r.stdout.is_empty(),
+        !r.stderr.contains("TAUT_PREFIX") && r.printed_only_a_refusal(),
         "{r}"
     );
     let bin = ensure_built()?.join("taut");
@@ -353,7 +353,7 @@ fn a_failed_start_prints_the_error_alone() -> Result<(), String> {
     ] {
         assert!(r.stderr.contains(w), "stderr lacks `{w}`:\n{r}");
     }
-    assert!(r.stdout.trim().is_empty(), "a summary was printed:\n{r}");
+    assert!(r.printed_only_a_refusal(), "a summary was printed:\n{r}");
     for w in ["RMSE", "ticks ", "latency"] {
         assert!(!r.stderr.contains(w), "summary words in stderr:\n{r}");
     }

@@ -28,7 +28,7 @@ fn refused(run: &TautRun, words: &[&str]) {
         assert!(run.stderr.contains(w), "`{w}` missing:\n{run}");
     }
     assert!(
-        run.stdout.trim().is_empty(),
+        run.printed_only_a_refusal(),
         "printed a summary anyway:\n{run}"
     );
 }

@@ -122,7 +122,7 @@ fn unstable_gains_are_refused_naming_file_key_and_reason_unless_overridden() -> 
     ] {
         assert!(run.stderr.contains(word), "`{word}` missing:\n{run}");
     }
-    assert!(run.stdout.trim().is_empty(), "printed a result:\n{run}");
+    assert!(run.printed_only_a_refusal(), "printed a result:\n{run}");
     // Run anyway, they saturate every tick: the run says so, latches what the process
     // set latches and exits non-zero (issue 7 §4).
     // On the equivalent-cable robot (one cable per drive): on the pairs robot a pair's

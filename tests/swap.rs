@@ -253,6 +253,28 @@ fn a_new_controller_that_exits_publishes_nan_or_starts_too_slowly_is_refused_and
                 "a non-executable binary was not refused:\n{not_exe}"
             ));
         }
+        // A text file marked executable: refused before anything starts, by name and
+        // reason (it used to start, then "exited (exit code 127)").
+        let text = live.dir.join("not-a-build");
+        std::fs::write(&text, "this is not a program\n").map_err(|e| e.to_string())?;
+        let exe = <std::fs::Permissions as std::os::unix::fs::PermissionsExt>::from_mode(0o755);
+        std::fs::set_permissions(&text, exe).map_err(|e| e.to_string())?;
+        let text_arg = text.display().to_string();
+        let r = swap(live, "pid", &["--binary", &text_arg])?;
+        let said = r.to_string();
+        if r.status.success() || !said.contains("not an ELF binary") || !said.contains(&text_arg) {
+            return Err(format!(
+                "a text file marked executable was not refused by name:\n{r}"
+            ));
+        }
+        // A real executable of this machine that prints and fails at once: `taut`
+        // itself, given a controller's arguments. The answer shows what it printed.
+        let wrong = taut_tests::bin_dir().join("taut").display().to_string();
+        let r = swap(live, "pid", &["--binary", &wrong])?;
+        if r.status.success() {
+            return Err(format!("the swap to a failing binary was done:\n{r}"));
+        }
+        answers.push(("wrong-binary", r.json()?));
         for fault in ["exit", "nan", "slow-start"] {
             let r = swap(live, "pid", &["--test-fault", fault])?;
             if r.status.success() {
@@ -279,6 +301,10 @@ fn a_new_controller_that_exits_publishes_nan_or_starts_too_slowly_is_refused_and
     end.succeeded()?;
     assert!(active_id.is_some());
     let reasons = [
+        (
+            "wrong-binary",
+            "its last output:\nerror: unexpected argument",
+        ),
         ("exit", "exited"),
         ("nan", "non-finite"),
         ("slow-start", "healthy ticks in a row"),

@@ -33,6 +33,17 @@ impl TautRun {
     }
 }
 
+impl TautRun {
+    /// Whether stdout holds nothing but a refusal: empty, or (with `--json`) the one
+    /// JSON value `{"ok": false, ...}`: no summary, no result.
+    pub fn printed_only_a_refusal(&self) -> bool {
+        let out = self.stdout.trim();
+        out.is_empty()
+            || serde_json::from_str::<serde_json::Value>(out)
+                .is_ok_and(|v| v["ok"] == false && v["error"].is_string())
+    }
+}
+
 impl std::fmt::Display for TautRun {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(

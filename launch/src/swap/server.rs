@@ -20,7 +20,7 @@ use super::answer::{self, Side};
 use super::machine::{Limits, Machine, Verdict, OVERLAP_S, SHADOW_TIMEOUT_S, SWITCH_TIMEOUT_S};
 use super::request::SwapRequest;
 use super::successor::{successor, Ctl};
-use crate::run::supervisor::{Event, Supervisor};
+use crate::run::supervisor::{failure, Event, Supervisor};
 use crate::run::Run;
 use anyhow::Result;
 use std::time::Duration;
@@ -198,7 +198,19 @@ impl Run<'_, '_, '_> {
             Event::Exited { name: n, ended, .. } | Event::Gone { name: n, ended, .. }
                 if n == name =>
             {
-                job.machine.new_process_ended(&ended.to_string())
+                // What the binary said last: a build that fails at once (a wrong
+                // binary, a bad argument) is told by its own words, not only its code.
+                let said = failure(&sup.procs[job.new.proc].log, 6);
+                let said = said.trim();
+                job.machine
+                    .new_process_ended(&ended.to_string())
+                    .map(|why| {
+                        if said.is_empty() {
+                            format!("{why}; it printed nothing")
+                        } else {
+                            format!("{why}; its last output:\n{said}")
+                        }
+                    })
             }
             _ => None,
         };
