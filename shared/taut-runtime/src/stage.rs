@@ -253,8 +253,13 @@ impl<O> Context<O> {
         self.shutdown = true;
     }
 
-    /// Sets the life-cycle state reported in the heartbeat.
+    /// Sets the life-cycle state reported in the heartbeat. A node's Fault always names
+    /// its kind: Fault with no fault latched latches [`FaultKind::StageError`], so the
+    /// launcher never reads a kindless Fault state.
     pub fn set_state(&mut self, s: NodeState) {
+        if s == NodeState::Fault && self.health.fault.is_none() {
+            self.latch_fault(FaultKind::StageError, 0.0);
+        }
         self.health.state = s;
     }
     /// Sets the controller slot reported in the heartbeat.
@@ -671,6 +676,21 @@ mod tests {
         fn deactivate(&mut self, _: &Order, cx: &mut Context<(u64, Slot)>) {
             self.inactive.push(cx.tick());
         }
+    }
+
+    /// Contract: a heartbeat's Fault state always carries a kind. A regression: a stage
+    /// that sets Fault without latching one, read by the launcher as "state Fault (its
+    /// heartbeat names no kind)".
+    #[test]
+    fn a_fault_state_without_a_latched_fault_latches_a_stage_error() -> Result<(), StageError> {
+        let mut h = Harness::new(Echo::default())?;
+        h.cx.latch_fault(FaultKind::LostTracking, 3.0);
+        h.cx.set_state(NodeState::Fault);
+        assert_eq!(h.cx.fault().map(|f| f.kind), Some(FaultKind::LostTracking));
+        h.cx.clear_fault();
+        h.cx.set_state(NodeState::Fault);
+        assert_eq!(h.cx.fault().map(|f| f.kind), Some(FaultKind::StageError));
+        Ok(())
     }
 
     #[test]
