@@ -37,35 +37,7 @@ fn corpus() -> Vec<Vec<u8>> {
         .collect()
 }
 
-/// Runs every VRPN decoder over `b` as a TCP stream (cookie first) and as a datagram.
-fn vrpn_all(b: &[u8]) -> usize {
-    let mut seen = 0;
-    let _ = codec::check_cookie(b);
-    let _ = codec::decode_udp_request(b);
-    for start in [0, codec::COOKIE_LEN.min(b.len())] {
-        let mut consumed = 0;
-        for m in codec::messages(&b[start..]) {
-            let Ok(m) = m else { break };
-            consumed += codec::HEADER_LEN + codec::padded(m.body.len());
-            assert!(consumed <= b.len() - start, "never reads past the end");
-            let _ = codec::decode_description(m.body);
-            let _ = codec::decode_udp_description(m.header.sender, m.body);
-            let _ = PosQuat::decode(m.body);
-            let _ = codec::check_time(m.header.time);
-            seen += 1;
-        }
-    }
-    seen
-}
-
-/// Runs every NatNet decoder over `b` in every version.
-fn natnet_all(b: &[u8]) {
-    let payload = nat::split_packet(b).map(|(_, p)| p).unwrap_or(b);
-    for v in [(3, 0), (3, 1), (4, 0), (4, 1), (4, 2)] {
-        let _ = nat::decode_frame(payload, Version::new(v.0, v.1));
-    }
-    let _ = nat::decode_server_info(payload);
-}
+use crate::camera::exercise::{natnet as natnet_all, vrpn as vrpn_all};
 
 /// A corpus entry with up to 16 byte replacements, an insertion and a cut.
 fn mutated() -> impl Strategy<Value = Vec<u8>> {

@@ -28,6 +28,7 @@
 //! sources (VRPN 07.38, the NatNet SDK samples); the first lab session must
 //! confirm them with `taut track`.
 
+pub mod exercise;
 pub mod ingest;
 pub mod io;
 pub mod natnet;

@@ -402,7 +402,7 @@ impl State {
                 };
                 let res = match g {
                     group::SUMUP_READ | group::SUMUP_READEX | group::SUMUP_READEX2 => {
-                        self.sum_read(g, o, wdata)
+                        self.sum_read(g, o, r as usize, wdata)
                     }
                     group::SUMUP_WRITE => self.sum_write(o, wdata),
                     group::SUMUP_READWRITE => self.sum_read_write(o, wdata),
@@ -418,7 +418,10 @@ impl State {
         }
     }
 
-    fn sum_read(&mut self, group: u32, n: u32, w: &[u8]) -> Result<Vec<u8>, u32> {
+    /// A sum-read of `n` sub-reads whose answer may hold at most `most` bytes: a
+    /// sub-read's length is padded into the answer only while it fits, so a request
+    /// naming 4 GB lengths is refused, never allocated.
+    fn sum_read(&mut self, group: u32, n: u32, most: usize, w: &[u8]) -> Result<Vec<u8>, u32> {
         self.stats.sum_reads += 1;
         let n = n as usize;
         if w.len() != n * 12 {
@@ -447,6 +450,9 @@ impl State {
                 len
             };
             let start = body.len();
+            if heads.len() + start + pad.max(data.len()) > most {
+                return Err(ERR_SIZE);
+            }
             body.extend_from_slice(&data);
             body.resize(start + pad, 0);
         }

@@ -121,3 +121,27 @@ fn a_loop_can_wait_for_a_clients_write_without_polling() {
     // With nothing written, it returns at its timeout.
     assert_eq!(s.wait_write(now, Duration::from_millis(10)), now);
 }
+
+/// Contract: a sum-read whose sub-reads name lengths larger than the answer may hold is
+/// refused with a size error at once. A regression (found by `taut-fuzz`): the server
+/// padded every failed sub-read to its named length, so one 60-byte request made it zero
+/// 4 GB and hold its state's lock for seconds, stalling the sim behind it.
+#[test]
+fn a_sum_read_naming_a_huge_length_is_refused_without_allocating_it() {
+    let s = server();
+    let c = client(&s);
+    let d = c.device(PLC);
+    let mut w = Vec::new();
+    for x in [index::RW_SYMVAL_BYHANDLE, 0x1234, 0xF000_0000u32] {
+        w.extend_from_slice(&x.to_le_bytes());
+    }
+    let mut out = [0u8; 64];
+    let t0 = std::time::Instant::now();
+    let r = d.write_read(index::SUMUP_READ, 1, &w, &mut out);
+    assert!(r.is_err(), "answered {r:?}");
+    assert!(
+        t0.elapsed() < Duration::from_secs(1),
+        "took {:?}",
+        t0.elapsed()
+    );
+}
