@@ -55,7 +55,10 @@ fn probe_reports_every_symbol_the_feedback_and_the_round_trip_and_writes_nothing
     assert_eq!(v["tension_n"][5], 10.5);
     assert_eq!(v["cable_length_m"][0], 1.0);
     assert_eq!(v["plc_heartbeat"], 1234);
-    assert_eq!(v["reads"], 1000);
+    // Every read answered; one over the 10 ms timeout (a stall of a loaded machine) is
+    // counted late, not in time.
+    let (reads, late) = (v["reads"].as_u64(), v["late"].as_u64());
+    assert_eq!(reads.zip(late).map(|(a, b)| a + b), Some(1000), "{r}");
     let p50 = v["rtt_us"]["p50"].as_f64().unwrap_or(-1.0);
     let p99 = v["rtt_us"]["p99"].as_f64().unwrap_or(-1.0);
     assert!(p50 > 0.0 && p99 >= p50, "{r}");

@@ -30,6 +30,7 @@ pub fn to_json(r: &ProbeReport) -> Value {
         "status": r.status,
         "plc_heartbeat": r.plc_heartbeat,
         "reads": r.reads,
+        "late": r.late,
         "rtt_us": r.rtt_us.map(|t| json!({"p50": t.p50, "p99": t.p99, "max": t.max})),
         "ok": r.ok(),
         "failure": r.failure,

@@ -64,7 +64,12 @@ impl Run<'_, '_, '_> {
         let deadline = Instant::now() + limit;
         loop {
             let stopped = matches!(self.phase, Some(PlanPhase::Stopped | PlanPhase::Finished));
-            if stopped && self.at_rest {
+            // In the ordered stop, the Stop must also have taken effect (its tick passed),
+            // so every node applies it before the Shutdown: a set whose path had finished
+            // was otherwise shut down before driveio disabled the drives in the Stop,
+            // while a sim serving the drives was already closing.
+            let applied = !self.stopping || self.clock.newest() >= self.stop_tick;
+            if stopped && self.at_rest && applied {
                 return Ok(());
             }
             let left = deadline.saturating_duration_since(Instant::now());

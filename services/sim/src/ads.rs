@@ -50,9 +50,11 @@ pub fn serve(
 pub fn report_enable(p: &SimPlc) {
     let e = p.enable_seen();
     let word = |b: bool| if b { "TRUE" } else { "FALSE" };
-    let fell = e
-        .fell_at_tick
-        .map_or("never".to_string(), |k| format!("at tick {k}"));
+    let fell = match (e.fell_at_tick, e.value, e.ever_true) {
+        (Some(k), ..) => format!("at tick {k}"),
+        (None, false, true) => "after the sim's last tick".to_string(),
+        (None, ..) => "never".to_string(),
+    };
     eprintln!(
         "sim: ADS enable at the end: {} ({} writes, TRUE at some point: {}, first fell to FALSE: {fell})",
         word(e.value),

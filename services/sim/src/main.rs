@@ -39,6 +39,10 @@ fn main() -> Result<()> {
     };
     let res = taut::exec::run(&node, a.common.clock(), &mut stage, ports);
     if let Some(p) = stage.ads() {
+        // Like a PLC, outlive driveio: its last `enable := FALSE` at exit still lands.
+        if !p.linger(std::time::Duration::from_millis(500)) {
+            eprintln!("sim: a drive client was still connected 0.5 s after the shutdown");
+        }
         ads::report_enable(p);
     }
     res?;

@@ -236,6 +236,12 @@ impl SimPlc {
         })
     }
 
+    /// Keeps serving, at most `max`, until taut's connections have closed (see
+    /// [`AdsServer::linger`]); whether they all did.
+    pub fn linger(&self, max: std::time::Duration) -> bool {
+        self.server.linger(max)
+    }
+
     /// The server itself (tests: stats, types).
     pub fn server(&self) -> &AdsServer {
         &self.server

@@ -332,9 +332,20 @@ impl Stage for DriveioStage {
         Ok(())
     }
 
+    /// At exit the drives go safe once more. When they were safe already (the Stop took
+    /// effect), a PLC that is gone by now (a sim serving the drives, shut down with the
+    /// set) is said, not latched: nothing was armed, and the run's record stays clean.
     fn stop(&mut self, cx: &mut Context<DriveOut>) {
+        let was_safe = self.limiter.state() == DriveState::Safe;
         self.limiter.disarm();
-        self.go_safe(cx);
+        self.command(cx);
+        match self.backend.disable() {
+            Ok(()) => {}
+            Err(e) if was_safe => {
+                eprintln!("driveio: at exit, with the drives already safe: {e}");
+            }
+            Err(e) => self.link_fault(e, cx),
+        }
     }
 }
 

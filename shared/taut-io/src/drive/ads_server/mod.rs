@@ -312,6 +312,32 @@ impl AdsServer {
     }
 }
 
+impl AdsServer {
+    /// Waits, at most `max`, until every client has closed its connection, and says
+    /// whether they all did: a PLC outlives the controller it serves, so a client's last
+    /// writes at its own exit (`enable := FALSE`) still land when the owner of this
+    /// server stops at the same moment (a sim shut down with the set).
+    pub fn linger(&self, max: Duration) -> bool {
+        let deadline = Instant::now() + max;
+        // Checked under the state lock, which the connection threads take before they
+        // notify a close: a close between the check and the wait is not missed.
+        let mut st = self.shared.lock();
+        loop {
+            if self.shared.conns().is_empty() {
+                return true;
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return false;
+            }
+            st = match self.shared.written.wait_timeout(st, left) {
+                Ok((g, _)) => g,
+                Err(p) => p.into_inner().0,
+            };
+        }
+    }
+}
+
 impl Drop for AdsServer {
     fn drop(&mut self) {
         self.shared.stop.store(true, Ordering::SeqCst);
@@ -360,6 +386,8 @@ fn accept_loop(listener: &TcpListener, sh: &Arc<Shared>) {
                 let _rt = taut_rt::control_helper();
                 serve_connection(stream, &sh);
                 sh.conns().retain(|(i, _)| *i != id);
+                let _st = sh.lock();
+                sh.written.notify_all();
             });
     }
 }

@@ -145,3 +145,35 @@ fn a_sum_read_naming_a_huge_length_is_refused_without_allocating_it() {
         t0.elapsed()
     );
 }
+
+/// Contract: the server outlives its clients when asked to: `linger` returns once the
+/// last client has closed, and says so, or says it did not at its bound. A regression:
+/// a sim shut down with the set closed the connection under driveio's last writes, so
+/// `enable := FALSE` never landed and a clean run ended with a drive-link fault.
+#[test]
+fn linger_waits_for_the_last_client_to_close_and_no_longer() {
+    let s = server();
+    assert!(s.linger(Duration::from_millis(1)), "no client: at once");
+    let c = std::net::TcpStream::connect(s.local_addr()).unwrap_or_else(|e| panic!("{e}"));
+    let t0 = std::time::Instant::now();
+    // Until the server has taken the connection in (linger(0) then says "not closed").
+    while s.linger(Duration::ZERO) && t0.elapsed() < Duration::from_secs(2) {
+        std::thread::yield_now();
+    }
+    assert!(
+        !s.linger(Duration::from_millis(30)),
+        "a client is connected"
+    );
+    let closer = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(20));
+        drop(c);
+    });
+    let t0 = std::time::Instant::now();
+    assert!(s.linger(Duration::from_secs(5)), "the client closed");
+    assert!(
+        t0.elapsed() < Duration::from_secs(2),
+        "took {:?}",
+        t0.elapsed()
+    );
+    let _ = closer.join();
+}

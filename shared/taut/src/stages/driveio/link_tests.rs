@@ -24,6 +24,8 @@ struct Log {
     fail_feedback: Option<BackendError>,
     /// The next recovery fails with this.
     fail_recover: Option<BackendError>,
+    /// The next disable fails with this.
+    fail_disable: Option<BackendError>,
     /// A fault is latched (every call but disable and recover is refused).
     latched: bool,
     /// The tensions the feedback reports.
@@ -65,8 +67,9 @@ impl DriveBackend for Fake {
         Ok(Some(f))
     }
     fn disable(&mut self) -> Result<(), BackendError> {
-        self.0.borrow_mut().calls.push("disable".into());
-        Ok(())
+        let mut l = self.0.borrow_mut();
+        l.calls.push("disable".into());
+        l.fail_disable.take().map_or(Ok(()), Err)
     }
     fn recover(&mut self) -> Result<(), BackendError> {
         let mut l = self.0.borrow_mut();
@@ -280,5 +283,32 @@ fn every_stop_path_disables_the_drives() -> Result<(), StageError> {
     h.step(setpoint(9), 9, 9 * MS)?;
     assert_eq!(calls(&log)[..2], ["command(Some(Fault))", "disable"]);
     assert_eq!(h.cx.fault().map(|f| f.kind), Some(FaultKind::Restarted));
+    Ok(())
+}
+
+/// Contract: at exit, a PLC that is already gone is a fault only if the drives were
+/// still armed; after the Stop made them safe it is said, not latched. A regression: a
+/// clean `taut up --drives ads:` run against the sim ended with "FAULT driveio ... the
+/// PLC closed the connection", because the sim closed its server on the Shutdown first.
+#[test]
+fn a_closed_plc_at_exit_is_a_fault_only_while_armed() -> Result<(), StageError> {
+    let closed = || BackendError::Closed {
+        call: LinkCall::SumWrite,
+        target: "ads:test".into(),
+    };
+    let (mut h, log) = stage()?;
+    h.command(Command::Arm, Slot::A, 1);
+    h.step(setpoint(1), 1, MS)?;
+    h.command(Command::Stop, Slot::A, 0);
+    h.step(setpoint(2), 2, 2 * MS)?;
+    log.borrow_mut().fail_disable = Some(closed());
+    h.stop();
+    assert_eq!(h.cx.fault(), None, "safe already: no fault");
+    let (mut h, log) = stage()?;
+    h.command(Command::Arm, Slot::A, 1);
+    h.step(setpoint(1), 1, MS)?;
+    log.borrow_mut().fail_disable = Some(closed());
+    h.stop();
+    assert_eq!(h.cx.fault().map(|f| f.kind), Some(FaultKind::DriveLink));
     Ok(())
 }
