@@ -120,6 +120,13 @@ pub struct RunDefaults {
     /// `taut up` exits non-zero ("rate 2003 Hz of 10000 asked"); below 99 % it warns.
     /// Not checked in lockstep (no rate is asked there). Default 0.95.
     pub min_on_time: f64,
+    /// The least capacity margin every sample of a path must keep, N (`{workspace_margin}`;
+    /// `taut up`, `taut go`): how far the worst vertex of the path's wrench plus the
+    /// default disturbance box of `taut workspace` (±2 N, ±0.1 N·m) stays from needing
+    /// a tension outside [f_min, f_max]. A path that leaves that region is refused
+    /// before it moves, naming the point, the time and the cable. −1000 ..= 1000;
+    /// default 0 (inside the region `taut workspace` calls feasible).
+    pub workspace_margin_n: f64,
 }
 
 impl Default for RunDefaults {
@@ -142,6 +149,7 @@ impl Default for RunDefaults {
                 .parse()
                 .unwrap_or(Sched(taut::realtime::Policy::Other)),
             min_on_time: 0.95,
+            workspace_margin_n: taut::trajectory::DEFAULT_WORKSPACE_MARGIN_N,
         }
     }
 }
@@ -274,6 +282,8 @@ impl Launch {
             "",
             "a share of the asked ticks",
         )?;
+        taut::trajectory::check_workspace_margin(file.run.workspace_margin_n)
+            .or_else(|why| c.fail("run.workspace_margin_n", why))?;
         if file.process.is_empty() {
             return c.fail("process", "the launch file lists no process");
         }

@@ -75,7 +75,14 @@ impl Run<'_, '_, '_> {
             .op
             .last_pose
             .map(|(p, q)| (p.into(), from_xyzw_or_identity(&q)));
-        plan_go(robot, arg, (rest, rest_q), pose, 1.0 / self.s.rate_hz)
+        plan_go(
+            robot,
+            arg,
+            (rest, rest_q),
+            pose,
+            1.0 / self.s.rate_hz,
+            &self.s.workspace,
+        )
     }
 
     /// Publishes a goal for the next command tick; returns the tick.

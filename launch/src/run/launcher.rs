@@ -22,6 +22,8 @@ use taut::timing::now_ns;
 #[derive(Debug, Clone)]
 pub struct RunSettings {
     pub rate_hz: f64,
+    /// The pre-check's workspace condition (`run.workspace_margin_n`), for `taut go`.
+    pub workspace: taut::trajectory::CheckSettings,
     /// `run.min_on_time`: the least share of ticks on time (see [`RateHeld`]).
     pub min_on_time: f64,
     pub lockstep: bool,

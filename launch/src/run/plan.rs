@@ -15,7 +15,7 @@ use taut::control::{Gains, LawKind, LoopSpec, VelocitySource};
 use taut::plant::World;
 use taut::robot::Robot;
 use taut::timing;
-use taut::trajectory::{check_feasible, Trajectory};
+use taut::trajectory::{check_feasible_with, CheckSettings, Trajectory};
 
 /// Everything resolved and checked before a single process starts.
 pub struct Plan {
@@ -209,7 +209,7 @@ fn check_gains(robot: &Robot, c: &Choices) -> Result<()> {
 }
 
 /// The whole path's feasibility, within [`timing::STARTUP_CHECK_S`]; its duration.
-fn check_path(robot: &Robot, trajectory: &str, rate_hz: f64) -> Result<f64> {
+fn check_path(robot: &Robot, trajectory: &str, rate_hz: f64, ws: CheckSettings) -> Result<f64> {
     let traj = Trajectory::from_arg(trajectory, robot)?;
     let duration_s = traj.duration_s();
     let dt = 1.0 / rate_hz.min(100.0);
@@ -217,7 +217,7 @@ fn check_path(robot: &Robot, trajectory: &str, rate_hz: f64) -> Result<f64> {
     preflight::within(
         "the trajectory's feasibility check",
         secs(timing::STARTUP_CHECK_S),
-        move || check_feasible(&robot, &traj, dt).map_err(|e| anyhow!(e)),
+        move || check_feasible_with(&robot, &traj, dt, &ws).map_err(|e| anyhow!(e)),
     )?
     .context("refusing to start")?;
     Ok(duration_s)
@@ -232,7 +232,9 @@ pub fn plan(a: &UpArgs) -> Result<Plan> {
     let robot = load_robot(&c.robot)?;
     check_sim_robot(a, &launch, &robot)?;
     check_gains(&robot, &c)?;
-    let traj_duration_s = check_path(&robot, &c.trajectory, c.rate_hz)?;
+    let ws = CheckSettings::with_margin(launch.file.run.workspace_margin_n)
+        .map_err(|why| anyhow!("run.workspace_margin_n: {why}"))?;
+    let traj_duration_s = check_path(&robot, &c.trajectory, c.rate_hz, ws)?;
     let log = match &a.log {
         Some(p) => p.clone(),
         None => PathBuf::from("logs").join(format!("{}.mcap", preflight::utc_stamp())),
@@ -251,6 +253,7 @@ pub fn plan(a: &UpArgs) -> Result<Plan> {
         log: log.display().to_string(),
         lockstep: a.lockstep || launch.file.run.lockstep,
         drives: c.drives,
+        workspace_margin: format!("{}", launch.file.run.workspace_margin_n),
         attach,
     };
     let views = super::view::plan_views(a, &mut launch, &vars)?;
@@ -279,6 +282,8 @@ pub fn settings(a: &UpArgs, plan: &Plan) -> Result<RunSettings> {
     let n = file.process.len() as f64;
     Ok(RunSettings {
         rate_hz: plan.rate_hz,
+        workspace: CheckSettings::with_margin(file.run.workspace_margin_n)
+            .map_err(|why| anyhow!("run.workspace_margin_n: {why}"))?,
         min_on_time: match a.min_on_time {
             Some(s) if (0.0..=1.0).contains(&s) => s,
             Some(s) => anyhow::bail!(

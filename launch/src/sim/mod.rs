@@ -8,7 +8,7 @@ use taut::control::{Gains, LawKind, LoopSpec};
 use taut::plant::World;
 use taut::robot::Robot;
 use taut::simulate::{run, RunReport, RunSetup};
-use taut::trajectory::{check_feasible, Trajectory};
+use taut::trajectory::{check_feasible_with, CheckSettings, Trajectory};
 
 /// Run the closed loop (law, tension distribution, drive limits, simulated robot) in one
 /// process, faster than real time, and print the paper's Table I.
@@ -51,6 +51,12 @@ pub struct SimArgs {
     /// the gains file's `allow_unstable = true` does the same).
     #[arg(long)]
     pub allow_unstable_gains: bool,
+    /// The least capacity margin every sample of the path must keep, N, against the
+    /// default disturbance box of `taut workspace` (±2 N, ±0.1 N·m), as
+    /// `run.workspace_margin_n` of a launch file: a path that leaves that region is
+    /// refused, naming the point, the time and the cable. -1000 ..= 1000.
+    #[arg(long, default_value_t = taut::trajectory::DEFAULT_WORKSPACE_MARGIN_N, allow_hyphen_values = true)]
+    pub workspace_margin_n: f64,
     /// Run every law the robot can run and print them side by side, with their ranking.
     #[arg(long)]
     pub compare: bool,
@@ -86,7 +92,10 @@ pub fn run_sim(a: SimArgs) -> Result<()> {
     };
     taut::service::check_rate(rate).map_err(|why| anyhow::anyhow!("{source}: {why}"))?;
     let trajectory = Trajectory::from_arg(&a.trajectory, &robot)?;
-    check_feasible(&robot, &trajectory, 1.0 / rate.min(100.0)).context("refusing to run")?;
+    let ws = CheckSettings::with_margin(a.workspace_margin_n)
+        .map_err(|why| anyhow::anyhow!("--workspace-margin-n: {why}"))?;
+    check_feasible_with(&robot, &trajectory, 1.0 / rate.min(100.0), &ws)
+        .context("refusing to run")?;
     let setups = fit_all(&a, &robot, &gains, &world, rate, &trajectory)?;
     if !a.json {
         let mut shown: Vec<&String> = Vec::new();

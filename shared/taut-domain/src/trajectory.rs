@@ -39,7 +39,10 @@ pub mod legs;
 pub mod spiral;
 mod stop;
 
-pub use check::{check_feasible, Infeasible, CHECK_SAMPLES_PER_PIECE};
+pub use check::{
+    check_feasible, check_feasible_with, check_workspace_margin, CheckSettings, Infeasible,
+    CHECK_SAMPLES_PER_PIECE, DEFAULT_WORKSPACE_MARGIN_N, MAX_WORKSPACE_MARGIN_N,
+};
 pub use file::{WaypointFile, MAX_RATE_DEG_S, MIN_RATE_DEG_S};
 pub use legs::Legs;
 pub use spiral::{Spiral, Tilt};
@@ -371,5 +374,7 @@ struct Piece {
     approach: bool,
 }
 
+#[cfg(test)]
+mod check_tests;
 #[cfg(test)]
 mod tests;

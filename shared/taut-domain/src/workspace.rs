@@ -32,7 +32,7 @@ mod wrench_set;
 #[cfg(test)]
 mod ws_tests;
 
-pub use analysis::{moment_scale, Analyzer, Limit, PointResult, Settings, Witness};
+pub use analysis::{moment_scale, Analyzer, Binding, Limit, PointResult, Settings, Witness};
 pub use grid::{
     slice, sweep, Grid, MarginStats, Plane, Slice, Sweep, MAX_GRID_POINTS, MIN_GRID_MM,
 };

@@ -3,11 +3,20 @@
 //! after its end) is sampled at the control period but at most
 //! [`CHECK_SAMPLES_PER_PIECE`] times, plus the times where its speed profile changes,
 //! so its cost is bounded by the number of legs, never by a duration.
+//!
+//! At every sample the path must stay inside the region `taut workspace` calls
+//! feasible, with the same code ([`crate::workspace::Analyzer`]): the capacity margin of
+//! the path's own model wrench (weight and inertia) plus the disturbance box is at least
+//! [`CheckSettings::margin_n`] (`[run] workspace_margin_n`), no two cables come closer
+//! than the robot's clearance, and neither do a cable and the platform, nor the
+//! platform body and the frame. A refusal names the drive the worst disturbance leans
+//! on, and whether it would go slack or over its limit.
 
 use super::{Piece, StopRamp, Trajectory, STOP_DECEL_MPS2};
 use crate::kinematics::{cable_vector, model_wrench_6, PlatformPose};
 use crate::robot::{Robot, MIN_CABLE_LENGTH_M};
 use crate::tension::{TensionSettings, TensionSolver};
+use crate::workspace::{self, Analyzer, Limit, PointResult, WrenchSet};
 use nalgebra::Vector3;
 use taut_core::config::human_number;
 use taut_core::msg::TensionStatus;
@@ -15,6 +24,59 @@ use taut_core::msg::TensionStatus;
 /// Most evenly spaced samples the check takes of one piece (a leg, a spiral, the
 /// final stop): 1000 samples of a 2 m leg are 2 mm apart.
 pub const CHECK_SAMPLES_PER_PIECE: usize = 1000;
+
+/// The default least capacity margin along a path, N: 0, so every sample carries its
+/// own wrench plus the whole default box (±2 N, ±0.1 N·m), as `taut workspace` asks of a
+/// feasible point.
+pub const DEFAULT_WORKSPACE_MARGIN_N: f64 = 0.0;
+/// The bound on |`workspace_margin_n`|, N.
+pub const MAX_WORKSPACE_MARGIN_N: f64 = 1000.0;
+
+/// The workspace condition of the check (`[run] workspace_margin_n`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckSettings {
+    /// The least capacity margin every sample must keep, N: how far the worst vertex
+    /// of the path's wrench plus `wrench_set` stays from needing a tension outside
+    /// [f_min, f_max] (see `workspace::margin`). Negative lets a sample carry less than
+    /// the box (the plain tension check still holds: its own wrench must be realisable).
+    pub margin_n: f64,
+    /// The disturbance box (the default of `taut workspace`).
+    pub wrench_set: WrenchSet,
+}
+
+impl Default for CheckSettings {
+    fn default() -> Self {
+        Self {
+            margin_n: DEFAULT_WORKSPACE_MARGIN_N,
+            wrench_set: WrenchSet::default(),
+        }
+    }
+}
+
+impl CheckSettings {
+    /// The default box with a least margin of `margin_n`, checked
+    /// ([`check_workspace_margin`]).
+    pub fn with_margin(margin_n: f64) -> Result<Self, String> {
+        check_workspace_margin(margin_n)?;
+        Ok(Self {
+            margin_n,
+            ..Self::default()
+        })
+    }
+}
+
+/// A `workspace_margin_n` must be finite and within ±[`MAX_WORKSPACE_MARGIN_N`].
+pub fn check_workspace_margin(v: f64) -> Result<(), String> {
+    if v.is_finite() && v.abs() <= MAX_WORKSPACE_MARGIN_N {
+        Ok(())
+    } else {
+        Err(format!(
+            "must be a capacity margin in N from -{m} to {m}, got {}",
+            human_number(v),
+            m = human_number(MAX_WORKSPACE_MARGIN_N)
+        ))
+    }
+}
 
 /// Why a trajectory was refused before motion (FAULTS 13).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -52,8 +114,19 @@ pub(super) fn sample_times(t0: f64, t1: f64, dt: f64, marks: &[f64]) -> Vec<f64>
 /// feasible and its optimum needs no clamping): M ẍ_d + G for a 3-DOF robot (eq. 13 at
 /// R = I), and with the moment I_w α_d + ω_d × I_w ω_d at the pose q_d for a 6-DOF one
 /// (eq. 11), so a path that turns the platform out of its wrench-feasible region is
-/// refused too.
+/// refused too. Then the workspace condition of the default [`CheckSettings`] (see the
+/// module).
 pub fn check_feasible(robot: &Robot, traj: &Trajectory, dt_s: f64) -> Result<(), Infeasible> {
+    check_feasible_with(robot, traj, dt_s, &CheckSettings::default())
+}
+
+/// [`check_feasible`] with the workspace condition of `ws`.
+pub fn check_feasible_with(
+    robot: &Robot,
+    traj: &Trajectory,
+    dt_s: f64,
+    ws: &CheckSettings,
+) -> Result<(), Infeasible> {
     let fail = |t: f64, p: &Vector3<f64>, approach: bool, reason: String| Infeasible {
         name: traj.name().to_string(),
         t_s: t,
@@ -62,6 +135,13 @@ pub fn check_feasible(robot: &Robot, traj: &Trajectory, dt_s: f64) -> Result<(),
         reason,
     };
     let rows = robot.control_dof;
+    let mut analyzer = Analyzer::new(
+        robot,
+        workspace::Settings {
+            wrench_set: ws.wrench_set,
+            ..workspace::Settings::default()
+        },
+    );
     let mut solver =
         TensionSolver::for_rows(robot.n_drives(), rows, TensionSettings::from_robot(robot))
             .map_err(|e| fail(0.0, &robot.home_m, false, format!("tension settings: {e}")))?;
@@ -177,9 +257,87 @@ pub fn check_feasible(robot: &Robot, traj: &Trajectory, dt_s: f64) -> Result<(),
                     f
                 )));
             }
+            if !analyzer.classify_wrench(&pose, &w, ws.margin_n).feasible {
+                let res = analyzer.evaluate_wrench(&pose, &w, ws.margin_n);
+                return Err(fail(workspace_reason(&analyzer, &res, ws)));
+            }
         }
     }
     Ok(())
+}
+
+/// Why a sample lies outside the workspace: the limit it fails and by how much.
+fn workspace_reason(a: &Analyzer, res: &PointResult, ws: &CheckSettings) -> String {
+    let r = a.robot();
+    let n = |v: f64| human_number(round2(v));
+    let clear = n(r.clearance_m * 1e3);
+    let c = &res.clearances;
+    match res.limit {
+        Limit::Frame => format!(
+            "the platform body comes within {} mm of the frame (clearance_mm = {clear})",
+            n(c.frame_m * 1e3)
+        ),
+        Limit::CableCable => format!(
+            "cables `{}` and `{}` come within {} mm of each other (clearance_mm = {clear})",
+            r.cable_names[c.cable_pair.0],
+            r.cable_names[c.cable_pair.1],
+            n(c.cable_cable_m * 1e3)
+        ),
+        Limit::CableBody => format!(
+            "cable `{}` comes within {} mm of the platform (clearance_mm = {clear})",
+            r.cable_names[c.body_cable],
+            n(c.cable_body_m * 1e3)
+        ),
+        Limit::Wrench | Limit::None => {
+            let h = &ws.wrench_set.half;
+            let moment = if r.control_dof == 6 {
+                format!(", ±({}, {}, {}) N·m", n(h[3]), n(h[4]), n(h[5]))
+            } else {
+                String::new()
+            };
+            let who = match a.binding_drive(res) {
+                Some(b) => {
+                    let (what, bound, limit) = if b.slack {
+                        ("goes slack", "f_min", r.f_min_n)
+                    } else {
+                        ("goes over its limit", "f_max", r.f_max_n)
+                    };
+                    let past = if b.slack {
+                        b.tension_n < limit
+                    } else {
+                        b.tension_n > limit
+                    };
+                    let side = match (past, b.slack) {
+                        (true, true) => "below".to_string(),
+                        (true, false) => "above".to_string(),
+                        (false, _) => format!("within {} N of", n((b.tension_n - limit).abs())),
+                    };
+                    let kind = if r.drive_cables[b.drive].len() > 1 {
+                        "drive"
+                    } else {
+                        "cable"
+                    };
+                    format!(
+                        ": {kind} `{}` {what} (the worst disturbance asks {} N of it, {side} \
+                         {bound} = {} N)",
+                        r.drive_name(b.drive),
+                        n(b.tension_n),
+                        n(limit)
+                    )
+                }
+                None => String::new(),
+            };
+            format!(
+                "outside the workspace: the capacity margin of the path's wrench plus a \
+                 ±({}, {}, {}) N{moment} box is {} N, below workspace_margin_n = {} N{who}",
+                n(h[0]),
+                n(h[1]),
+                n(h[2]),
+                n(res.margin_n),
+                n(ws.margin_n)
+            )
+        }
+    }
 }
 
 /// Two decimals, for a message (large values as they are).

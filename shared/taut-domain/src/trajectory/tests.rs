@@ -525,8 +525,8 @@ fn waypoint_orientations_are_degrees_or_unit_quaternions_one_per_waypoint() {
 }
 
 /// Contract: the pre-check covers the 6-D case: `spiral-6d` is feasible on lab-8c6d
-/// (the moment included), a tilt its cables cannot hold is refused with the moment in
-/// the reason, and a rotating path on a 3-DOF robot is refused saying why. A
+/// (the moment included), a tilt its cables cannot hold (an 80° roll) is refused as
+/// outside the wrench-feasible region, with the moment in the reason, and a rotating path on a 3-DOF robot is refused saying why. A
 /// regression: a check that solves the force rows only.
 #[test]
 fn the_check_refuses_a_pose_outside_the_6d_wrench_feasible_region() {
@@ -535,13 +535,15 @@ fn the_check_refuses_a_pose_outside_the_6d_wrench_feasible_region() {
     assert_eq!(check_feasible(&r, &tr, 0.01), Ok(()));
     let f = waypoint_file(
         "tilt",
-        "waypoints_mm = [[0,0,0],[0,0,0]]\norientations_deg = [[0,0,0],[0,80,0]]\n",
+        "waypoints_mm = [[0,0,0],[0,0,0]]\norientations_deg = [[0,0,0],[80,0,0]]\n",
     );
     let tr = Trajectory::load(&f, &r).unwrap_or_else(|e| panic!("{e}"));
     let e = check_feasible(&r, &tr, 0.01)
         .err()
-        .unwrap_or_else(|| panic!("an 80° pitch accepted"));
-    assert!(e.reason.contains("N·m"), "{e}");
+        .unwrap_or_else(|| panic!("an 80° roll accepted"));
+    let wrench =
+        e.reason.contains("outside the workspace") || e.reason.contains("no drive tensions");
+    assert!(wrench && e.reason.contains("N·m"), "{e}");
     let pairs = robot();
     let tr = Trajectory::preset("spiral-6d", &pairs).unwrap_or_else(|e| panic!("{e}"));
     let e = check_feasible(&pairs, &tr, 0.01)

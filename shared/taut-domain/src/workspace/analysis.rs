@@ -72,6 +72,19 @@ pub struct Witness {
     pub active_set: bool,
 }
 
+/// The drive a failing pose leans on most: in the tensions nearest the middle of
+/// [f_min, f_max] that give the worst vertex exactly (the least-norm solution about the
+/// middle), the one farthest past, or nearest to, a bound.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Binding {
+    /// The drive's index.
+    pub drive: usize,
+    /// Its tension in that solution, N.
+    pub tension_n: f64,
+    /// It is at the low end (slack) rather than the high end (over its limit).
+    pub slack: bool,
+}
+
 /// How `taut workspace` looks at every pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
@@ -178,7 +191,32 @@ impl<'r> Analyzer<'r> {
     /// The verdict at `pose` (3-DOF: the structure matrix at R = I, as the laws use it;
     /// the clearances at the pose's own rotation), every figure computed.
     pub fn evaluate(&mut self, pose: &PlatformPose) -> PointResult {
-        self.judge(pose, true)
+        let g = self.gravity;
+        self.judge(pose, &g, 0.0, true)
+    }
+
+    /// The verdict at `pose` for the required wrench `g` (the weight plus the path's
+    /// inertia: what the trajectory pre-check asks) plus the box, wanting a margin of
+    /// at least `need_n`: the checks stop at the first that fails, as
+    /// [`Self::classify`]; a pose that fails has its exact margin only after
+    /// [`Self::evaluate_wrench`].
+    pub fn classify_wrench(
+        &mut self,
+        pose: &PlatformPose,
+        g: &[f64; 6],
+        need_n: f64,
+    ) -> PointResult {
+        self.judge(pose, g, need_n, false)
+    }
+
+    /// [`Self::classify_wrench`] with every figure computed.
+    pub fn evaluate_wrench(
+        &mut self,
+        pose: &PlatformPose,
+        g: &[f64; 6],
+        need_n: f64,
+    ) -> PointResult {
+        self.judge(pose, g, need_n, true)
     }
 
     /// The verdict at `pose` as a sweep needs it: the checks stop at the first that
@@ -186,10 +224,11 @@ impl<'r> Analyzer<'r> {
     /// `margin_n` is only some negative value (NaN when the frame ruled it out first)
     /// and its clearances may be +∞. A feasible point's figures are exact.
     pub fn classify(&mut self, pose: &PlatformPose) -> PointResult {
-        self.judge(pose, false)
+        let g = self.gravity;
+        self.judge(pose, &g, 0.0, false)
     }
 
-    fn judge(&mut self, pose: &PlatformPose, full: bool) -> PointResult {
+    fn judge(&mut self, pose: &PlatformPose, g: &[f64; 6], need_n: f64, full: bool) -> PointResult {
         let r = self.robot;
         let c = r.clearance_m;
         let frame_m = self.geometry.frame_clearance(r, pose);
@@ -222,10 +261,10 @@ impl<'r> Analyzer<'r> {
         for d in 0..r.n_drives() {
             self.cols[d] = drive_column(r, &model, d);
         }
-        let stop = if full { f64::NEG_INFINITY } else { 0.0 };
-        out.margin = self.margin.evaluate(&self.cols, &self.gravity, stop);
+        let stop = if full { f64::NEG_INFINITY } else { need_n };
+        out.margin = self.margin.evaluate(&self.cols, g, stop);
         out.margin_n = out.margin.margin_n;
-        let wrench_ok = out.margin_n >= 0.0;
+        let wrench_ok = out.margin_n >= need_n;
         if !frame_ok {
             out.limit = Limit::Frame;
         } else if !wrench_ok {
@@ -249,6 +288,27 @@ impl<'r> Analyzer<'r> {
         };
         out.feasible = out.limit == Limit::None;
         out
+    }
+
+    /// The drive the worst vertex of `r` (the last pose judged) leans on (see
+    /// [`Binding`]); `None` when the drive columns span too few directions.
+    pub fn binding_drive(&self, r: &PointResult) -> Option<Binding> {
+        let (d, n) = (self.rows, self.robot.n_drives());
+        let j = nalgebra::DMatrix::from_fn(d, n, |k, i| self.cols[i][k]);
+        let f_c = 0.5 * (self.robot.f_min_n + self.robot.f_max_n);
+        let v = nalgebra::DVector::from_fn(d, |k, _| r.margin.worst_vertex[k]);
+        let mid = nalgebra::DVector::from_element(n, f_c);
+        let rhs = v - &j * &mid;
+        let y = (&j * j.transpose()).lu().solve(&rhs)?;
+        let f = mid + j.transpose() * y;
+        let (lo, hi) = (self.robot.f_min_n, self.robot.f_max_n);
+        let past = |x: f64| (lo - x).max(x - hi);
+        let drive = (0..n).max_by(|&a, &b| past(f[a]).total_cmp(&past(f[b])))?;
+        f[drive].is_finite().then_some(Binding {
+            drive,
+            tension_n: f[drive],
+            slack: f[drive] < f_c,
+        })
     }
 
     /// The evidence behind a wrench-feasible verdict: for every vertex of weight +

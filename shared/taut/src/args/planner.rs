@@ -14,6 +14,11 @@ pub struct PlannerArgs {
     /// Trajectory preset name or TOML file.
     #[arg(long, default_value = "spiral-sim")]
     pub trajectory: String,
+    /// The least capacity margin every sample of the path (and of a `taut go`) must
+    /// keep, N, against the default disturbance box of `taut workspace` (the launch
+    /// file's `run.workspace_margin_n`).
+    #[arg(long, default_value_t = taut_domain::trajectory::DEFAULT_WORKSPACE_MARGIN_N, allow_hyphen_values = true)]
+    pub workspace_margin_n: f64,
 }
 
 impl ServiceArgs for PlannerArgs {
@@ -23,6 +28,7 @@ impl ServiceArgs for PlannerArgs {
         Line::new()
             .common(&self.common)
             .value("--trajectory", &self.trajectory)
+            .value("--workspace-margin-n", self.workspace_margin_n)
             .done()
     }
 }
@@ -39,6 +45,7 @@ mod tests {
         a.common = full_common();
         a.trajectory = "-odd name.toml".into();
         a.common.rate = 40.0;
+        a.workspace_margin_n = -2.5;
         assert_round_trip(&a);
         assert_writes_every_flag(&a);
     }

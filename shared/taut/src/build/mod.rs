@@ -17,7 +17,7 @@ use crate::stages::graph;
 use crate::stages::planner::PlannerStage;
 use crate::stages::tension::TensionStage;
 use anyhow::{Context, Result};
-use taut_domain::trajectory::{check_feasible, Trajectory};
+use taut_domain::trajectory::{check_feasible_with, CheckSettings, Trajectory};
 use taut_runtime::exec::Ports;
 use taut_runtime::stage::Stage;
 
@@ -35,10 +35,13 @@ pub fn planner(a: &PlannerArgs) -> Result<Built<PlannerStage>> {
     let robot = a.common.robot()?;
     let traj = Trajectory::from_arg(&a.trajectory, &robot).context("loading the trajectory")?;
     let dt_s = a.common.dt_s();
-    check_feasible(&robot, &traj, dt_s).context("refusing the trajectory before any motion")?;
+    let ws = CheckSettings::with_margin(a.workspace_margin_n)
+        .map_err(|why| anyhow::anyhow!("--workspace-margin-n: {why}"))?;
+    check_feasible_with(&robot, &traj, dt_s, &ws)
+        .context("refusing the trajectory before any motion")?;
     Ok(Built {
         name: "planner".into(),
-        stage: PlannerStage::new(traj, robot, dt_s),
+        stage: PlannerStage::new(traj, robot, dt_s).with_check(ws),
         ports: graph::planner(),
     })
 }

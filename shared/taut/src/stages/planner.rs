@@ -42,7 +42,8 @@ use taut_core::msg::{
 use taut_domain::robot::Robot;
 use taut_domain::so3::{from_xyzw_or_identity, to_xyzw};
 use taut_domain::trajectory::{
-    check_feasible, RefPoint, StopRamp, Trajectory, APPROACH_TOLERANCE_RAD, STOP_DECEL_MPS2,
+    check_feasible_with, CheckSettings, RefPoint, StopRamp, Trajectory, APPROACH_TOLERANCE_RAD,
+    STOP_DECEL_MPS2,
 };
 
 /// At rest at `p` with orientation `q`.
@@ -68,7 +69,8 @@ pub fn check_dt_s(dt_s: f64) -> f64 {
 /// The trajectory `taut go ARG` runs, checked: loaded (a preset or a waypoint file),
 /// planned from where the reference rests at `rest_m`, or from the last valid pose when
 /// the platform is more than [`REPLAN_TOLERANCE_M`] away (then with an approach), and
-/// feasible at the control period `dt_s`. The planner runs exactly this; the launcher
+/// feasible at the control period `dt_s` with the workspace condition `ws`
+/// (`run.workspace_margin_n`). The planner runs exactly this; the launcher
 /// answers `taut go` with it (same inputs, same code), so the answer's duration and
 /// approach are the planner's.
 ///
@@ -80,6 +82,7 @@ pub fn plan_go(
     rest: (Vector3<f64>, UnitQuaternion<f64>),
     last_pose: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     dt_s: f64,
+    ws: &CheckSettings,
 ) -> Result<Trajectory, String> {
     let (from, from_q) = match last_pose {
         Some((p, q)) if (p - rest.0).norm() > REPLAN_TOLERANCE_M => (p, plan_orientation(robot, q)),
@@ -88,7 +91,7 @@ pub fn plan_go(
     let t = Trajectory::from_arg(arg, robot)
         .map_err(|e| e.to_string())?
         .from_rest_at_pose(from, from_q);
-    check_feasible(robot, &t, check_dt_s(dt_s)).map_err(|e| e.to_string())?;
+    check_feasible_with(robot, &t, check_dt_s(dt_s), ws).map_err(|e| e.to_string())?;
     Ok(t)
 }
 
@@ -132,6 +135,8 @@ pub struct PlannerStage {
     traj: Trajectory,
     robot: Robot,
     dt_s: f64,
+    /// The workspace condition of every path it checks (`run.workspace_margin_n`).
+    check: CheckSettings,
     /// The last valid measured position, m.
     last_pose: Option<Vector3<f64>>,
     /// The orientation of `last_pose`.
@@ -160,6 +165,7 @@ impl PlannerStage {
             traj,
             robot,
             dt_s,
+            check: CheckSettings::default(),
             last_pose: None,
             last_q: UnitQuaternion::identity(),
             seen_pose: None,
@@ -171,6 +177,12 @@ impl PlannerStage {
             goals: Vec::new(),
             goal_epoch: 0,
         }
+    }
+
+    /// The workspace condition its checks use (default: [`CheckSettings::default`]).
+    pub fn with_check(mut self, check: CheckSettings) -> Self {
+        self.check = check;
+        self
     }
 
     /// The trajectory now planned.
@@ -264,7 +276,7 @@ impl PlannerStage {
             return;
         }
         let t = self.traj.clone().from_rest_at_pose(p, q);
-        match check_feasible(&self.robot, &t, self.dt_s) {
+        match check_feasible_with(&self.robot, &t, self.dt_s, &self.check) {
             Ok(()) => {
                 eprintln!(
                     "planner: the platform is {:.1} mm from the path's start at the Arm: \
@@ -327,7 +339,7 @@ impl PlannerStage {
         let at: Vector3<f64> = here.position_m.into();
         let at_q = from_xyzw_or_identity(&here.orientation_xyzw);
         let last = self.last_pose.map(|p| (p, self.last_q));
-        let planned = plan_go(&self.robot, arg, (at, at_q), last, self.dt_s);
+        let planned = plan_go(&self.robot, arg, (at, at_q), last, self.dt_s, &self.check);
         match planned {
             Ok(t) => {
                 eprintln!(

@@ -343,7 +343,15 @@ fn a_go_is_planned_from_a_sagged_platform_with_its_approach_for_the_answer_too(
     let near = rest - Vector3::new(0.0, 0.0, 0.001);
     let at = |p: Option<Vector3<f64>>| {
         let pose = p.map(|p| (p, level));
-        plan_go(&robot, "spiral-exp", (rest, level), pose, 1e-3).map(|t| t.approach_s())
+        plan_go(
+            &robot,
+            "spiral-exp",
+            (rest, level),
+            pose,
+            1e-3,
+            &Default::default(),
+        )
+        .map(|t| t.approach_s())
     };
     assert_eq!(at(None), Ok(0.0));
     assert_eq!(at(Some(near)), Ok(0.0));
@@ -355,6 +363,7 @@ fn a_go_is_planned_from_a_sagged_platform_with_its_approach_for_the_answer_too(
         (rest, level),
         Some((sagged, level)),
         1e-3,
+        &Default::default(),
     )
     .map_err(StageError::Failed)?;
     assert!(
