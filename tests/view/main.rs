@@ -8,6 +8,7 @@ mod bad;
 mod client;
 mod node_client;
 mod up;
+mod workspace;
 
 use client::{runtime, Client, Frame};
 use std::path::Path;

@@ -28,7 +28,8 @@ fn main() -> Result<()> {
     let settings = ServerSettings::at(a.bind, &name);
     let server = view::serve(&settings, a.control, node.prefix(), &calls);
     let wall = taut::view::server::wall_minus_monotonic_ns(taut::timing::now_ns());
-    let mut stage = ViewStage::new(view::model(&robot), a.rate, server, wall);
+    let mut stage = ViewStage::new(view::model(&robot), a.rate, server, wall)
+        .with_workspace(view::workspace(&robot));
     taut::exec::run(&node, view::clock(a.rate), &mut stage, view::ports())?;
     // A call's answer (a `stop`'s above all) reaches its client before the server goes.
     calls.settle(std::time::Duration::from_secs(2));

@@ -6,7 +6,7 @@
 //! file it needs), the status channels as JSON with a JSON Schema.
 
 use crate::status;
-use foxglove::schemas::{FrameTransform, SceneUpdate};
+use foxglove::schemas::{FrameTransform, PointCloud, SceneUpdate};
 use foxglove::Encode;
 use serde::Serialize;
 
@@ -25,6 +25,9 @@ pub enum Stream {
     Latency,
     /// `view/nodes`: each node's state (JSON).
     Nodes,
+    /// `workspace`: the feasible points coloured by margin (`foxglove.PointCloud`),
+    /// computed once ([`crate::scene::WorkspaceCloud`]).
+    Workspace,
 }
 
 /// What a channel is, as a server advertises it and a log records it.
@@ -42,13 +45,14 @@ pub struct ChannelSpec {
 
 impl Stream {
     /// Every channel, in the order they are advertised.
-    pub const ALL: [Stream; 6] = [
+    pub const ALL: [Stream; 7] = [
         Stream::Scene,
         Stream::Transform,
         Stream::Error,
         Stream::Tensions,
         Stream::Latency,
         Stream::Nodes,
+        Stream::Workspace,
     ];
 
     /// Its description.
@@ -72,6 +76,7 @@ impl Stream {
             Stream::Tensions => json("view/tensions", "taut.view.Tensions"),
             Stream::Latency => json("view/latency", "taut.view.Latency"),
             Stream::Nodes => json("view/nodes", "taut.view.Nodes"),
+            Stream::Workspace => proto("workspace", "foxglove.PointCloud"),
         }
     }
 
@@ -87,6 +92,7 @@ impl Stream {
             Stream::Tensions => json(status::tensions_schema()),
             Stream::Latency => json(status::latency_schema()),
             Stream::Nodes => json(status::nodes_schema()),
+            Stream::Workspace => proto(PointCloud::get_schema()),
         }
     }
 

@@ -14,6 +14,9 @@
 //! | `trail/measured`   | the measured path of the last [`ViewSettings::trail_s`] seconds |
 //! | `trail/reference`  | the reference's path over the same time                       |
 //!
+//! The workspace goes on a channel of its own, `workspace`, as a `foxglove.PointCloud`
+//! computed once ([`WorkspaceCloud`]).
+//!
 //! **Colours.** A cable is coloured by its *measured* tension T on a straight scale from
 //! blue at f_min to red at f_max: with u = (T − f_min) / (f_max − f_min) clamped to
 //! [0, 1], the colour is (r, g, b) = (u, 0, 1 − u) ([`tension_colour`]). A cable **near
@@ -42,6 +45,9 @@ use taut_domain::kinematics::{attachment_point, PlatformPose};
 use taut_domain::robot::Robot;
 
 pub use crate::trail::{Trail, TRAIL_POINTS};
+pub use cloud::{margin_colour, WorkspaceCloud, POINT_STRIDE, WORKSPACE_GRID_MM};
+
+mod cloud;
 
 /// The fixed frame every entity is drawn in.
 pub const WORLD_FRAME: &str = "world";

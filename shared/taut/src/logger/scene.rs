@@ -10,6 +10,10 @@
 //! a transform are built and written when [`SceneTap::period_ns`] of receive time has
 //! passed since the last ones, stamped with the wall-clock time the log gives that
 //! receive time.
+//!
+//! The workspace cloud (`workspace`, `foxglove.PointCloud`, the live view's
+//! [`WorkspaceCloud`] on its fixed grid) is computed once when the tap is made and
+//! written once, with the first scene.
 
 use std::any::Any;
 
@@ -19,6 +23,7 @@ use taut_log::logsink::Tap;
 use taut_log::mcaplog::{ChannelId, LogError, McapLog, RawSchema};
 use taut_view::channels::encode_proto;
 use taut_view::foxglove::Encode;
+use taut_view::scene::{WorkspaceCloud, WORKSPACE_GRID_MM};
 use taut_view::{Input, Stream, ViewModel, ViewSettings};
 
 /// The scene's default rate in the log, Hz: the live view's default rate.
@@ -38,6 +43,8 @@ pub struct SceneTap {
     /// Scenes written (the scene and transform messages' sequence).
     written: u32,
     buf: Vec<u8>,
+    /// The workspace channel and cloud, until written (`None` after, or without one).
+    workspace: Option<(ChannelId, WorkspaceCloud)>,
 }
 
 impl SceneTap {
@@ -49,7 +56,21 @@ impl SceneTap {
             Stream::Transform.spec().topic,
             &raw_schema(Stream::Transform),
         )?;
+        let workspace = match WorkspaceCloud::new(robot, WORKSPACE_GRID_MM) {
+            Ok(c) => {
+                let spec = Stream::Workspace.spec();
+                Some((
+                    log.raw_channel(spec.topic, &raw_schema(Stream::Workspace))?,
+                    c,
+                ))
+            }
+            Err(e) => {
+                eprintln!("logger: the log holds no workspace cloud: {e}");
+                None
+            }
+        };
         Ok(Self {
+            workspace,
             model: ViewModel::new(robot, ViewSettings::default()),
             scene,
             transform,
@@ -69,6 +90,11 @@ impl SceneTap {
     /// monotonic `t_ns`.
     fn write(&mut self, log: &mut McapLog, t_ns: u64) -> Result<(), LogError> {
         let stamp = log.wall_ns(t_ns);
+        if let Some((ch, cloud)) = self.workspace.take() {
+            self.buf.clear();
+            encode(&cloud.at(stamp), &mut self.buf, log, Stream::Workspace)?;
+            log.write_raw(ch, &self.buf, t_ns, 0)?;
+        }
         self.buf.clear();
         encode(&self.model.scene(stamp), &mut self.buf, log, Stream::Scene)?;
         log.write_raw(self.scene, &self.buf, t_ns, self.written)?;
@@ -153,7 +179,7 @@ mod tests {
 
     /// Contract: one scene (and one transform, once there is a pose) per period of
     /// receive time, the first at the first sample; after a stall of the writer, one
-    /// scene, never the missed ones in a burst. A regression: a scene per sample (the
+    /// scene, never the missed ones in a burst; the workspace cloud exactly once. A regression: a scene per sample (the
     /// log's size and the writer's CPU grow with the sample rate), or a burst of 60
     /// scenes at once after a 2 s stall.
     #[test]
@@ -190,7 +216,16 @@ mod tests {
         assert_eq!(read.messages.get("scene"), Some(&(30 + 3 + 1)));
         assert_eq!(read.messages.get("transform"), Some(&(30 + 3 + 1)));
         let schemas: Vec<&str> = read.foreign.iter().map(|c| c.schema.as_str()).collect();
-        assert_eq!(schemas, ["foxglove.SceneUpdate", "foxglove.FrameTransform"]);
+        assert_eq!(
+            schemas,
+            [
+                "foxglove.SceneUpdate",
+                "foxglove.FrameTransform",
+                "foxglove.PointCloud"
+            ]
+        );
+        // The workspace cloud once, with the first scene: never per scene.
+        assert_eq!(read.messages.get("workspace"), Some(&1));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

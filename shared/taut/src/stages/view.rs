@@ -24,6 +24,7 @@ use crate::topics;
 use std::sync::Arc;
 use taut_view::channels::{encode_json, encode_proto};
 use taut_view::control::{self, Forward, InFlight};
+use taut_view::scene::{WorkspaceCloud, WORKSPACE_GRID_MM};
 use taut_view::server::{LiveServer, ServerSettings};
 use taut_view::{FrameSink, Input, Stream, ViewModel, ViewSettings};
 
@@ -98,6 +99,38 @@ pub struct ViewStage<S: FrameSink> {
     wall_offset_ns: u64,
     buf: Vec<u8>,
     drawn: Drawn,
+    /// The workspace cloud, computed once ([`workspace`]); `None`: none.
+    workspace: Option<WorkspaceCloud>,
+    /// When the cloud was last sent (`None`: not since a client last subscribed).
+    workspace_sent_ns: Option<u64>,
+}
+
+/// The workspace cloud is sent again after this, ns, while a client subscribes: the
+/// SDK keeps no latched message, so a client that subscribes late has it within 1 s.
+pub const WORKSPACE_RESEND_NS: u64 = 1_000_000_000;
+
+/// The workspace cloud of `robot` on the fixed [`WORKSPACE_GRID_MM`] grid, computed
+/// now (once, at start; it says how long it took), or `None`, saying why.
+pub fn workspace(robot: &crate::robot::Robot) -> Option<WorkspaceCloud> {
+    let t0 = std::time::Instant::now();
+    match WorkspaceCloud::new(robot, WORKSPACE_GRID_MM) {
+        Ok(c) => {
+            eprintln!(
+                "view: workspace of {}: {} feasible of {} points on a {WORKSPACE_GRID_MM} mm \
+                 grid, margin up to {:.1} N ({:.0} ms)",
+                robot.name,
+                c.feasible,
+                c.judged,
+                c.max_margin_n,
+                t0.elapsed().as_secs_f64() * 1e3
+            );
+            Some(c)
+        }
+        Err(e) => {
+            eprintln!("view: no workspace cloud: {e}");
+            None
+        }
+    }
 }
 
 impl std::fmt::Display for Drawn {
@@ -122,7 +155,15 @@ impl<S: FrameSink> ViewStage<S> {
             wall_offset_ns,
             buf: Vec::with_capacity(16 * 1024),
             drawn: Drawn::default(),
+            workspace: None,
+            workspace_sent_ns: None,
         }
+    }
+
+    /// The view with the workspace cloud `cloud` on the `workspace` channel.
+    pub fn with_workspace(mut self, cloud: Option<WorkspaceCloud>) -> Self {
+        self.workspace = cloud;
+        self
     }
 
     /// What it drew so far.
@@ -142,6 +183,9 @@ impl<S: FrameSink> ViewStage<S> {
         let buf = &mut self.buf;
         for stream in Stream::ALL {
             if !self.sink.wants(stream) {
+                if stream == Stream::Workspace {
+                    self.workspace_sent_ns = None;
+                }
                 continue;
             }
             buf.clear();
@@ -158,12 +202,22 @@ impl<S: FrameSink> ViewStage<S> {
                 Stream::Tensions => encode_json(&m.tensions(), buf),
                 Stream::Latency => encode_json(&m.latency(), buf),
                 Stream::Nodes => encode_json(&m.nodes(now_ns), buf),
+                Stream::Workspace => match (&self.workspace, self.workspace_sent_ns) {
+                    (Some(c), None) => encode_proto(&c.at(stamp), buf),
+                    (Some(c), Some(t)) if now_ns >= t + WORKSPACE_RESEND_NS => {
+                        encode_proto(&c.at(stamp), buf)
+                    }
+                    _ => continue,
+                },
             };
             if let Err(e) = encoded {
                 eprintln!("view: {e}");
                 continue;
             }
             self.sink.publish(stream, buf, stamp);
+            if stream == Stream::Workspace {
+                self.workspace_sent_ns = Some(now_ns);
+            }
             self.drawn.messages += 1;
             if stream == Stream::Scene {
                 self.drawn.scenes += 1;
