@@ -159,6 +159,7 @@ fn camera(mocap: MocapArgs, stem: &Path, pf: &PreflightFile, robot: &Robot) -> R
         seconds: pf.camera_s,
         log: PathBuf::from(format!("{}.preflight-camera.mcap", stem.display())),
         limits: Limits::new(robot, pf.min_rate_hz, pf.max_dropout_ms)?,
+        robot: robot.clone(),
     };
     let v = crate::track::watch_link(&plan, false)
         .map_err(|e| anyhow!("preflight: the camera {given} could not be watched: {e:#}"))?;

@@ -60,6 +60,8 @@ pub struct Plan {
     pub seconds: f64,
     pub log: PathBuf,
     pub limits: Limits,
+    /// The robot the pose must be holdable by.
+    pub robot: Robot,
 }
 
 /// mocap's command line: the source, the silence rule always on (a real camera streams
@@ -119,6 +121,7 @@ pub fn check(a: &TrackArgs, resolve: impl FnOnce() -> Result<SourceSpec>) -> Res
         seconds: a.seconds,
         log,
         limits,
+        robot,
     })
 }
 

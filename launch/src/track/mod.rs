@@ -234,6 +234,7 @@ pub fn watch_link(plan: &Plan, live: bool) -> Result<Verdict> {
         frames: &frames,
         poses: &poses,
         sensor_chosen,
+        robot: Some(&plan.robot),
     };
     Ok(verdict::verdict(
         &seen,

@@ -56,6 +56,8 @@ pub struct Seen<'a> {
     pub poses: &'a [Pose],
     /// The source string chose a sensor (`?sensor=N`).
     pub sensor_chosen: bool,
+    /// The robot whose workspace the pose must lie in (none: the frame's box only).
+    pub robot: Option<&'a taut::robot::Robot>,
 }
 
 /// The final verdict, as `--json` prints it.
@@ -65,7 +67,8 @@ pub struct Verdict {
     /// No problem: the link is good to arm on.
     pub ok: bool,
     /// The first problem's kind (`refused`, `no_such_body`, ..., `several_sensors`,
-    /// `no_valid_pose`, `outside_frame`, `rate`, `dropout`); none when ok.
+    /// `no_valid_pose`, `outside_frame`, `tilted`, `not_holdable`, `rate`, `dropout`);
+    /// none when ok.
     pub problem: Option<String>,
     /// The first problem, in words, with what to do.
     pub reason: Option<String>,
@@ -251,6 +254,13 @@ pub fn verdict(seen: &Seen, limits: &Limits, log: &str) -> Verdict {
                 ),
             );
         }
+        if let Some((kind, why)) = seen
+            .robot
+            .filter(|_| outside(limits, seen.poses).is_none())
+            .and_then(|r| pose::problem(r, seen.poses))
+        {
+            no(kind, why);
+        }
         if recv.len() > 1 && rate_hz < limits.min_rate_hz {
             no(
                 "rate",
@@ -411,6 +421,8 @@ pub fn print_verdict(json: bool, v: &Verdict) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+mod pose;
 
 #[cfg(test)]
 mod tests;

@@ -67,6 +67,7 @@ fn judge(st: MocapStats, fr: &[CameraFrame], po: &[Pose], seconds: f64, chosen: 
         frames: fr,
         poses: po,
         sensor_chosen: chosen,
+        robot: None,
     };
     verdict(&seen, &limits(), "t.mcap")
 }
@@ -251,4 +252,62 @@ fn a_gap_in_the_middle_is_a_dropout_not_a_lower_rate() {
     assert!((v.rate_hz - 100.0).abs() < 1.0, "{}", v.rate_hz);
     assert!((v.streaming_s - 1.98).abs() < 0.02, "{}", v.streaming_s);
     assert_eq!(v.problem.as_deref(), Some("dropout"), "{v:?}");
+}
+
+fn judge_on(robot: &taut::robot::Robot, po: &[Pose], fr: &[CameraFrame]) -> Verdict {
+    let seen = Seen {
+        source: "vrpn:Platform@10.0.0.2",
+        seconds: 1.0,
+        end_ns: S + S,
+        stats: Some(stats(fr.len() as u64)),
+        frames: fr,
+        poses: po,
+        sensor_chosen: false,
+        robot: Some(robot),
+    };
+    verdict(&seen, &limits(), "t.mcap")
+}
+
+/// A regression: a stream really in metres read with `--units mm` put the platform
+/// (home at z = 0.45 m) at z = 0.45 mm, inside the frame's box, and `taut track` said
+/// ok. Now the pose must be one the robot can hold, and the answer names --units.
+#[test]
+fn a_pose_the_robot_cannot_hold_fails_pointing_at_units() {
+    let robot = taut::robot::Robot::lab_default().unwrap_or_else(|e| panic!("{e}"));
+    let fr = frames(200, 1.0);
+    let home = robot.home_m;
+    let v = judge_on(&robot, &poses_of(&fr, [home.x, home.y, home.z]), &fr);
+    assert!(v.ok, "home is holdable: {v:?}");
+    let shrunk = [home.x * 1e-3, home.y * 1e-3, home.z * 1e-3];
+    let v = judge_on(&robot, &poses_of(&fr, shrunk), &fr);
+    assert_eq!(v.problem.as_deref(), Some("not_holdable"), "{v:?}");
+    let why = v.reason.unwrap_or_default();
+    assert!(
+        why.contains("--units") && why.contains("workspace"),
+        "{why}"
+    );
+}
+
+/// A regression: the preflight and `taut track` checked the position only; a body
+/// streamed with its z axis sideways (a swapped axis) passed.
+#[test]
+fn a_platform_tilted_past_the_bound_fails_pointing_at_axes() {
+    let robot = taut::robot::Robot::lab_default().unwrap_or_else(|e| panic!("{e}"));
+    let fr = frames(200, 1.0);
+    let home = robot.home_m;
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let mut po = poses_of(&fr, [home.x, home.y, home.z]);
+    for p in &mut po {
+        p.orientation_xyzw = [h, 0.0, 0.0, h]; // 90° about x
+    }
+    let v = judge_on(&robot, &po, &fr);
+    assert_eq!(v.problem.as_deref(), Some("tilted"), "{v:?}");
+    assert!(v.reason.unwrap_or_default().contains("--axes"));
+    // A small tilt is a platform at rest.
+    let s = (5f64.to_radians() / 2.0).sin();
+    for p in &mut po {
+        p.orientation_xyzw = [s, 0.0, 0.0, (1.0 - s * s).sqrt()];
+    }
+    let v = judge_on(&robot, &po, &fr);
+    assert!(v.ok, "{v:?}");
 }
