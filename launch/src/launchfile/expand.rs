@@ -2,7 +2,7 @@
 //! docs of [`super`]).
 
 /// The placeholders a launch file may use.
-pub const PLACEHOLDERS: [&str; 15] = [
+pub const PLACEHOLDERS: [&str; 16] = [
     "{robot}",
     "{sim_robot}",
     "{mocap}",
@@ -14,6 +14,7 @@ pub const PLACEHOLDERS: [&str; 15] = [
     "{log}",
     "{lockstep}",
     "{drives}",
+    "{fk_divergence_fault_mm}",
     "{robot_attach}",
     "{gains_attach}",
     "{launch_attach}",
@@ -64,6 +65,8 @@ pub struct Vars {
     pub lockstep: bool,
     /// The drive spec (`sim` or `ads:...`).
     pub drives: String,
+    /// `run.fk_divergence_fault_mm`, mm.
+    pub fk_divergence_fault_mm: String,
     pub attach: Attachments,
 }
 
@@ -83,6 +86,7 @@ impl Vars {
             "{log}" => Some(self.log.clone()),
             "{lockstep}" => Some(if self.lockstep { "--lockstep" } else { "" }.to_string()),
             "{drives}" => Some(self.drives.clone()),
+            "{fk_divergence_fault_mm}" => Some(self.fk_divergence_fault_mm.clone()),
             "{robot_attach}" => att("robot", &self.attach.robot),
             "{gains_attach}" => att("gains", &self.attach.gains),
             "{launch_attach}" => att("launch", &self.attach.launch),

@@ -25,7 +25,8 @@
 //!
 //! **Placeholders** in `args`: `{robot}`, `{sim_robot}` (the simulator's physical robot,
 //! `taut up --sim-robot`; without it the same as `{robot}`), `{law}`, `{trajectory}`, `{gains}`, `{world}`,
-//! `{mocap}` (the camera source string), `{rate}`, `{log}`, `{drives}` (values); `{lockstep}` (→ `--lockstep` or dropped); and the run's files for
+//! `{mocap}` (the camera source string), `{rate}`, `{log}`, `{drives}`,
+//! `{fk_divergence_fault_mm}` (values); `{lockstep}` (→ `--lockstep` or dropped); and the run's files for
 //! the logger's MCAP attachments, `{robot_attach}`, `{gains_attach}`, `{launch_attach}`,
 //! `{trajectory_attach}`, each → `NAME=PATH` after an `--attach` argument, or
 //! `--attach=NAME=PATH` standing alone (`PATH` may be `builtin:lab-6c3d`, `builtin:sim`,
@@ -120,6 +121,11 @@ pub struct RunDefaults {
     /// `taut up` exits non-zero ("rate 2003 Hz of 10000 asked"); below 99 % it warns.
     /// Not checked in lockstep (no rate is asked there). Default 0.95.
     pub min_on_time: f64,
+    /// Divergence between the camera pose and the pose from the drives' cable lengths
+    /// (mocap's forward kinematics) that latches the `fk-divergence` fault while armed,
+    /// mm: 0 (never; the cross-check is still logged and shown) or 0.5 ..= 1000.
+    /// Reaches mocap through `{fk_divergence_fault_mm}` (its `--fk-fault-mm`). Default 5.
+    pub fk_divergence_fault_mm: f64,
 }
 
 impl Default for RunDefaults {
@@ -142,6 +148,7 @@ impl Default for RunDefaults {
                 .parse()
                 .unwrap_or(Sched(taut::realtime::Policy::Other)),
             min_on_time: 0.95,
+            fk_divergence_fault_mm: taut::stages::mocap::fk::DEFAULT_THRESHOLD_MM,
         }
     }
 }
@@ -164,6 +171,32 @@ fn at_most(c: &Checker, key: &str, v: f64, max: f64) -> Result<(), ConfigError> 
         format!(
             "must be at most {} s (every wait of `taut up` is bounded), got {}",
             taut::config::human_number(max),
+            taut::config::human_number(v)
+        ),
+    )
+}
+
+/// A threshold other than mocap's default must reach mocap: a launch file that sets
+/// `run.fk_divergence_fault_mm` while no mocap process has `{fk_divergence_fault_mm}` in
+/// its arguments would run with another threshold than it says.
+fn check_fk_reaches_mocap(c: &Checker, file: &LaunchFile) -> Result<(), ConfigError> {
+    let v = file.run.fk_divergence_fault_mm;
+    if v == taut::stages::mocap::fk::DEFAULT_THRESHOLD_MM {
+        return Ok(());
+    }
+    let reaches = file.process.iter().any(|p| {
+        p.role() == Some(Role::Mocap)
+            && p.args
+                .iter()
+                .any(|a| a.contains("{fk_divergence_fault_mm}"))
+    });
+    if reaches {
+        return Ok(());
+    }
+    c.fail(
+        "run.fk_divergence_fault_mm",
+        format!(
+            "is {} but no mocap process passes it on: add \"--fk-fault-mm\", \"{{fk_divergence_fault_mm}}\" to mocap's args",
             taut::config::human_number(v)
         ),
     )
@@ -274,9 +307,13 @@ impl Launch {
             "",
             "a share of the asked ticks",
         )?;
+        if let Err(why) = taut::stages::mocap::fk::check_fk_fault_mm(file.run.fk_divergence_fault_mm) {
+            return c.fail("run.fk_divergence_fault_mm", why);
+        }
         if file.process.is_empty() {
             return c.fail("process", "the launch file lists no process");
         }
+        check_fk_reaches_mocap(&c, &file)?;
         if let Some(p) = &file.preflight {
             p.check(&name)?;
         }

@@ -127,6 +127,7 @@ fn vars() -> Vars {
         log: "x.mcap".into(),
         lockstep: false,
         drives: "sim".into(),
+        fk_divergence_fault_mm: "5".into(),
         attach: Attachments {
             robot: Some("builtin:lab-6c3d".into()),
             gains: Some("builtin:sim".into()),

@@ -187,16 +187,18 @@ fn results(log: &RunLog, fault_tick: Option<u64>) -> Results {
         Truth,
         Setpoint,
         Feedback,
+        Fk,
     }
-    let (r, p, t, s, f) = (
+    let (r, p, t, s, f, k) = (
         log.samples(&topics::REFERENCE),
         log.samples(&topics::POSE),
         log.samples(&topics::SIM_TRUTH),
         log.samples(&topics::TENSION),
         log.samples(&topics::DRIVE_FEEDBACK),
+        log.samples(&topics::MOCAP_FK),
     );
     let mut order: Vec<(u64, Of, usize)> =
-        Vec::with_capacity(r.len() + p.len() + t.len() + s.len() + f.len());
+        Vec::with_capacity(r.len() + p.len() + t.len() + s.len() + f.len() + k.len());
     let mut add = |of: Of, times: &mut dyn Iterator<Item = u64>| {
         order.extend(times.enumerate().map(|(i, at)| (at, of, i)));
     };
@@ -205,6 +207,7 @@ fn results(log: &RunLog, fault_tick: Option<u64>) -> Results {
     add(Of::Truth, &mut t.iter().map(|m| m.log_time_ns));
     add(Of::Setpoint, &mut s.iter().map(|m| m.log_time_ns));
     add(Of::Feedback, &mut f.iter().map(|m| m.log_time_ns));
+    add(Of::Fk, &mut k.iter().map(|m| m.log_time_ns));
     order.sort_by_key(|&(at, _, _)| at); // stable: a topic keeps its own order
     let mut b = ResultsBuilder::new().with_pairs(pairs_of(log));
     if let Some(k) = fault_tick {
@@ -217,6 +220,7 @@ fn results(log: &RunLog, fault_tick: Option<u64>) -> Results {
             Of::Truth => b.truth(&t[i].sample),
             Of::Setpoint => b.setpoint(&s[i].sample),
             Of::Feedback => b.feedback(&f[i].sample),
+            Of::Fk => b.fk_check(&k[i].sample),
         }
     }
     b.finish()

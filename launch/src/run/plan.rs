@@ -251,6 +251,7 @@ pub fn plan(a: &UpArgs) -> Result<Plan> {
         log: log.display().to_string(),
         lockstep: a.lockstep || launch.file.run.lockstep,
         drives: c.drives,
+        fk_divergence_fault_mm: format!("{}", launch.file.run.fk_divergence_fault_mm),
         attach,
     };
     let views = super::view::plan_views(a, &mut launch, &vars)?;

@@ -7,6 +7,8 @@ use taut::args::MocapArgs;
 use taut::camera::source::{OpenOptions, SourceSpec};
 use taut::mocap::ValidatorSettings;
 use taut::node::TautNode;
+use taut::fk::FkSettings;
+use taut::stages::mocap::fk::{check_fk_fault_mm, FkSetup};
 use taut::stages::mocap::{MocapSettings, Watch};
 use taut::timing::{CAMERA_SERVER_WAIT_S, CAMERA_STALE_NS, LOCKSTEP_STALE_NS};
 use taut::topics;
@@ -57,8 +59,10 @@ pub(crate) fn open_options(a: &MocapArgs) -> OpenOptions {
 
 /// The stage's settings from the flags, the source (`None`: the `camera` topic), and
 /// whether the camera comes on the topic.
-pub(crate) fn settings(args: &MocapArgs) -> Result<(MocapSettings, Option<SourceSpec>, bool)> {
-    let _robot = args.common.robot()?;
+pub(crate) fn settings(
+    args: &MocapArgs,
+) -> Result<(MocapSettings, FkSetup, Option<SourceSpec>, bool)> {
+    let robot = args.common.robot()?;
     let validator = ValidatorSettings {
         v_max_mps: args.v_max,
         noise_margin_m: args.noise_margin,
@@ -88,5 +92,12 @@ pub(crate) fn settings(args: &MocapArgs) -> Result<(MocapSettings, Option<Source
             Watch::Armed
         },
     };
-    Ok((settings, parsed, topic_camera))
+    let fk = FkSetup {
+        robot,
+        settings: FkSettings::default(),
+        threshold_mm: check_fk_fault_mm(args.fk_fault_mm)
+            .map_err(|why| anyhow::anyhow!("--fk-fault-mm: {why}"))?,
+        stretch: args.fk_stretch,
+    };
+    Ok((settings, fk, parsed, topic_camera))
 }

@@ -22,7 +22,7 @@ use taut::stages::mocap::MocapStage;
 
 fn main() -> Result<()> {
     let args = MocapArgs::parse();
-    let (settings, parsed, topic_camera) = settings(&args)?;
+    let (settings, fk, parsed, topic_camera) = settings(&args)?;
 
     let node = NodeBuilder::new("mocap")
         .create()
@@ -37,7 +37,7 @@ fn main() -> Result<()> {
         Some(spec) => Some(open(&spec, open_options(&args)).context("--source")?),
     };
     let fd = source.as_ref().and_then(|s| s.fd());
-    let mut stage = MocapStage::new(settings, source);
+    let mut stage = MocapStage::new(settings, source).with_fk(fk);
     let mut ports = taut::stages::graph::mocap(topic_camera);
     if let Some(fd) = fd {
         // The source owns the fd and lives (in the stage) as long as the driver runs.

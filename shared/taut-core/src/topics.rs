@@ -17,7 +17,7 @@
 //!   [`Qos::subscriber_buffer`] only (newest-wins, a stale backlog is useless).
 
 use crate::msg::{
-    CameraFrame, CameraServer, DriveCommand, DriveFeedback, Health, LauncherRequest,
+    CameraFrame, CameraServer, DriveCommand, DriveFeedback, FkCheck, Health, LauncherRequest,
     LauncherResponse, MocapStats, PlannerGoal, Pose, Reference, Sample, SensorFrame, Slot,
     SystemCommand, TensionSetpoint, Truth, WrenchCommand,
 };
@@ -100,6 +100,10 @@ pub const CAMERA_SERVER: Topic<CameraServer> = Topic::new("sim/camera-server", S
 /// `mocap/stats`: mocap's source and validation counters, a few times a second (read by
 /// `taut track`). A stream.
 pub const MOCAP_STATS: Topic<MocapStats> = Topic::new("mocap/stats", STREAM);
+/// `mocap/fk`: mocap's forward kinematics from the drives' cable lengths, one per
+/// camera pose (the cross-check: the divergence from the camera) or per tick of the
+/// `encoders` source; logged, read by `taut status` and `taut report`. A stream.
+pub const MOCAP_FK: Topic<FkCheck> = Topic::new("mocap/fk", STREAM);
 /// `pose`: validated pose; wakes planner, controller and tension. A stream (only mocap writes).
 pub const POSE: Topic<Pose> = Topic::new("pose", STREAM);
 /// `reference`: x_d for the next tick. A command topic: a second planner is refused.
@@ -226,6 +230,7 @@ pub fn for_each_topic(v: &mut impl TopicVisitor) {
     v.visit(&CAMERA_SERVER);
     v.visit(&MOCAP_STATS);
     v.visit(&PLANNER_GOAL);
+    v.visit(&MOCAP_FK);
 }
 
 /// Names of every topic, in the order of [`for_each_topic`].
@@ -258,7 +263,7 @@ mod tests {
         }
         let mut c = Check(Vec::new());
         for_each_topic(&mut c);
-        assert_eq!(c.0.len(), 15);
+        assert_eq!(c.0.len(), 16);
     }
 
     #[test]

@@ -23,7 +23,7 @@
 
 use serde::Serialize;
 use taut_core::msg::{
-    all_finite, DriveFeedback, PlanPhase, Pose, Reference, TensionSetpoint, TensionStatus, Truth,
+    all_finite, DriveFeedback, FkCheck, PlanPhase, Pose, Reference, TensionSetpoint, TensionStatus, Truth,
     MAX_CABLES, MAX_PLANT_CABLES,
 };
 use taut_core::stats::{Histogram, Percentiles};
@@ -33,6 +33,8 @@ pub use rotation::Angles;
 use rotation::{unit_or_identity, AngleSums, PairSums};
 mod pending;
 use pending::Pending;
+pub mod fk;
+pub use fk::Divergence;
 
 /// Ticks a tick waits for the rest of its samples before it is settled: 10 s at 1 kHz.
 pub const WINDOW_TICKS: u64 = 10_000;
@@ -144,6 +146,9 @@ pub struct Results {
     pub setpoint_step_rms_n: Option<f64>,
     /// Setpoints the drive limiter clamped or rate-limited while running.
     pub drive_limited: u64,
+    /// Camera pose vs the pose from the drives' cable lengths (`mocap/fk`), over every
+    /// camera pose compared, mm.
+    pub fk_divergence_mm: Option<Divergence>,
     /// Time tension took to solve each setpoint while running (not a hold), µs: wall
     /// time, so it differs from run to run (not serialized: `taut report` has its own,
     /// exact, over the whole log).
@@ -210,6 +215,7 @@ pub struct ResultsBuilder {
     fault_tick: Option<u64>,
     sums: Sums,
     solve_us: Option<Histogram>,
+    fk: fk::FkSums,
 }
 
 fn widen(r: &mut Option<MinMax>, n: usize, t: &[f64; MAX_CABLES]) {
@@ -310,6 +316,11 @@ impl ResultsBuilder {
                 t.measured = Some((n, f.tension_n, f.clamped_total));
             }
         }
+    }
+
+    /// mocap's forward-kinematics cross-check.
+    pub fn fk_check(&mut self, c: &FkCheck) {
+        self.fk.add(c);
     }
 
     /// A fault latched at `tick`: the figures end before the first one.
@@ -423,6 +434,7 @@ impl ResultsBuilder {
             max_residual_n: s.max_residual,
             setpoint_step_rms_n: (s.step_n > 0).then(|| (s.step_sq / s.step_n as f64).sqrt()),
             drive_limited: s.first_clamped.map_or(0, |f| s.last_clamped - f),
+            fk_divergence_mm: self.fk.finish(),
             solve_time_us: self.solve_us.as_ref().and_then(|h| h.percentiles()),
         }
     }
@@ -512,6 +524,7 @@ impl Results {
             self.drive_limited,
             self.max_residual_n
         ));
+        out.push(fk::line(&self.fk_divergence_mm));
         out
     }
 }

@@ -18,7 +18,9 @@
 //! hundreds of times.
 
 use serde::Serialize;
-use taut_core::msg::{DriveFeedback, PlanPhase, Pose, Reference, Slot, TensionSetpoint, Truth};
+use taut_core::msg::{
+    DriveFeedback, FkCheck, PlanPhase, Pose, Reference, Slot, TensionSetpoint, Truth,
+};
 use taut_core::timing;
 use taut_core::topics;
 use taut_domain::control::{Controller, Gains, LawKind, VelocitySource};
@@ -36,7 +38,9 @@ use taut_runtime::stage::{Clock, Context, Stage, StageError};
 use crate::stages::controller::ControllerStage;
 use crate::stages::driveio::{home_limiter, DriveioStage};
 use crate::stages::graph;
+use crate::stages::mocap::fk::{self, FkSetup};
 use crate::stages::mocap::{MocapSettings, MocapStage, Watch};
+use taut_domain::fk::FkSettings;
 use crate::stages::planner::PlannerStage;
 use crate::stages::sim::camera::SimCamera;
 use crate::stages::sim::{SimOptions, SimStage};
@@ -171,6 +175,7 @@ enum Taken {
     Truth(Truth),
     Setpoint(TensionSetpoint),
     Feedback(DriveFeedback),
+    Fk(FkCheck),
 }
 
 /// Reads the run's results off the topics, and ends the run after the trajectory.
@@ -203,6 +208,7 @@ impl Stage for ResultsStage {
             Taken::Truth(t) => self.builder.truth(&t),
             Taken::Setpoint(s) => self.builder.setpoint(&s),
             Taken::Feedback(f) => self.builder.feedback(&f),
+            Taken::Fk(c) => self.builder.fk_check(&c),
         }
         Ok(())
     }
@@ -215,6 +221,7 @@ fn results_ports() -> Ports<Taken, ()> {
         .input(&topics::SIM_TRUTH, Taken::Truth)
         .input(&topics::TENSION, Taken::Setpoint)
         .input(&topics::DRIVE_FEEDBACK, Taken::Feedback)
+        .input(&topics::MOCAP_FK, Taken::Fk)
 }
 
 fn failed(what: &str, e: impl std::fmt::Display) -> RunError {
@@ -254,7 +261,13 @@ impl Stages {
                 watch: Watch::Armed,
             },
             None,
-        );
+        )
+        .with_fk(FkSetup {
+            robot: robot.clone(),
+            settings: FkSettings::default(),
+            threshold_mm: fk::DEFAULT_THRESHOLD_MM,
+            stretch: false,
+        });
         let planner = PlannerStage::new(s.trajectory.clone(), robot.clone(), 1.0 / rate);
         let law = Controller::new(s.law, &s.gains, robot)
             .with_velocity_source(s.world.velocity)

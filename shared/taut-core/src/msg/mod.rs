@@ -12,6 +12,8 @@
 //! - [`chain`]: the control chain's samples (camera frame, pose, reference, wrench,
 //!   tension setpoint);
 //! - [`drive`]: drive command, sensors, feedback, the sim's truth;
+//! - [`fk`]: mocap's forward-kinematics cross-check, the pose source, the
+//!   divergence fault;
 //! - [`drive_link`]: what latched a drive-link fault, packed into the fault's value;
 //! - [`system`]: heartbeats, node states and faults, the operator's command, the
 //!   planner's goals, the camera link's diagnostics;
@@ -24,8 +26,10 @@
 //! payloads.
 
 pub mod chain;
+mod describe;
 pub mod drive;
 pub mod drive_link;
+pub mod fk;
 pub mod header;
 pub mod launcher;
 pub mod log_form;
@@ -35,6 +39,7 @@ pub mod wire;
 pub use chain::*;
 pub use drive::*;
 pub use drive_link::*;
+pub use fk::*;
 pub use header::*;
 pub use launcher::*;
 pub use log_form::{AsName, WireEnum};

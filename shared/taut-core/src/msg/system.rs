@@ -262,34 +262,10 @@ wire_enum! {
         /// driveio: started while the set was armed (its predecessor died): the drives stay
         /// safe until an operator re-arms. Value: 0.
         Restarted = 10 => "restarted",
-    }
-}
-
-impl FaultKind {
-    /// A person's words for the fault and its value, e.g. "no setpoint for 52 ms".
-    pub fn describe(&self, value: f64) -> String {
-        match self {
-            Self::None => "no fault".into(),
-            Self::DriveWatchdog => format!("drive watchdog: no setpoint for {value:.0} ms"),
-            Self::LostTracking => format!("lost tracking: no valid pose for {value:.0} ms"),
-            Self::HoldTimeout => {
-                format!("hold timeout: no active controller command for {value:.0} ticks")
-            }
-            Self::TensionLimit => format!("tension limit: a cable measured {value:.1} N"),
-            Self::Saturation => {
-                format!("saturation: {value:.1} % of ticks saturated or infeasible")
-            }
-            Self::DriveLink => match super::DriveLinkFault::from_value(value) {
-                Some(f) => f.describe(),
-                None => format!("drive link failed (value {value})"),
-            },
-            Self::CrashLoop => format!("crash loop: given up after {value:.0} restarts"),
-            Self::StageError => "stage error".into(),
-            Self::Relayed => "fault relayed from another node".into(),
-            Self::Restarted => {
-                "restarted while the set was armed: safe until an operator re-arms".into()
-            }
-        }
+        /// mocap: the camera pose and the pose from the drives' cable lengths diverged
+        /// beyond `run.fk_divergence_fault_mm`. Value: a [`super::FkDivergenceFault`]
+        /// packed into the number (the divergence and the threshold).
+        FkDivergence = 11 => "fk-divergence",
     }
 }
 

@@ -138,3 +138,32 @@ fn layouts_are_padding_free_multiples_of_eight() {
     assert_eq!(core::mem::size_of::<LauncherResponse>() % 8, 0);
     assert_eq!(core::mem::size_of::<PlannerGoal>() % 8, 0);
 }
+
+/// Contract: an `fk-divergence` fault's one number carries both the divergence and the
+/// threshold, to 0.01 mm, and its text names both. A regression: a fault line that
+/// says a divergence without the threshold it exceeded, or a packing that loses one.
+#[test]
+fn an_fk_divergence_fault_names_the_divergence_and_the_threshold() {
+    let f = FkDivergenceFault {
+        divergence_mm: 7.318,
+        threshold_mm: 5.0,
+    };
+    let back = FkDivergenceFault::from_value(f.value());
+    assert_eq!(
+        back,
+        Some(FkDivergenceFault {
+            divergence_mm: 7.32,
+            threshold_mm: 5.0
+        })
+    );
+    let text = FaultKind::FkDivergence.describe(f.value());
+    assert!(text.contains("7.32 mm apart"), "{text}");
+    assert!(text.contains("threshold of 5.00 mm"), "{text}");
+    assert_eq!(FaultKind::decode(11), Ok(FaultKind::FkDivergence));
+    let huge = FkDivergenceFault {
+        divergence_mm: 1e9,
+        threshold_mm: 1000.0,
+    };
+    let back = FkDivergenceFault::from_value(huge.value()).map(|f| f.threshold_mm);
+    assert_eq!(back, Some(1000.0), "a huge divergence must not spill into the threshold");
+}

@@ -264,6 +264,27 @@ fn odd_samples() -> Vec<Box<dyn Any>> {
             at_tick: 1 << 62,
         }),
         Box::new(goal),
+        Box::new(FkCheck {
+            header: header(13),
+            camera_position_m: odd_array(0),
+            camera_orientation_xyzw: odd_array(1),
+            fk_position_m: odd_array(2),
+            fk_orientation_xyzw: odd_array(3),
+            divergence_mm: odd(4),
+            divergence_deg: odd(5),
+            rms_mm: odd(6),
+            max_mm: odd(7),
+            compared_total: u64::MAX,
+            threshold_mm: odd(8),
+            residual_mm: odd(9),
+            gain: odd(10),
+            solve_us: odd(11),
+            lengths_tick: 1 << 61,
+            iterations: u32::MAX,
+            ill_conditioned: 1,
+            compared: 1,
+            source: PoseSource::Encoders.wire(),
+        }),
     ]
 }
 

@@ -178,3 +178,25 @@ fn rotation_errors_and_pair_differences_are_summed_per_tracked_tick() {
     assert!((r.pair_tension_diff_rms_n[0] - 2f64.sqrt()).abs() < 1e-12);
     assert!(r.lines().iter().any(|l| l.starts_with("RMSE deg")));
 }
+
+/// Contract: the fk divergence figures are the RMS and the largest of the compared
+/// checks only (a check of a stale pose, `compared` 0, counts for nothing). A
+/// regression: the encoder source's own solves (divergence 0) diluting the RMS.
+#[test]
+fn fk_divergence_is_over_the_compared_checks_only() {
+    let mut b = ResultsBuilder::new();
+    for (d, compared) in [(3.0, 1), (4.0, 1), (100.0, 0)] {
+        b.fk_check(&FkCheck {
+            divergence_mm: d,
+            compared,
+            ..FkCheck::default()
+        });
+    }
+    let r = b.finish();
+    let d = r.fk_divergence_mm.expect("two compared checks");
+    assert_eq!(d.poses, 2);
+    assert!((d.rms - (12.5f64).sqrt()).abs() < 1e-12, "{d:?}");
+    assert_eq!(d.max, 4.0);
+    assert!(r.lines().iter().any(|l| l.starts_with("fk divergence  rms 3.536 mm  max 4.000 mm over 2")));
+    assert_eq!(ResultsBuilder::new().finish().fk_divergence_mm, None);
+}

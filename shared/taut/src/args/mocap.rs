@@ -41,6 +41,16 @@ pub struct MocapArgs {
     /// Extra turn allowance for camera noise, rad.
     #[arg(long, default_value_t = 0.01)]
     pub noise_margin_rad: f64,
+    /// Divergence between the camera pose and the pose from the drives' cable lengths
+    /// that latches the `fk-divergence` fault while armed, mm (0 = never; the
+    /// cross-check is still logged). The launch file's `run.fk_divergence_fault_mm`.
+    #[arg(long, default_value_t = crate::stages::mocap::fk::DEFAULT_THRESHOLD_MM)]
+    pub fk_fault_mm: f64,
+    /// The drives' lengths are paid-out cable: add the elastic stretch at the measured
+    /// tension before the forward kinematics (the simulator's encoders report the
+    /// stretched, geometric length: off).
+    #[arg(long)]
+    pub fk_stretch: bool,
 }
 
 impl MocapArgs {
@@ -112,6 +122,8 @@ impl ServiceArgs for MocapArgs {
             .value("--noise-margin", self.noise_margin)
             .value("--w-max", self.w_max)
             .value("--noise-margin-rad", self.noise_margin_rad)
+            .value("--fk-fault-mm", self.fk_fault_mm)
+            .switch("--fk-stretch", self.fk_stretch)
             .done()
     }
 }
@@ -135,6 +147,8 @@ mod tests {
         a.noise_margin = 1e-9;
         a.w_max = 3.5;
         a.noise_margin_rad = 0.02;
+        a.fk_fault_mm = 2.5;
+        a.fk_stretch = true;
         assert_round_trip(&a);
         assert_writes_every_flag(&a);
     }

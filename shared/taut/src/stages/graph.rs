@@ -12,7 +12,8 @@
 //! sim ──camera──▶ mocap ──pose──▶ planner ──reference──▶ controller ──wrench/a|b──▶ tension
 //!                       └──pose──▶ controller, tension
 //! tension ──tension──▶ driveio ──drive/command──▶ sim
-//! sim ──sim/sensors──▶ driveio ──drive/feedback──▶ (logger, view)
+//! sim ──sim/sensors──▶ driveio ──drive/feedback──▶ mocap (unwoken), logger, view
+//! mocap ──mocap/fk──▶ (logger, status)
 //! ```
 
 use super::controller::ControllerIn;
@@ -53,7 +54,9 @@ pub fn sim(camera_topic: bool) -> Ports<DriveCommand, SimOut> {
 }
 
 /// mocap: reads `camera` (`camera_topic`: a sim that publishes its camera) or publishes
-/// there every frame its own source delivered; publishes `pose` and `mocap/stats`.
+/// there every frame its own source delivered; reads `drive/feedback` without being
+/// woken by it (the lengths of its forward kinematics, newest wins); publishes `pose`,
+/// `mocap/stats` and `mocap/fk`.
 pub fn mocap(camera_topic: bool) -> Ports<MocapIn, MocapOut> {
     let ports = if camera_topic {
         Ports::new().input(&topics::CAMERA, MocapIn::Frame)
@@ -64,12 +67,17 @@ pub fn mocap(camera_topic: bool) -> Ports<MocapIn, MocapOut> {
         })
     };
     ports
+        .input_unwoken(&topics::DRIVE_FEEDBACK, MocapIn::Feedback)
         .output(&topics::POSE, |o| match o {
             MocapOut::Pose(p) => Some(*p),
             _ => None,
         })
         .output(&topics::MOCAP_STATS, |o| match o {
             MocapOut::Stats(s) => Some(**s),
+            _ => None,
+        })
+        .output(&topics::MOCAP_FK, |o| match o {
+            MocapOut::Fk(c) => Some(**c),
             _ => None,
         })
 }

@@ -35,12 +35,21 @@
 //! Fresh frames do not clear it. Before the Arm nothing moves: stale poses are counted,
 //! not latched.
 //!
+//! **Forward kinematics** ([`fk`], with [`MocapStage::with_fk`]): on every pose it
+//! publishes, mocap solves the newest drive lengths of `drive/feedback` (read when it
+//! wakes for a frame, never waited for) into a pose and publishes the comparison with
+//! the camera on `mocap/fk`, after the pose (off the camera → pose hop). A divergence
+//! beyond the threshold latches `fk-divergence` while armed.
+//!
 //! **Counts** go out on `mocap/stats` every [`MOCAP_STATS_PERIOD_NS`]: the source's
 //! (received, malformed, other bodies, sessions), the validation's by kind, the frame
 //! rate, the newest position, the link's state and why it delivers nothing, if it does
 //! not.
 
-use taut_core::msg::{CameraFrame, Command, FaultKind, MocapStats, NodeState, Pose, PoseStatus};
+use taut_core::msg::{
+    CameraFrame, Command, DriveFeedback, FaultKind, FkCheck, FkDivergenceFault, MocapStats,
+    NodeState, Pose, PoseSource, PoseStatus,
+};
 use taut_core::timing::{period_ns, CAMERA_STALE_NS, LOCKSTEP_STALE_NS, MOCAP_STATS_PERIOD_NS};
 use taut_io::camera::ingest::{Ingest, IngestSettings, Ingested, Outcome};
 use taut_io::camera::source::CameraSource;
@@ -48,6 +57,9 @@ use taut_io::camera::transform::FrameTransform;
 use taut_io::camera::{LinkProblem, LinkState, ProblemKind, SourceFrame};
 use taut_io::mocap::{TrackingWatch, ValidatorSettings};
 use taut_runtime::stage::{Context, Order, Polled, Stage, StageError};
+
+pub mod fk;
+use fk::{CrossCheck, FkSetup};
 
 /// What the mocap stage takes.
 #[derive(Debug, Clone, Copy)]
@@ -61,6 +73,8 @@ pub enum MocapIn {
     /// counted (it moves the validator on), no pose (a stale backlog is useless, as on
     /// a topic, whose subscriber buffer keeps only the newest).
     Overtaken(Ingested),
+    /// driveio's feedback: the drives' lengths for the forward kinematics (newest wins).
+    Feedback(DriveFeedback),
 }
 
 /// Of the frames one wake brings from the own source, only the newest this many become
@@ -77,6 +91,8 @@ pub enum MocapOut {
     Camera(CameraFrame),
     /// `mocap/stats` (boxed: five a second, and far larger than a pose).
     Stats(Box<MocapStats>),
+    /// `mocap/fk`: the forward kinematics of this pose's tick.
+    Fk(Box<FkCheck>),
 }
 
 /// When the silence rule applies.
@@ -132,6 +148,7 @@ pub struct MocapStage {
     armed: bool,
     frames: Vec<SourceFrame>,
     counts: Counts,
+    fk: Option<CrossCheck>,
 }
 
 impl std::fmt::Debug for MocapStage {
@@ -164,7 +181,14 @@ impl MocapStage {
             armed: false,
             frames: Vec::with_capacity(64),
             counts: Counts::default(),
+            fk: None,
         }
+    }
+
+    /// With the forward kinematics of the drives' lengths (see the module docs).
+    pub fn with_fk(mut self, setup: FkSetup) -> Self {
+        self.fk = Some(CrossCheck::new(setup));
+        self
     }
 
     /// The boundary (its counts by kind, its tick clock).
@@ -196,6 +220,30 @@ impl MocapStage {
             self.counts.stale += 1;
         }
         cx.publish(MocapOut::Pose(p));
+        self.cross_check(&p, PoseSource::Camera, cx);
+    }
+
+    /// The forward kinematics of the pose just published (see the module docs).
+    fn cross_check(&mut self, p: &Pose, source: PoseSource, cx: &mut Context<MocapOut>) {
+        let armed = self.armed;
+        let Some(fk) = self.fk.as_mut() else {
+            return;
+        };
+        if p.status() == Ok(PoseStatus::Valid) {
+            fk.seed_with(&fk::pose_of(p));
+        }
+        let Some(s) = fk.solve() else {
+            return;
+        };
+        let (c, tripped) = fk.check(p, &s, source, armed);
+        if let Some(d) = tripped {
+            let f = FkDivergenceFault {
+                divergence_mm: d,
+                threshold_mm: fk.threshold_mm(),
+            };
+            cx.latch_fault(FaultKind::FkDivergence, f.value());
+        }
+        cx.publish(MocapOut::Fk(Box::new(c)));
     }
 
     /// One frame after the boundary; `record`: publish it on `camera` too.
@@ -221,7 +269,8 @@ impl MocapStage {
     /// until the own source has delivered a frame (the set is not armed on a camera
     /// link that has not streamed yet), then Ready.
     fn set_state(&self, cx: &mut Context<MocapOut>) {
-        cx.set_state(if self.watch.latched() && self.armed {
+        let fk_latched = self.fk.as_ref().is_some_and(CrossCheck::latched);
+        cx.set_state(if (self.watch.latched() || fk_latched) && self.armed {
             NodeState::Fault
         } else if self.armed {
             NodeState::Running
@@ -436,6 +485,12 @@ impl Stage for MocapStage {
                 let ing = self.ingest.frame(&topic_frame(&f));
                 self.take(ing, false, cx);
             }
+            MocapIn::Feedback(f) => {
+                if let Some(fk) = self.fk.as_mut() {
+                    fk.feedback(&f);
+                }
+                return Ok(());
+            }
         }
         self.set_state(cx);
         self.schedule(cx);
@@ -460,6 +515,9 @@ impl Stage for MocapStage {
             Command::Arm if !o.history => {
                 // Only the operator clears a latched loss.
                 self.watch.rearm();
+                if let Some(fk) = self.fk.as_mut() {
+                    fk.rearm();
+                }
                 cx.clear_fault();
                 self.armed = true;
             }
