@@ -307,7 +307,9 @@ impl Launch {
             "",
             "a share of the asked ticks",
         )?;
-        if let Err(why) = taut::stages::mocap::fk::check_fk_fault_mm(file.run.fk_divergence_fault_mm) {
+        if let Err(why) =
+            taut::stages::mocap::fk::check_fk_fault_mm(file.run.fk_divergence_fault_mm)
+        {
             return c.fail("run.fk_divergence_fault_mm", why);
         }
         if file.process.is_empty() {

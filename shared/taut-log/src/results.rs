@@ -23,8 +23,8 @@
 
 use serde::Serialize;
 use taut_core::msg::{
-    all_finite, DriveFeedback, FkCheck, PlanPhase, Pose, Reference, TensionSetpoint, TensionStatus, Truth,
-    MAX_CABLES, MAX_PLANT_CABLES,
+    all_finite, DriveFeedback, FkCheck, PlanPhase, Pose, Reference, TensionSetpoint, TensionStatus,
+    Truth, MAX_CABLES, MAX_PLANT_CABLES,
 };
 use taut_core::stats::{Histogram, Percentiles};
 

@@ -40,11 +40,11 @@ use crate::stages::driveio::{home_limiter, DriveioStage};
 use crate::stages::graph;
 use crate::stages::mocap::fk::{self, FkSetup};
 use crate::stages::mocap::{MocapSettings, MocapStage, Watch};
-use taut_domain::fk::FkSettings;
 use crate::stages::planner::PlannerStage;
 use crate::stages::sim::camera::SimCamera;
 use crate::stages::sim::{SimOptions, SimStage};
 use crate::stages::tension::TensionStage;
+use taut_domain::fk::FkSettings;
 
 /// The tick the set is armed at: the sim publishes frame 0 at start, then idles; the
 /// planner publishes one tick ahead, so a command for tick 1 would reach it after it had

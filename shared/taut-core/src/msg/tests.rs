@@ -165,5 +165,9 @@ fn an_fk_divergence_fault_names_the_divergence_and_the_threshold() {
         threshold_mm: 1000.0,
     };
     let back = FkDivergenceFault::from_value(huge.value()).map(|f| f.threshold_mm);
-    assert_eq!(back, Some(1000.0), "a huge divergence must not spill into the threshold");
+    assert_eq!(
+        back,
+        Some(1000.0),
+        "a huge divergence must not spill into the threshold"
+    );
 }

@@ -55,9 +55,7 @@ impl FkSums {
             rms: (self.sq / self.n as f64).sqrt(),
             max: self.max,
             poses: self.n,
-            rms_deg: self
-                .any_deg
-                .then(|| (self.sq_deg / self.n as f64).sqrt()),
+            rms_deg: self.any_deg.then(|| (self.sq_deg / self.n as f64).sqrt()),
             max_deg: self.any_deg.then_some(self.max_deg),
         })
     }

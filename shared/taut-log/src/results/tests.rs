@@ -197,6 +197,9 @@ fn fk_divergence_is_over_the_compared_checks_only() {
     assert_eq!(d.poses, 2);
     assert!((d.rms - (12.5f64).sqrt()).abs() < 1e-12, "{d:?}");
     assert_eq!(d.max, 4.0);
-    assert!(r.lines().iter().any(|l| l.starts_with("fk divergence  rms 3.536 mm  max 4.000 mm over 2")));
+    assert!(r
+        .lines()
+        .iter()
+        .any(|l| l.starts_with("fk divergence  rms 3.536 mm  max 4.000 mm over 2")));
     assert_eq!(ResultsBuilder::new().finish().fk_divergence_mm, None);
 }
