@@ -466,3 +466,55 @@ fn a_view_table_is_read_on_the_view_and_refused_elsewhere_or_when_bad() {
     let e = parse(&format!("{view}port = 1\n")).err();
     assert!(e.is_some_and(|e| e.key.contains("port")));
 }
+
+/// Contract: `run.fk_divergence_fault_mm` is 0 (off) or within 0.5 ..= 1000 mm, and a
+/// value other than mocap's default must reach mocap through its placeholder; each
+/// refusal names the key and the reason. A regression: a threshold of 0.1 mm that the
+/// camera's noise trips at once, or a launch file whose threshold mocap never sees.
+#[test]
+fn the_fk_divergence_threshold_is_bounded_and_must_reach_mocap() {
+    let mocap = |args: &str| {
+        format!("[[process]]\nname = \"mocap\"\nrole = \"mocap\"\nbinary = \"taut-mocap\"\nargs = [{args}]\n")
+    };
+    for bad in ["0.1", "-1.0", "1e6", "nan"] {
+        let e = parse(&format!(
+            "[run]\nfk_divergence_fault_mm = {bad}\n{}",
+            mocap("\"--fk-fault-mm\", \"{fk_divergence_fault_mm}\"")
+        ))
+        .err();
+        assert_eq!(
+            e.as_ref().map(|e| e.key.as_str()),
+            Some("run.fk_divergence_fault_mm"),
+            "{bad}"
+        );
+        assert!(e.is_some_and(|e| e.reason.contains("0 (off)")), "{bad}");
+    }
+    let e = parse(&format!(
+        "[run]\nfk_divergence_fault_mm = 2.0\n{}",
+        mocap("")
+    ))
+    .err();
+    assert!(
+        e.is_some_and(|e| e.key == "run.fk_divergence_fault_mm"
+            && e.reason.contains("{fk_divergence_fault_mm}")),
+        "a threshold mocap never sees must be refused"
+    );
+    for ok in ["0.0", "0.5", "2.0", "1000.0"] {
+        let l = parse(&format!(
+            "[run]\nfk_divergence_fault_mm = {ok}\n{}",
+            mocap("\"--fk-fault-mm\", \"{fk_divergence_fault_mm}\"")
+        ));
+        assert!(l.is_ok(), "{ok}: {l:?}");
+    }
+    assert!(
+        parse(&mocap("")).is_ok(),
+        "the default needs no placeholder"
+    );
+    let mut v = vars();
+    v.fk_divergence_fault_mm = "2.5".into();
+    let a = expand(
+        &["--fk-fault-mm".into(), "{fk_divergence_fault_mm}".into()],
+        &v,
+    );
+    assert_eq!(a, vec!["--fk-fault-mm", "2.5"]);
+}

@@ -1,6 +1,7 @@
 //! `taut status`: every node of the set running on a prefix, with its pid, role, slot,
 //! state, achieved tick rate, hop p99, step compute p99, deadline misses, late commands, restarts,
-//! rejected inputs and latched fault. The processes come from the launcher (through
+//! rejected inputs and latched fault; mocap's row also carries its pose source and the
+//! newest camera vs cable-length divergence (`mocap/fk`: `fk` in `--json`). The processes come from the launcher (through
 //! its request channel: what it supervises, pids and restarts), everything else from
 //! each node's newest beat on `health` (read through our own node on the prefix).
 //!
@@ -16,7 +17,7 @@ use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
-use taut::msg::{Health, LauncherRequest, NodeState, RequestKind, ResponseStatus};
+use taut::msg::{FkCheck, Health, LauncherRequest, NodeState, RequestKind, ResponseStatus};
 use taut::node::{NodeBuilder, Subscriber, TautNode};
 use taut::timing;
 use text::{Answer, Plan, Proc};
@@ -76,6 +77,19 @@ fn state_word(p: &Proc, h: Option<&Health>) -> String {
     }
 }
 
+/// mocap's forward kinematics as its row shows it.
+fn fk_json(c: &FkCheck) -> serde_json::Value {
+    serde_json::json!({
+        "source": c.source().map(|s| s.name()).unwrap_or("unknown"),
+        "divergence_mm": (c.compared != 0).then_some(c.divergence_mm),
+        "rms_mm": c.rms_mm,
+        "max_mm": c.max_mm,
+        "compared": c.compared_total,
+        "threshold_mm": c.threshold_mm,
+        "ill_conditioned": c.ill_conditioned != 0,
+    })
+}
+
 fn row(p: &Proc, h: Option<&Health>) -> serde_json::Value {
     let fault = h
         .and_then(|h| h.latched_fault())
@@ -104,6 +118,8 @@ struct Watcher {
     _node: TautNode,
     health: Subscriber<Health>,
     beats: BTreeMap<String, Health>,
+    fk: Subscriber<FkCheck>,
+    newest_fk: Option<FkCheck>,
 }
 
 impl Watcher {
@@ -113,10 +129,13 @@ impl Watcher {
             .handle_signals(false)
             .create()?;
         let health = node.subscriber_with_buffer(&taut::topics::HEALTH, 64)?;
+        let fk = node.subscriber(&taut::topics::MOCAP_FK)?;
         Ok(Self {
             _node: node,
             health,
             beats: BTreeMap::new(),
+            fk,
+            newest_fk: None,
         })
     }
 
@@ -126,6 +145,9 @@ impl Watcher {
         loop {
             while let Some(h) = self.health.receive()? {
                 self.beats.insert(h.name_str(), h);
+            }
+            while let Some(c) = self.fk.receive()? {
+                self.newest_fk = Some(c);
             }
             if t0.elapsed() >= for_ {
                 return Ok(());
@@ -150,7 +172,14 @@ fn snapshot(prefix: &str, w: &mut Watcher) -> Result<serde_json::Value> {
         .iter()
         .map(|p| {
             let h = w.beats.get(&p.node).filter(|h| Some(h.pid) == p.pid);
-            row(p, h)
+            let mut r = row(p, h);
+            if p.role == "mocap" {
+                r["fk"] = w
+                    .newest_fk
+                    .as_ref()
+                    .map_or(serde_json::Value::Null, fk_json);
+            }
+            r
         })
         .collect();
     Ok(serde_json::json!({

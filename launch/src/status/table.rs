@@ -70,5 +70,26 @@ pub fn print_table(v: &serde_json::Value) {
             num(&n["rejected"], 0),
             n["fault"]["why"].as_str().unwrap_or("-"),
         );
+        let fk = &n["fk"];
+        if fk.is_object() {
+            println!(
+                "{:<18} pose from {}; camera vs cable lengths: now {} mm, rms {} mm, max {} mm over {} poses (fault at {}){}",
+                "",
+                fk["source"].as_str().unwrap_or("?"),
+                num(&fk["divergence_mm"], 2),
+                num(&fk["rms_mm"], 2),
+                num(&fk["max_mm"], 2),
+                num(&fk["compared"], 0),
+                match fk["threshold_mm"].as_f64() {
+                    Some(t) if t > 0.0 => format!("{t} mm"),
+                    _ => "off".into(),
+                },
+                if fk["ill_conditioned"] == true {
+                    "; ILL-CONDITIONED"
+                } else {
+                    ""
+                }
+            );
+        }
     }
 }
