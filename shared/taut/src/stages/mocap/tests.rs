@@ -427,3 +427,111 @@ fn the_frame_counts_add_up_with_bad_frames_a_burst_and_silence() -> Result<(), S
     assert_eq!(s.published, s.published_valid + s.stale_published, "{s:?}");
     Ok(())
 }
+
+/// Drive feedback of `tick` whose lengths are those of the platform at `p`.
+fn feedback_at(robot: &taut_domain::robot::Robot, p: [f64; 3], tick: u64) -> DriveFeedback {
+    let pose = taut_domain::kinematics::PlatformPose::translation(p.into());
+    let mut l = Vec::new();
+    taut_domain::kinematics::drive_lengths(robot, &pose, &mut l);
+    let mut f = DriveFeedback {
+        n_cables: l.len() as u32,
+        ..DriveFeedback::default()
+    };
+    f.cable_length_m[..l.len()].copy_from_slice(&l);
+    f.header.tick = tick;
+    f
+}
+
+/// Contract: each pose mocap publishes is followed by its forward kinematics of the
+/// newest drive lengths (`mocap/fk`) with the divergence from the camera; while armed,
+/// a divergence beyond the threshold on 3 camera poses in a row latches
+/// `fk-divergence` once (the node's state Fault), naming the divergence and the
+/// threshold; a re-arm clears it. Before the Arm it is only measured. A regression:
+/// the divergence of exact lengths not ~0, one glitch latching, or a latch that never
+/// clears.
+#[test]
+fn a_divergence_beyond_the_threshold_latches_fk_divergence_on_three_poses_in_a_row(
+) -> Result<(), StageError> {
+    let robot =
+        taut_domain::robot::Robot::lab_default().map_err(|e| StageError::Failed(e.to_string()))?;
+    let home: [f64; 3] = robot.home_m.into();
+    let setup = fk::FkSetup {
+        robot: robot.clone(),
+        settings: taut_domain::fk::FkSettings::default(),
+        threshold_mm: 5.0,
+        stretch: false,
+    };
+    let stage = MocapStage::new(settings(false, Watch::Armed), None).with_fk(setup);
+    let mut h = Harness::new(stage)?;
+    let camera = |k: u64| {
+        let mut f = CameraFrame {
+            position_m: home,
+            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            tracked: 1,
+            ..CameraFrame::default()
+        };
+        f.header.tick = k;
+        f.header.t_meas_ns = k * MS;
+        f
+    };
+    // The camera stays at home; the lengths are those of a platform `dx` m off in x.
+    let mut pose = |h: &mut Harness<MocapStage>, k: u64, dx: f64| {
+        let at = [home[0] + dx, home[1], home[2]];
+        h.step(
+            MocapIn::Feedback(feedback_at(&robot, at, k - 1)),
+            k - 1,
+            k * MS,
+        )?;
+        h.step(MocapIn::Frame(camera(k)), k, k * MS)
+    };
+    let checks = |out: &[MocapOut]| -> Vec<FkCheck> {
+        out.iter()
+            .filter_map(|o| match o {
+                MocapOut::Fk(c) => Some(**c),
+                _ => None,
+            })
+            .collect()
+    };
+    // Exact lengths: the divergence is that of the solver alone.
+    let out = pose(&mut h, 2, 0.0)?;
+    let c = checks(&out);
+    assert_eq!(c.len(), 1, "{out:?}");
+    assert!(
+        c[0].compared == 1 && c[0].divergence_mm < 1e-3,
+        "{:?}",
+        c[0]
+    );
+    assert_eq!(c[0].source(), Ok(PoseSource::Camera));
+    assert_eq!(c[0].lengths_tick, 1);
+    // 8 mm off before the Arm: measured, never latched.
+    for k in 3..8 {
+        let out = pose(&mut h, k, 0.008)?;
+        let d = checks(&out)[0].divergence_mm;
+        assert!((d - 8.0).abs() < 0.01, "{d}");
+    }
+    assert_eq!(h.cx.fault(), None);
+    h.command(Command::Arm, Slot::A, 10);
+    pose(&mut h, 10, 0.0)?;
+    // One glitch, then three in a row: the third latches.
+    pose(&mut h, 11, 0.008)?;
+    pose(&mut h, 12, 0.0)?;
+    for k in 13..15 {
+        pose(&mut h, k, 0.008)?;
+        assert_eq!(h.cx.fault(), None, "tick {k}");
+    }
+    pose(&mut h, 15, 0.008)?;
+    let f = h.cx.fault().map(|f| (f.kind, f.tick, f.value));
+    let Some((FaultKind::FkDivergence, 15, v)) = f else {
+        panic!("no fk-divergence latched at tick 15: {f:?}");
+    };
+    let text = FaultKind::FkDivergence.describe(v);
+    assert!(
+        text.contains("8.00 mm apart") && text.contains("5.00 mm"),
+        "{text}"
+    );
+    assert_eq!(h.cx.health().state, NodeState::Fault);
+    h.command(Command::Arm, Slot::A, 20);
+    pose(&mut h, 20, 0.0)?;
+    assert_eq!(h.cx.fault(), None, "a re-arm clears it");
+    Ok(())
+}
