@@ -129,8 +129,12 @@ fn calibration_recovers_every_anchor_within_half_a_millimetre_of_the_simulated_r
         std::fs::write(&sim, with_anchors(&text, &physical)).unwrap_or_else(|e| panic!("{e}"));
         let log = dir.path(&format!("run-{k}.mcap"));
         let sim_s = sim.display().to_string();
+        // The anchors are known to be off: the cable-length cross-check's fault is off
+        // (mocap would latch fk-divergence at the Arm, as it should on a lab robot).
         let extra = [
             "--lockstep",
+            "--fk-fault-mm",
+            "0",
             "--robot",
             &c,
             "--sim-robot",

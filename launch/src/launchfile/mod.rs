@@ -179,7 +179,10 @@ fn at_most(c: &Checker, key: &str, v: f64, max: f64) -> Result<(), ConfigError> 
 /// A threshold other than mocap's default must reach mocap: a launch file that sets
 /// `run.fk_divergence_fault_mm` while no mocap process has `{fk_divergence_fault_mm}` in
 /// its arguments would run with another threshold than it says.
-fn check_fk_reaches_mocap(c: &Checker, file: &LaunchFile) -> Result<(), ConfigError> {
+pub fn check_fk_reaches_mocap(file: &LaunchFile) -> Result<(), ConfigError> {
+    let c = Checker {
+        file: "the launch file",
+    };
     let v = file.run.fk_divergence_fault_mm;
     if v == taut::stages::mocap::fk::DEFAULT_THRESHOLD_MM {
         return Ok(());
@@ -315,7 +318,7 @@ impl Launch {
         if file.process.is_empty() {
             return c.fail("process", "the launch file lists no process");
         }
-        check_fk_reaches_mocap(&c, &file)?;
+        check_fk_reaches_mocap(&file).map_err(|e| ConfigError::new(&name, &e.key, e.reason))?;
         if let Some(p) = &file.preflight {
             p.check(&name)?;
         }

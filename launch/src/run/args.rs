@@ -46,6 +46,11 @@ pub struct UpArgs {
     /// 0 never fails on the rate (the summary still says it).
     #[arg(long, value_name = "SHARE")]
     pub min_on_time: Option<f64>,
+    /// Camera vs cable-length divergence that latches `fk-divergence`, mm: 0 (never) or
+    /// 0.5 ..= 1000; overrides the launch file's `run.fk_divergence_fault_mm` (default
+    /// 5). 0 suits a run whose anchors are known to be off (a calibration run).
+    #[arg(long, value_name = "MM")]
+    pub fk_fault_mm: Option<f64>,
     /// Robot file (overrides the launch file).
     #[arg(long)]
     pub robot: Option<PathBuf>,

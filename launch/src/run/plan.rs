@@ -227,6 +227,13 @@ fn check_path(robot: &Robot, trajectory: &str, rate_hz: f64) -> Result<f64> {
 pub fn plan(a: &UpArgs) -> Result<Plan> {
     let prefix = preflight::resolve_prefix(a.prefix.as_deref())?;
     let (mut launch, builtin_launch) = load_launch(a)?;
+    if let Some(v) = a.fk_fault_mm {
+        taut::stages::mocap::fk::check_fk_fault_mm(v)
+            .map_err(|why| anyhow::anyhow!("--fk-fault-mm: {why}"))?;
+        launch.file.run.fk_divergence_fault_mm = v;
+        crate::launchfile::check_fk_reaches_mocap(&launch.file)
+            .map_err(|e| anyhow::anyhow!("--fk-fault-mm: {}", e.reason))?;
+    }
     launch.add_groups(&a.group)?;
     let c = choices(a, &launch)?;
     let robot = load_robot(&c.robot)?;

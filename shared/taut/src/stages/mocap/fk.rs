@@ -11,7 +11,8 @@
 //! **The fault.** While armed, a divergence beyond [`FkSetup::threshold_mm`] on
 //! [`FAULT_AFTER`] camera poses in a row, of well-conditioned solves, latches
 //! `fk-divergence` (a single glitch of the camera does not); an operator's re-arm
-//! clears it. 0 mm: the cross-check is logged and shown, never a fault.
+//! clears it. 0 mm: the cross-check is logged and shown, never a fault. Lengths more
+//! than [`MAX_LENGTH_AGE_TICKS`] older than the pose are not compared.
 
 use std::time::Instant;
 use taut_core::msg::{DriveFeedback, FkCheck, Pose, PoseSource, PoseStatus, MAX_CABLES};
@@ -21,6 +22,11 @@ use taut_domain::robot::Robot;
 
 /// Camera poses in a row beyond the threshold that latch the fault.
 pub const FAULT_AFTER: u32 = 3;
+
+/// Lengths older than this many ticks than the pose are not compared: stale lengths
+/// (driveio stalled, killed or restarting) are driveio's fault to report, not a
+/// divergence of the cables.
+pub const MAX_LENGTH_AGE_TICKS: u64 = 10;
 
 /// Default fault threshold, mm: ~15 σ of the lab camera's 3-D noise (0.2 mm per axis)
 /// plus the motion of a few ticks between camera and encoder, far below what a slipped
@@ -215,7 +221,8 @@ impl CrossCheck {
         };
         let mut tripped = None;
         // Only a camera pose is compared (an encoder pose is the solve itself).
-        let valid = p.status() == Ok(PoseStatus::Valid) && source == PoseSource::Camera;
+        let fresh = s.lengths_tick + MAX_LENGTH_AGE_TICKS >= p.header.tick;
+        let valid = p.status() == Ok(PoseStatus::Valid) && source == PoseSource::Camera && fresh;
         let d = (cam.position - fk.position).norm() * 1e3;
         if valid && d.is_finite() {
             c.compared = 1;

@@ -533,5 +533,26 @@ fn a_divergence_beyond_the_threshold_latches_fk_divergence_on_three_poses_in_a_r
     h.command(Command::Arm, Slot::A, 20);
     pose(&mut h, 20, 0.0)?;
     assert_eq!(h.cx.fault(), None, "a re-arm clears it");
+    // Lengths that stopped coming (driveio gone) are not compared: no divergence.
+    h.step(
+        MocapIn::Feedback(feedback_at(&robot, home, 21)),
+        21,
+        21 * MS,
+    )?;
+    for k in 22..40 {
+        let out = h.step(MocapIn::Frame(camera(k)), k, k * MS)?;
+        let c = checks(&out);
+        assert_eq!(
+            c[0].compared,
+            u32::from(k <= 21 + fk::MAX_LENGTH_AGE_TICKS),
+            "tick {k}"
+        );
+    }
+    assert_eq!(
+        h.cx.fault(),
+        None,
+        "stale lengths never latch: {:?}",
+        h.cx.fault()
+    );
     Ok(())
 }
