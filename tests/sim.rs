@@ -122,7 +122,7 @@ fn unstable_gains_are_refused_naming_file_key_and_reason_unless_overridden() -> 
     ] {
         assert!(run.stderr.contains(word), "`{word}` missing:\n{run}");
     }
-    assert!(run.stdout.trim().is_empty(), "printed a result:\n{run}");
+    assert!(run.printed_only_a_refusal(), "printed a result:\n{run}");
     // Run anyway, they saturate every tick: the run says so, latches what the process
     // set latches and exits non-zero (issue 7 §4).
     // On the equivalent-cable robot (one cable per drive): on the pairs robot a pair's
@@ -205,5 +205,29 @@ fn an_unknown_world_is_refused_naming_it() -> Result<(), String> {
     for word in ["moon", "lab", "paper"] {
         assert!(run.stderr.contains(word), "`{word}` missing:\n{run}");
     }
+    Ok(())
+}
+
+/// Contract: a reader that stops reading (`taut sim --json | head -1`) ends `taut sim`
+/// quietly: no panic, no message, exit 0. Here the pipe is closed before anything is
+/// printed. A regression: "failed printing to stdout: Broken pipe" as a panic, exit 101.
+#[test]
+fn a_closed_stdout_ends_taut_sim_quietly() -> Result<(), String> {
+    use std::process::{Command, Stdio};
+    let dir = Scratch::new("sim-pipe")?;
+    let exe = taut_tests::ensure_built()?.join("taut");
+    let mut child = Command::new(exe)
+        .args(["sim", "--json", "--trajectory", "hold"])
+        .current_dir(&dir.dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| e.to_string())?;
+    drop(child.stdout.take());
+    let out = child.wait_with_output().map_err(|e| e.to_string())?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!stderr.contains("Broken pipe"), "{stderr}");
+    assert!(out.status.success(), "{:?}\n{stderr}", out.status);
     Ok(())
 }

@@ -9,6 +9,7 @@ mod drives;
 mod lab;
 mod launchfile;
 mod operate;
+mod out;
 mod plot;
 mod preflight;
 mod report;
@@ -79,8 +80,40 @@ enum Cmd {
     Calibrate(calibrate::CalibrateArgs),
 }
 
+/// A reader that stops reading (`taut sim --json | head`) ends the command quietly:
+/// Rust ignores SIGPIPE, so printing to a closed pipe panics; the hook turns that panic
+/// alone into a silent exit 0 (the output was cut by its reader, not by a failure). A
+/// running set's processes get SIGTERM when the launcher goes (their parent-death
+/// signal) and stop in order on their own.
+fn quiet_on_broken_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let msg = info.payload_as_str().unwrap_or("");
+        if msg.starts_with("failed printing to std") && msg.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        default(info)
+    }));
+}
+
 fn main() {
-    let cli = Cli::parse();
+    quiet_on_broken_pipe();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if e.use_stderr() && std::env::args().any(|a| a == "--json") => {
+            // A bad command line with --json: the refusal as JSON too.
+            let text = e.to_string();
+            let first = text
+                .lines()
+                .next()
+                .unwrap_or("")
+                .trim_start_matches("error: ");
+            println!("{}", out::refusal(&anyhow::anyhow!("{first}")));
+            e.exit()
+        }
+        Err(e) => e.exit(),
+    };
+    let json = wants_json(&cli.cmd);
     let res: Result<()> = match cli.cmd {
         Cmd::Up(a) => run::run_up(a),
         Cmd::Sim(a) => sim::run_sim(a),
@@ -98,8 +131,39 @@ fn main() {
         Cmd::Workspace(a) => workspace::run_workspace(a),
         Cmd::Calibrate(a) => calibrate::run_calibrate(a),
     };
+    // Every node and port of this process is gone now: the prefix's last file goes too
+    // if nobody else uses the prefix.
+    taut::node::release_used();
     if let Err(e) = res {
+        if json {
+            out::json_refusal(&e);
+        }
         eprintln!("taut: error: {e:#}");
         std::process::exit(1);
+    }
+}
+
+/// Whether the command was asked for JSON (`--json`).
+fn wants_json(cmd: &Cmd) -> bool {
+    match cmd {
+        Cmd::Up(a) => a.json,
+        Cmd::Sim(a) => a.json,
+        Cmd::Report(a) => a.json,
+        Cmd::Drives(a) => match &a.cmd {
+            drives::DrivesCmd::Probe(p) => p.json,
+        },
+        Cmd::Stop(a) => a.json,
+        Cmd::Bench(a) => a.json,
+        Cmd::BenchChain(_) => false,
+        Cmd::Track(a) => a.json,
+        Cmd::Swap(a) => match &a.what {
+            swap::SwapWhat::Controller(c) => c.json,
+        },
+        Cmd::Status(a) => a.json,
+        Cmd::Arm(a) => a.json,
+        Cmd::Go(a) => a.json,
+        Cmd::Hold(a) => a.json,
+        Cmd::Workspace(a) => a.json,
+        Cmd::Calibrate(a) => a.json,
     }
 }

@@ -2,7 +2,7 @@
 //! docs of [`super`]).
 
 /// The placeholders a launch file may use.
-pub const PLACEHOLDERS: [&str; 16] = [
+pub const PLACEHOLDERS: [&str; 17] = [
     "{robot}",
     "{sim_robot}",
     "{mocap}",
@@ -15,6 +15,7 @@ pub const PLACEHOLDERS: [&str; 16] = [
     "{lockstep}",
     "{drives}",
     "{fk_divergence_fault_mm}",
+    "{workspace_margin}",
     "{robot_attach}",
     "{gains_attach}",
     "{launch_attach}",
@@ -67,6 +68,8 @@ pub struct Vars {
     pub drives: String,
     /// `run.fk_divergence_fault_mm`, mm.
     pub fk_divergence_fault_mm: String,
+    /// The least capacity margin of the path, N (`run.workspace_margin_n`).
+    pub workspace_margin: String,
     pub attach: Attachments,
 }
 
@@ -87,6 +90,7 @@ impl Vars {
             "{lockstep}" => Some(if self.lockstep { "--lockstep" } else { "" }.to_string()),
             "{drives}" => Some(self.drives.clone()),
             "{fk_divergence_fault_mm}" => Some(self.fk_divergence_fault_mm.clone()),
+            "{workspace_margin}" => Some(self.workspace_margin.clone()),
             "{robot_attach}" => att("robot", &self.attach.robot),
             "{gains_attach}" => att("gains", &self.attach.gains),
             "{launch_attach}" => att("launch", &self.attach.launch),

@@ -77,7 +77,7 @@ pub struct LaunchFile {
 pub struct RunDefaults {
     /// Robot file, relative to the launch file; empty = the built-in lab robot. Default "".
     pub robot: String,
-    /// Control law: smc-ht, pid, olc or smc-ht-dob. Default smc-ht.
+    /// Control law: smc-ht, pid, olc, smc-ht-dob; on a 6-DOF robot also smc-ht-6d, pid-6d, olc-6d, smc-ht-dob-6d. Default smc-ht.
     pub law: String,
     /// Trajectory preset or waypoint file. Default spiral-sim.
     pub trajectory: String,
@@ -126,6 +126,13 @@ pub struct RunDefaults {
     /// mm: 0 (never; the cross-check is still logged and shown) or 0.5 ..= 1000.
     /// Reaches mocap through `{fk_divergence_fault_mm}` (its `--fk-fault-mm`). Default 5.
     pub fk_divergence_fault_mm: f64,
+    /// The least capacity margin every sample of a path must keep, N (`{workspace_margin}`;
+    /// `taut up`, `taut go`): how far the worst vertex of the path's wrench plus the
+    /// default disturbance box of `taut workspace` (±2 N, ±0.1 N·m) stays from needing
+    /// a tension outside [f_min, f_max]. A path that leaves that region is refused
+    /// before it moves, naming the point, the time and the cable. −1000 ..= 1000;
+    /// default 0 (inside the region `taut workspace` calls feasible).
+    pub workspace_margin_n: f64,
 }
 
 impl Default for RunDefaults {
@@ -149,6 +156,7 @@ impl Default for RunDefaults {
                 .unwrap_or(Sched(taut::realtime::Policy::Other)),
             min_on_time: 0.95,
             fk_divergence_fault_mm: taut::stages::mocap::fk::DEFAULT_THRESHOLD_MM,
+            workspace_margin_n: taut::trajectory::DEFAULT_WORKSPACE_MARGIN_N,
         }
     }
 }
@@ -315,6 +323,8 @@ impl Launch {
         {
             return c.fail("run.fk_divergence_fault_mm", why);
         }
+        taut::trajectory::check_workspace_margin(file.run.workspace_margin_n)
+            .or_else(|why| c.fail("run.workspace_margin_n", why))?;
         if file.process.is_empty() {
             return c.fail("process", "the launch file lists no process");
         }

@@ -128,6 +128,7 @@ fn vars() -> Vars {
         lockstep: false,
         drives: "sim".into(),
         fk_divergence_fault_mm: "5".into(),
+        workspace_margin: "0".into(),
         attach: Attachments {
             robot: Some("builtin:lab-6c3d".into()),
             gains: Some("builtin:sim".into()),
