@@ -2,7 +2,7 @@
 //! docs of [`super`]).
 
 /// The placeholders a launch file may use.
-pub const PLACEHOLDERS: [&str; 16] = [
+pub const PLACEHOLDERS: [&str; 17] = [
     "{robot}",
     "{sim_robot}",
     "{mocap}",
@@ -14,6 +14,7 @@ pub const PLACEHOLDERS: [&str; 16] = [
     "{log}",
     "{lockstep}",
     "{drives}",
+    "{fk_divergence_fault_mm}",
     "{workspace_margin}",
     "{robot_attach}",
     "{gains_attach}",
@@ -65,6 +66,8 @@ pub struct Vars {
     pub lockstep: bool,
     /// The drive spec (`sim` or `ads:...`).
     pub drives: String,
+    /// `run.fk_divergence_fault_mm`, mm.
+    pub fk_divergence_fault_mm: String,
     /// The least capacity margin of the path, N (`run.workspace_margin_n`).
     pub workspace_margin: String,
     pub attach: Attachments,
@@ -86,6 +89,7 @@ impl Vars {
             "{log}" => Some(self.log.clone()),
             "{lockstep}" => Some(if self.lockstep { "--lockstep" } else { "" }.to_string()),
             "{drives}" => Some(self.drives.clone()),
+            "{fk_divergence_fault_mm}" => Some(self.fk_divergence_fault_mm.clone()),
             "{workspace_margin}" => Some(self.workspace_margin.clone()),
             "{robot_attach}" => att("robot", &self.attach.robot),
             "{gains_attach}" => att("gains", &self.attach.gains),

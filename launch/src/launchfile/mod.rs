@@ -25,7 +25,8 @@
 //!
 //! **Placeholders** in `args`: `{robot}`, `{sim_robot}` (the simulator's physical robot,
 //! `taut up --sim-robot`; without it the same as `{robot}`), `{law}`, `{trajectory}`, `{gains}`, `{world}`,
-//! `{mocap}` (the camera source string), `{rate}`, `{log}`, `{drives}` (values); `{lockstep}` (→ `--lockstep` or dropped); and the run's files for
+//! `{mocap}` (the camera source string), `{rate}`, `{log}`, `{drives}`,
+//! `{fk_divergence_fault_mm}` (values); `{lockstep}` (→ `--lockstep` or dropped); and the run's files for
 //! the logger's MCAP attachments, `{robot_attach}`, `{gains_attach}`, `{launch_attach}`,
 //! `{trajectory_attach}`, each → `NAME=PATH` after an `--attach` argument, or
 //! `--attach=NAME=PATH` standing alone (`PATH` may be `builtin:lab-6c3d`, `builtin:sim`,
@@ -120,6 +121,11 @@ pub struct RunDefaults {
     /// `taut up` exits non-zero ("rate 2003 Hz of 10000 asked"); below 99 % it warns.
     /// Not checked in lockstep (no rate is asked there). Default 0.95.
     pub min_on_time: f64,
+    /// Divergence between the camera pose and the pose from the drives' cable lengths
+    /// (mocap's forward kinematics) that latches the `fk-divergence` fault while armed,
+    /// mm: 0 (never; the cross-check is still logged and shown) or 0.5 ..= 1000.
+    /// Reaches mocap through `{fk_divergence_fault_mm}` (its `--fk-fault-mm`). Default 5.
+    pub fk_divergence_fault_mm: f64,
     /// The least capacity margin every sample of a path must keep, N (`{workspace_margin}`;
     /// `taut up`, `taut go`): how far the worst vertex of the path's wrench plus the
     /// default disturbance box of `taut workspace` (±2 N, ±0.1 N·m) stays from needing
@@ -149,6 +155,7 @@ impl Default for RunDefaults {
                 .parse()
                 .unwrap_or(Sched(taut::realtime::Policy::Other)),
             min_on_time: 0.95,
+            fk_divergence_fault_mm: taut::stages::mocap::fk::DEFAULT_THRESHOLD_MM,
             workspace_margin_n: taut::trajectory::DEFAULT_WORKSPACE_MARGIN_N,
         }
     }
@@ -172,6 +179,35 @@ fn at_most(c: &Checker, key: &str, v: f64, max: f64) -> Result<(), ConfigError> 
         format!(
             "must be at most {} s (every wait of `taut up` is bounded), got {}",
             taut::config::human_number(max),
+            taut::config::human_number(v)
+        ),
+    )
+}
+
+/// A threshold other than mocap's default must reach mocap: a launch file that sets
+/// `run.fk_divergence_fault_mm` while no mocap process has `{fk_divergence_fault_mm}` in
+/// its arguments would run with another threshold than it says.
+pub fn check_fk_reaches_mocap(file: &LaunchFile) -> Result<(), ConfigError> {
+    let c = Checker {
+        file: "the launch file",
+    };
+    let v = file.run.fk_divergence_fault_mm;
+    if v == taut::stages::mocap::fk::DEFAULT_THRESHOLD_MM {
+        return Ok(());
+    }
+    let reaches = file.process.iter().any(|p| {
+        p.role() == Some(Role::Mocap)
+            && p.args
+                .iter()
+                .any(|a| a.contains("{fk_divergence_fault_mm}"))
+    });
+    if reaches {
+        return Ok(());
+    }
+    c.fail(
+        "run.fk_divergence_fault_mm",
+        format!(
+            "is {} but no mocap process passes it on: add \"--fk-fault-mm\", \"{{fk_divergence_fault_mm}}\" to mocap's args",
             taut::config::human_number(v)
         ),
     )
@@ -282,11 +318,17 @@ impl Launch {
             "",
             "a share of the asked ticks",
         )?;
+        if let Err(why) =
+            taut::stages::mocap::fk::check_fk_fault_mm(file.run.fk_divergence_fault_mm)
+        {
+            return c.fail("run.fk_divergence_fault_mm", why);
+        }
         taut::trajectory::check_workspace_margin(file.run.workspace_margin_n)
             .or_else(|why| c.fail("run.workspace_margin_n", why))?;
         if file.process.is_empty() {
             return c.fail("process", "the launch file lists no process");
         }
+        check_fk_reaches_mocap(&file).map_err(|e| ConfigError::new(&name, &e.key, e.reason))?;
         if let Some(p) = &file.preflight {
             p.check(&name)?;
         }
