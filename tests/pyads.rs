@@ -251,7 +251,18 @@ fn an_idle_run_over_ads_to_pyads_writes_every_tick_and_leaves_enable_false() {
     let spec = plc.spec.clone();
     let end = run_to_end(
         "pyads-idle",
-        &[&launch, "--drives", &spec, "--idle", "--duration", "3"],
+        // The sim's camera and pyads' lengths belong to no one platform: no cross-check
+        // fault.
+        &[
+            &launch,
+            "--drives",
+            &spec,
+            "--idle",
+            "--duration",
+            "3",
+            "--fk-fault-mm",
+            "0",
+        ],
         |_| Ok(()),
     );
     let record = plc.stop();

@@ -235,7 +235,7 @@ impl MocapStage {
         let Some(s) = fk.solve() else {
             return;
         };
-        let (c, tripped) = fk.check(p, &s, source, armed);
+        let (c, tripped) = fk.check(p, &s, source, armed, cx.clock().dt_s());
         if let Some(d) = tripped {
             let f = FkDivergenceFault {
                 divergence_mm: d,

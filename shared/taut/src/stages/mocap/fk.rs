@@ -192,14 +192,23 @@ impl CrossCheck {
         })
     }
 
-    /// The check of pose `p` against `s`; `armed`: a divergence may latch the fault
-    /// (returns the divergence that latched it, mm, when it does now).
+    /// The check of pose `p` against `s` at control period `dt_s`; `armed`: a divergence
+    /// may latch the fault (returns the divergence that latched it, mm, when it does
+    /// now).
+    ///
+    /// The lengths are of an earlier tick than the camera's pose (newest wins: at least
+    /// one tick older, and the camera is late by up to a tick more), so a moving
+    /// platform diverges by its own motion in between: at 40 Hz on the paper's spiral,
+    /// 5 mm with every model exact. The fault therefore wants the divergence beyond the
+    /// threshold plus that motion, |v|·(ticks between them + 1)·dt, with the pose's
+    /// measured velocity; the logged divergence is the plain distance.
     pub fn check(
         &mut self,
         p: &Pose,
         s: &Solved,
         source: PoseSource,
         armed: bool,
+        dt_s: f64,
     ) -> (FkCheck, Option<f64>) {
         let cam = pose_of(p);
         let fk = &s.solution.pose;
@@ -233,8 +242,15 @@ impl CrossCheck {
             self.compared += 1;
             self.sum_sq += d * d;
             self.max_mm = self.max_mm.max(d);
+            let ticks = p.header.tick.saturating_sub(s.lengths_tick) + 1;
+            let motion_mm = p
+                .velocity()
+                .map_or(0.0, |v| nalgebra::Vector3::from(v).norm())
+                * ticks as f64
+                * dt_s
+                * 1e3;
             let over = self.setup.threshold_mm > 0.0
-                && d > self.setup.threshold_mm
+                && d > self.setup.threshold_mm + motion_mm
                 && !s.solution.ill_conditioned;
             self.over = if over { self.over + 1 } else { 0 };
             if armed && !self.latched && self.over >= FAULT_AFTER {
