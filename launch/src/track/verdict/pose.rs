@@ -4,9 +4,9 @@
 //! box), a swapped axis or a wrong origin puts a hanging platform somewhere no tension
 //! vector holds it, or tilts it past anything a cable robot at rest shows.
 
-use taut::kinematics::PlatformPose;
 use taut::msg::{Pose, PoseStatus};
 use taut::robot::Robot;
+use taut::stages::mocap::fk::pose_of;
 use taut::workspace::{Analyzer, Limit, Settings};
 
 /// Largest tilt of the tracked platform, deg (the angle between its z axis and the
@@ -44,16 +44,7 @@ pub fn problem(robot: &Robot, poses: &[Pose]) -> Option<(&'static str, String)> 
             ),
         ));
     }
-    let [qx, qy, qz, qw] = p.orientation_xyzw;
-    let q = nalgebra::Quaternion::new(qw, qx, qy, qz);
-    let pose = PlatformPose {
-        position: p.position_m.into(),
-        rotation: if q.norm() > 0.5 {
-            nalgebra::UnitQuaternion::from_quaternion(q)
-        } else {
-            nalgebra::UnitQuaternion::identity()
-        },
-    };
+    let pose = pose_of(p);
     let settings = Settings {
         rotation: if robot.control_dof == 6 {
             pose.rotation

@@ -475,7 +475,7 @@ fn a_divergence_beyond_the_threshold_latches_fk_divergence_on_three_poses_in_a_r
         f
     };
     // The camera stays at home; the lengths are those of a platform `dx` m off in x.
-    let mut pose = |h: &mut Harness<MocapStage>, k: u64, dx: f64| {
+    let pose = |h: &mut Harness<MocapStage>, k: u64, dx: f64| {
         let at = [home[0] + dx, home[1], home[2]];
         h.step(
             MocapIn::Feedback(feedback_at(&robot, at, k - 1)),
