@@ -374,7 +374,10 @@ fn path_trace(log: &RunLog) -> Result<(u64, Trace), String> {
 #[test]
 fn a_swap_between_two_instances_of_the_same_law_is_bit_for_bit_continuous_in_lockstep(
 ) -> Result<(), String> {
-    let args = ["--lockstep", "--trajectory", "spiral-sim"];
+    // The paper's 200 s spiral (about 40 s of lockstep on this machine): with the 10 s
+    // spiral, a new controller that took 2.8 s to start under load was still in its
+    // shadow when the path ended, and the swap was refused (flaky in CI).
+    let args = ["--lockstep", "--trajectory", "spiral-exp"];
     let plain = run_to_end("swap-same-plain", &args, |_| Ok(()))?;
     plain.succeeded()?;
     let mut answer = Value::Null;
